@@ -189,39 +189,62 @@ class RobotModel:
         h_max = min(SUBSTEP_FRACTION * min(self.time_constants_s), MAX_SUBSTEP_S)
         return max(1, math.ceil(dt / h_max - 1e-9))
 
-    def _compiled(self, ops: Any) -> tuple[Any, Any]:
-        """``(rates, integrate)`` for back-end ``ops``, built once per model and back-end.
+    def _compiled(self, ops: Any) -> tuple[Any, Any, Any]:
+        """``(rates, integrate, inputs)`` for back-end ``ops``, built once per model and
+        back-end.
 
-        ``rates(cos_psi, sin_psi, u, omega, u_ref, omega_ref) -> (x_dot, y_dot, u_dot,
-        omega_dot)`` is eq. 1 (``psi_dot = omega``) at heading psi; ``integrate(state,
-        command, h, n, heading=None)`` runs ``n`` RK4 sub-steps of ``h`` seconds, with
-        ``heading = (cos psi, sin psi)`` of ``state`` if the caller has them already (the
-        core keeps them from the observation: two sines fewer per step). The parameters
-        are bound as closure constants, so one robot on Python floats pays no attribute
-        look-ups; the formulas exist only here.
+        ``inputs(u_ref, omega_ref) -> (b_u, b_w)`` are the command terms of eq. 1
+        (``u_ref / theta1``, ``omega_ref / theta2``, plus delta); ``rates(cos_psi,
+        sin_psi, u, omega, b_u, b_w) -> (x_dot, y_dot, u_dot, omega_dot)`` is eq. 1
+        (``psi_dot = omega``) at heading psi; ``integrate(state, command, h, n,
+        heading=None)`` runs ``n`` RK4 sub-steps of ``h`` seconds, with ``heading = (cos
+        psi, sin psi)`` of ``state`` if the caller has them already (the core keeps them
+        from the observation). The parameters are bound as closure constants, so one
+        robot on Python floats pays no attribute look-ups; the formulas exist only here.
+
+        The RK4 stages carry the heading as the unit vector ``(cos psi, sin psi)``, an
+        equivalent form of ``psi_dot = omega`` (its rates are ``(-omega sin psi, omega
+        cos psi)``): the same fourth order, no sine or cosine inside a sub-step (they
+        cost more than all other operations of a batched step together), and ``psi``
+        itself is integrated as before. ``docs/throughput.md`` gives the accuracy
+        against 400 sub-steps: the same as the stages with sines to within 2 %.
         """
         cache = self.__dict__.setdefault("_compiled_cache", {})
         key = ops.name
         if key in cache:
             return cache[key]
         const = ops.constant
-        t1, t2, t3, t4, _, t6 = (const(v) for v in self.theta)
-        neg_t5, a, two = const(-self.theta[4]), const(self.a), const(2.0)
-        cos, sin, clip = ops.cos, ops.sin, ops.clip
+        t1, t2, t3, t4, t5, t6 = self.theta
+        # Eq. 1 divided through by theta1, theta2 once (the command terms are formed once
+        # per step in ``integrate``): u_dot = k_uw omega^2 - k_uu u + b_u,
+        # omega_dot = omega (k_wu u - k_ww) + b_w.
+        k_uw, k_uu = const(t3 / t1), const(t4 / t1)
+        k_wu, k_ww = const(-t5 / t2), const(t6 / t2)
+        inv_t1, inv_t2 = const(1.0 / t1), const(1.0 / t2)
+        a = const(self.a)
+        sin, cos, clip = ops.sin, ops.cos, ops.clip
         disturbance = self.disturbance
         dx, dy, _, du, dw = (const(v) for v in disturbance or (0.0,) * 5)
         saturated = self.accel_limit is not None
         u_dot_max, omega_dot_max = self.accel_limit if saturated else (0.0, 0.0)
+        step_constants: list[Any] = [None, None]  # [h, (h, h/2, h/6, h/3) as constants]
 
-        def rates(cos_psi: Any, sin_psi: Any, u: Any, omega: Any, u_ref: Any,
-                  omega_ref: Any) -> tuple:
+        def inputs(u_ref: Any, omega_ref: Any) -> tuple[Any, Any]:
+            """The command terms ``(b_u, b_w)`` of u_dot and omega_dot (with delta)."""
+            b_u, b_w = u_ref * inv_t1, omega_ref * inv_t2
+            if disturbance is not None:
+                b_u, b_w = b_u + du, b_w + dw
+            return b_u, b_w
+
+        def rates(cos_psi: Any, sin_psi: Any, u: Any, omega: Any, b_u: Any,
+                  b_w: Any) -> tuple:
             a_omega = a * omega
             x_dot = u * cos_psi - a_omega * sin_psi
             y_dot = u * sin_psi + a_omega * cos_psi
-            u_dot = (t3 * omega * omega - t4 * u + u_ref) / t1
-            omega_dot = (neg_t5 * u * omega - t6 * omega + omega_ref) / t2
+            u_dot = k_uw * omega * omega - k_uu * u + b_u
+            omega_dot = omega * (k_wu * u - k_ww) + b_w
             if disturbance is not None:
-                x_dot, y_dot, u_dot, omega_dot = x_dot + dx, y_dot + dy, u_dot + du, omega_dot + dw
+                x_dot, y_dot = x_dot + dx, y_dot + dy
             if saturated:
                 u_dot = clip(u_dot, -u_dot_max, u_dot_max)
                 omega_dot = clip(omega_dot, -omega_dot_max, omega_dot_max)
@@ -229,30 +252,39 @@ class RobotModel:
 
         def integrate(state: Sequence[Any], command: Sequence[Any], h: float, n: int,
                       heading: Sequence[Any] | None = None) -> tuple:
-            # Classical RK4 (stage k: rates vx, vy, du, dw at heading p_k, yaw rate w_k);
-            # eq. 1 does not depend on the position, so stage positions are never formed.
+            # Classical RK4 on eq. 1 with the heading carried as the unit vector
+            # (cos psi, sin psi), whose rates are (-omega sin psi, omega cos psi): the
+            # stages need no sine. After each sub-step the vector is taken again from
+            # the integrated psi. Eq. 1 does not depend on the position, so stage
+            # positions are never formed.
             x, y, psi, u, omega = state
-            u_ref, omega_ref = command
-            h, hh, h6 = const(h), const(0.5 * h), const(h / 6.0)
+            b_u, b_w = inputs(*command)
+            if step_constants[0] != h:
+                step_constants[:] = h, (const(h), const(0.5 * h), const(h / 6.0),
+                                        const(h / 3.0))
+            h, hh, h6, h3 = step_constants[1]
             c1, s1 = (cos(psi), sin(psi)) if heading is None else heading
             for i in range(n):
                 if i:
                     c1, s1 = cos(psi), sin(psi)
-                vx1, vy1, du1, dw1 = rates(c1, s1, u, omega, u_ref, omega_ref)
-                p2, w2 = psi + hh * omega, omega + hh * dw1
-                vx2, vy2, du2, dw2 = rates(cos(p2), sin(p2), u + hh * du1, w2, u_ref, omega_ref)
-                p3, w3 = psi + hh * w2, omega + hh * dw2
-                vx3, vy3, du3, dw3 = rates(cos(p3), sin(p3), u + hh * du2, w3, u_ref, omega_ref)
-                p4, w4 = psi + h * w3, omega + h * dw3
-                vx4, vy4, du4, dw4 = rates(cos(p4), sin(p4), u + h * du3, w4, u_ref, omega_ref)
-                x = x + h6 * (vx1 + two * vx2 + two * vx3 + vx4)
-                y = y + h6 * (vy1 + two * vy2 + two * vy3 + vy4)
-                psi = psi + h6 * (omega + two * w2 + two * w3 + w4)
-                u = u + h6 * (du1 + two * du2 + two * du3 + du4)
-                omega = omega + h6 * (dw1 + two * dw2 + two * dw3 + dw4)
+                vx1, vy1, du1, dw1 = rates(c1, s1, u, omega, b_u, b_w)
+                turn, w2 = hh * omega, omega + hh * dw1
+                c2, s2 = c1 - s1 * turn, s1 + c1 * turn
+                vx2, vy2, du2, dw2 = rates(c2, s2, u + hh * du1, w2, b_u, b_w)
+                turn, w3 = hh * w2, omega + hh * dw2
+                c3, s3 = c1 - s2 * turn, s1 + c2 * turn
+                vx3, vy3, du3, dw3 = rates(c3, s3, u + hh * du2, w3, b_u, b_w)
+                turn, w4 = h * w3, omega + h * dw3
+                c4, s4 = c1 - s3 * turn, s1 + c3 * turn
+                vx4, vy4, du4, dw4 = rates(c4, s4, u + h * du3, w4, b_u, b_w)
+                x = x + (h6 * (vx1 + vx4) + h3 * (vx2 + vx3))
+                y = y + (h6 * (vy1 + vy4) + h3 * (vy2 + vy3))
+                psi = psi + (h6 * (omega + w4) + h3 * (w2 + w3))
+                u = u + (h6 * (du1 + du4) + h3 * (du2 + du3))
+                omega = omega + (h6 * (dw1 + dw4) + h3 * (dw2 + dw3))
             return (x, y, psi, u, omega)
 
-        cache[key] = (rates, integrate)
+        cache[key] = (rates, integrate, inputs)
         return cache[key]
 
     def __getstate__(self) -> dict[str, Any]:
@@ -262,8 +294,9 @@ class RobotModel:
     def derivatives(self, state: Sequence[Any], command: Sequence[Any], ops: Any = NUMPY) -> tuple:
         """Right-hand side of eq. 1 (with delta of eq. 3 and the acceleration saturation)."""
         _, _, psi, u, omega = state
-        rates = self._compiled(ops)[0]
-        x_dot, y_dot, u_dot, omega_dot = rates(ops.cos(psi), ops.sin(psi), u, omega, *command)
+        rates, _, inputs = self._compiled(ops)
+        x_dot, y_dot, u_dot, omega_dot = rates(ops.cos(psi), ops.sin(psi), u, omega,
+                                               *inputs(*command))
         return (x_dot, y_dot, omega, u_dot, omega_dot)
 
     def step(

@@ -93,6 +93,38 @@ def test_halving_the_substep_divides_the_error_by_about_2_to_the_4():
         assert 14.0 < ratio < 18.5, (errors, ratios)
 
 
+def textbook_rk4(model: RobotModel, state: np.ndarray, command: np.ndarray, dt: float,
+                 n: int) -> np.ndarray:
+    """Classical RK4 on eq. 1 as written (psi a state, sines in every stage): the oracle
+    for the model's heading-vector stages."""
+    h = dt / n
+    for _ in range(n):
+        k1 = model.derivatives_array(state, command)
+        k2 = model.derivatives_array(state + 0.5 * h * k1, command)
+        k3 = model.derivatives_array(state + 0.5 * h * k2, command)
+        k4 = model.derivatives_array(state + h * k3, command)
+        state = state + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return state
+
+
+@pytest.mark.parametrize("accel_limit", [None, (0.3, 1.745)])
+def test_heading_vector_stages_are_as_accurate_as_textbook_rk4(accel_limit):
+    # 200 control steps (10 s) of random commands, harsher than any
+    # controller: both integrators' errors against 40 sub-steps agree within 10 %.
+    model = RobotModel(PAPER, accel_limit=accel_limit)
+    rng = np.random.default_rng(3)
+    commands = np.stack([rng.uniform(-0.5, 0.5, (200, 32)), rng.uniform(-3, 3, (200, 32))], -1)
+    ours = textbook = fine = np.zeros((32, 5))
+    for command in commands:
+        ours = model.step_array(ours, command, 0.05, substeps=1)
+        textbook = textbook_rk4(model, textbook, command, 0.05, 1)
+        fine = model.step_array(fine, command, 0.05, substeps=40)
+    ours_error = np.abs(ours - fine)[:, :3].max()
+    textbook_error = np.abs(textbook - fine)[:, :3].max()
+    assert 0.9 < ours_error / textbook_error < 1.1, (ours_error, textbook_error)
+    assert ours_error < (2e-4 if accel_limit is None else 5e-3)
+
+
 @pytest.mark.parametrize("preset", sorted(THETA_PRESETS))
 @pytest.mark.parametrize("accel_limit", [None, (0.3, 1.745)])
 def test_every_preset_matches_a_much_finer_integration(preset, accel_limit):
