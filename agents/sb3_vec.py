@@ -3,16 +3,16 @@
 SB3 has its own ``VecEnv`` API (``step_async``/``step_wait``, a list of info dicts, the
 last observation of an episode in ``infos[i]["terminal_observation"]``) and does not
 accept a ``gymnasium.vector.VectorEnv``. The adapter wraps one that resets finished
-envs in the same step (``AutoresetMode.SAME_STEP``, as rowbot-env's native vector
-environments do) without copying any simulation: one ``venv.step`` per SB3 step::
+envs in the same step (``AutoresetMode.SAME_STEP``; rowbot-env's native vector
+environments do so when made with ``autoreset_mode=AutoresetMode.SAME_STEP``) without
+copying any simulation: one ``venv.step`` per SB3 step. :func:`make_sb3_vec_env` builds
+both at once::
 
-    import gymnasium as gym, rowbot_env
+    import rowbot_env
     from stable_baselines3 import PPO
-    from agents.sb3_vec import SB3VecEnv
+    from agents.sb3_vec import make_sb3_vec_env
 
-    venv = gym.make_vec("RowBot/FigureEight-v0", num_envs=8,
-                        vectorization_mode="vector_entry_point")
-    env = SB3VecEnv(venv)
+    env = make_sb3_vec_env("RowBot/FigureEight-v0", num_envs=8)
     PPO("MlpPolicy", env).learn(10_000)
 
 Attributes: ``get_attr(name)`` reads ``name`` on the vector environment and gives it for
@@ -76,12 +76,26 @@ def unbatch_infos(infos: dict[str, Any], num_envs: int,
     return out
 
 
+def make_sb3_vec_env(env_id: str, num_envs: int, keep_info: bool = True,
+                     **kwargs: Any) -> SB3VecEnv:
+    """The native vector environment of ``env_id`` with ``num_envs`` robots and
+    ``SAME_STEP`` autoreset, as an SB3 ``VecEnv`` (``kwargs`` go to ``gym.make_vec``:
+    the task keywords, ``max_episode_steps``, ``render_mode``)."""
+    if "autoreset_mode" in kwargs:
+        raise TypeError("make_sb3_vec_env sets autoreset_mode=SAME_STEP itself (SB3 needs "
+                        f"it), got autoreset_mode={kwargs['autoreset_mode']!r}")
+    venv = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point",
+                        autoreset_mode=AutoresetMode.SAME_STEP, **kwargs)
+    return SB3VecEnv(venv, keep_info=keep_info)
+
+
 class SB3VecEnv(VecEnv):
     """An SB3 ``VecEnv`` over a Gymnasium ``VectorEnv`` with ``SAME_STEP`` autoreset.
 
     Arguments:
         venv: the vector environment, e.g. from ``gym.make_vec(id, num_envs=N,
-            vectorization_mode="vector_entry_point")``.
+            vectorization_mode="vector_entry_point",
+            autoreset_mode=AutoresetMode.SAME_STEP)``.
         keep_info: give every env its full info each step (default). ``False`` keeps only
             what SB3 needs (``terminal_observation`` and ``TimeLimit.truncated`` and the
             final info of finished envs): converting thousands of infos to dicts every
@@ -101,8 +115,10 @@ class SB3VecEnv(VecEnv):
         if mode != AutoresetMode.SAME_STEP:
             raise ValueError(f"venv must reset finished envs in the same step "
                              f"(metadata['autoreset_mode'] = AutoresetMode.SAME_STEP), got "
-                             f"{mode!r}; for SyncVectorEnv pass vector_kwargs="
-                             f"{{'autoreset_mode': AutoresetMode.SAME_STEP}} to gym.make_vec")
+                             f"{mode!r}; pass autoreset_mode=AutoresetMode.SAME_STEP to "
+                             f"gym.make_vec for a native rowbot-env vector env (or use "
+                             f"make_sb3_vec_env), vector_kwargs={{'autoreset_mode': "
+                             f"AutoresetMode.SAME_STEP}} for a SyncVectorEnv")
         self.venv = venv
         self.keep_info = bool(keep_info)
         self._actions: np.ndarray | None = None

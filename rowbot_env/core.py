@@ -223,24 +223,37 @@ class TrackingCore:
             self._store(self._outputs(self.state, self.command, self.steps))
             return
         idx = np.asarray(index, dtype=np.intp)
-        for k in range(5):
-            self.state[k][idx] = values[:, k]
-        for k in range(2):
-            self.command[k][idx] = 0.0
-        self.steps[idx] = 0
+        self._write_starts(values, idx)
         zero = np.zeros(len(idx))
         self._store(self._outputs(tuple(values.T), (zero, zero), self.steps[idx]), idx)
 
+    def _write_starts(self, values: np.ndarray, index: np.ndarray) -> None:
+        """Batched: robots ``index`` at the starts ``values`` (``(len(index), 5)``), step
+        0, zero last command; the outputs are not evaluated."""
+        for k in range(5):
+            self.state[k][index] = values[:, k]
+        for k in range(2):
+            self.command[k][index] = 0.0
+        self.steps[index] = 0
+
     # ------------------------------------------------------------------------- step
-    def step(self, command: Sequence[Any]) -> None:
+    def step(self, command: Sequence[Any], reset: tuple[np.ndarray, Any] | None = None) -> None:
         """Saturate ``command = (u_ref, omega_ref)`` to the command limits (as the motor
-        controller does) and advance every robot one control period."""
+        controller does) and advance every robot one control period.
+
+        ``reset = (index, starts)`` (batched only) puts robots ``index`` at ``starts``
+        (one row of 5 finite floats each, e.g. from :meth:`initial_state`) at t = 0
+        instead of stepping them: the next-step autoreset of a vector environment, with
+        the outputs evaluated once for all robots."""
         clip = self.ops.clip
         u_max, omega_max = self.command_limit
         self.command = (clip(command[0], -u_max, u_max), clip(command[1], -omega_max, omega_max))
         self.state = self._integrate(self.state, self.command, self._h, self.substeps,
                                      self._heading)
         self.steps = self.steps + 1
+        if reset is not None:  # the arrays above are this step's own: write in place
+            index, starts = reset
+            self._write_starts(np.asarray(starts, dtype=np.float64).reshape(-1, 5), index)
         self._store(self._outputs(self.state, self.command, self.steps))
 
     def _outputs(self, state: Sequence[Any], command: Sequence[Any], steps: Any) -> tuple:

@@ -8,7 +8,9 @@ Measures, in one process:
 (b) env-steps/s of the native vector environment (``gym.make_vec(...,
     vectorization_mode="vector_entry_point")``) at N = 1, 64, 1024, 4096 against
     CartPole-v1's native vector environment and against ``SyncVectorEnv`` of our single
-    environment (SAME_STEP autoreset, like ours) at the same N;
+    environment at the same N, all three in Gymnasium's default ``NEXT_STEP`` autoreset
+    (CartPole's only mode); and ours in ``SAME_STEP`` mode (the one SB3 needs) against
+    the same CartPole run;
 (c) each paper baseline's ``predict`` on a batch of 1024 observations (if the
     ``baselines`` package is importable);
 (d) Stable-Baselines3 PPO training steps/s on our task (native vector env through
@@ -213,14 +215,16 @@ def bench_vector(s: Settings) -> list[Row]:
     rows = []
     for n in s.vector_sizes:
         ours = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point")
+        same_step = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point",
+                                 autoreset_mode=AutoresetMode.SAME_STEP)
         cartpole = gym.make_vec(REFERENCE_ID, num_envs=n, vectorization_mode="vector_entry_point")
-        sync = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="sync",
-                            vector_kwargs={"autoreset_mode": AutoresetMode.SAME_STEP})
+        sync = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="sync")
         env_steps, sync_steps = s.vector_env_steps, min(s.sync_env_steps, s.vector_env_steps)
         rates = best_rates([vector_runner(ours, env_steps, s.seed),
                             vector_runner(cartpole, env_steps, s.seed),
-                            vector_runner(sync, sync_steps, s.seed)], s.repeats)
-        for v in (ours, cartpole, sync):
+                            vector_runner(sync, sync_steps, s.seed),
+                            vector_runner(same_step, env_steps, s.seed)], s.repeats)
+        for v in (ours, same_step, cartpole, sync):
             v.close()
         rows.append(Row("vector", "native vector env", n, rates[0],
                         f"{REFERENCE_ID} native vector env", rates[1],
@@ -230,6 +234,8 @@ def bench_vector(s: Settings) -> list[Row]:
                         target="vector_sync" if n == 1024 else None,
                         notes={"sync_vector_steps_per_round":
                                min(2000, max(10, sync_steps // n))}))
+        rows.append(Row("vector", "native vector env, SAME_STEP autoreset", n, rates[3],
+                        f"{REFERENCE_ID} native vector env", rates[1]))
     return rows
 
 
@@ -289,15 +295,13 @@ def bench_ppo(s: Settings) -> list[Row]:
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import VecMonitor
 
-    from agents.sb3_vec import SB3VecEnv
+    from agents.sb3_vec import make_sb3_vec_env
 
     torch.set_num_threads(s.torch_threads)
 
     def ours(keep_info: bool) -> Callable[[], Any]:
         def make() -> Any:
-            venv = gym.make_vec(ENV_ID, num_envs=s.ppo_n_envs,
-                                vectorization_mode="vector_entry_point")
-            return VecMonitor(SB3VecEnv(venv, keep_info=keep_info))
+            return VecMonitor(make_sb3_vec_env(ENV_ID, s.ppo_n_envs, keep_info=keep_info))
         return make
 
     def pendulum() -> Any:

@@ -2,7 +2,8 @@
 
 The N robots run in one batched core (``gym.make_vec(..., vectorization_mode=
 "vector_entry_point")``), handed to Stable-Baselines3 through
-:class:`agents.sb3_vec.SB3VecEnv` and ``VecMonitor`` (episode returns in the log).
+:func:`agents.sb3_vec.make_sb3_vec_env` (SAME_STEP autoreset) and ``VecMonitor``
+(episode returns in the log).
 Saves the model as ``<out>/ppo_<task>.zip`` and the settings and the final evaluation
 as ``<out>/ppo_<task>.json``. A modest baseline agent: tuned agents are a later issue.
 
@@ -21,8 +22,6 @@ from pathlib import Path
 
 if __package__ in (None, ""):  # run as a file: python scripts/train.py
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-import gymnasium as gym
 
 import rowbot_env
 
@@ -61,7 +60,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from stable_baselines3.common.evaluation import evaluate_policy
     from stable_baselines3.common.vec_env import VecMonitor
 
-    from agents.sb3_vec import SB3VecEnv
+    from agents.sb3_vec import make_sb3_vec_env
 
     torch.set_num_threads(args.torch_threads)
     quick = args.quick
@@ -70,9 +69,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     def make_env(seed: int) -> VecMonitor:
         kwargs = {} if max_steps is None else {"max_episode_steps": max_steps}
-        venv = gym.make_vec(args.env_id, num_envs=args.n_envs,
-                            vectorization_mode="vector_entry_point", **kwargs)
-        env = SB3VecEnv(venv, keep_info=False)  # PPO reads no info: skip the dicts
+        # PPO reads no info: skip the dicts
+        env = make_sb3_vec_env(args.env_id, args.n_envs, keep_info=False, **kwargs)
         env.seed(seed)
         return VecMonitor(env)
 

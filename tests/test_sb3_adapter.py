@@ -18,7 +18,7 @@ from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecMonitor
 
-from agents.sb3_vec import SB3VecEnv, unbatch_infos
+from agents.sb3_vec import SB3VecEnv, make_sb3_vec_env, unbatch_infos
 from rowbot_env import FIGURE_EIGHT_ID
 
 SHORT = {"max_episode_steps": 30, "max_error": 0.4}
@@ -26,9 +26,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def adapter(n=3, keep_info=True, **kwargs):
-    venv = gym.make_vec(FIGURE_EIGHT_ID, num_envs=n, vectorization_mode="vector_entry_point",
-                        **{**SHORT, **kwargs})
-    return SB3VecEnv(venv, keep_info=keep_info)
+    return make_sb3_vec_env(FIGURE_EIGHT_ID, n, keep_info=keep_info, **{**SHORT, **kwargs})
 
 
 def dummy(n=3, **kwargs):
@@ -168,6 +166,10 @@ def test_bad_input():
     cartpole = gym.make_vec("CartPole-v1", num_envs=2, vectorization_mode="vector_entry_point")
     with pytest.raises(ValueError, match="SAME_STEP"):
         SB3VecEnv(cartpole)
+    with pytest.raises(ValueError, match="autoreset_mode=AutoresetMode.SAME_STEP"):
+        SB3VecEnv(gym.make_vec(FIGURE_EIGHT_ID, num_envs=2))  # NEXT_STEP by default
+    with pytest.raises(TypeError, match="autoreset_mode"):
+        make_sb3_vec_env(FIGURE_EIGHT_ID, 2, autoreset_mode=AutoresetMode.NEXT_STEP)
     env = adapter(2)
     with pytest.raises(RuntimeError, match="step_async"):
         env.step_wait()

@@ -1,5 +1,5 @@
 """The native vector environment: the same numbers as N single environments, Gymnasium's
-vector API (SAME_STEP autoreset, per-env seeding, masked infos) and its errors."""
+vector API (the three autoreset modes, per-env seeding, masked infos) and its errors."""
 
 from __future__ import annotations
 
@@ -16,6 +16,7 @@ from rowbot_env.envs.tracking import FigureEightEnv
 from rowbot_env.envs.vector import FigureEightVectorEnv, TrackingVectorEnv
 
 SAME_STEP = {"autoreset_mode": AutoresetMode.SAME_STEP}
+MODES = [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP, AutoresetMode.DISABLED]
 
 
 def native(n, **kwargs):
@@ -23,9 +24,9 @@ def native(n, **kwargs):
                         **kwargs)
 
 
-def sync(n, **kwargs):
+def sync(n, mode=AutoresetMode.SAME_STEP, **kwargs):
     return gym.make_vec(FIGURE_EIGHT_ID, num_envs=n, vectorization_mode="sync",
-                        vector_kwargs=SAME_STEP, **kwargs)
+                        vector_kwargs={"autoreset_mode": mode}, **kwargs)
 
 
 def assert_close(a, b, path="", atol=1e-9):
@@ -67,7 +68,7 @@ def test_every_task_has_a_native_vector_env(env_id):
     venv = gym.make_vec(env_id, num_envs=3, vectorization_mode="vector_entry_point")
     single = gym.make(env_id)
     assert isinstance(venv, VectorEnv) and isinstance(venv.unwrapped, TrackingVectorEnv)
-    assert venv.metadata["autoreset_mode"] is AutoresetMode.SAME_STEP
+    assert venv.metadata["autoreset_mode"] is AutoresetMode.NEXT_STEP  # Gymnasium's default
     assert venv.num_envs == 3
     assert venv.single_observation_space == single.observation_space
     assert venv.single_action_space == single.action_space
@@ -98,11 +99,13 @@ CONFIGS = [
 ]
 
 
+@pytest.mark.parametrize("mode", MODES, ids=[m.value for m in MODES])
 @pytest.mark.parametrize("config", CONFIGS)
-def test_same_results_as_sync_vector_env_of_single_envs_across_autoresets(config):
+def test_same_results_as_sync_vector_env_of_single_envs_across_autoresets(config, mode):
     n, steps = 5, 150
-    ours, theirs = native(n, max_episode_steps=40, **config), sync(n, max_episode_steps=40,
-                                                                    **config)
+    ours = native(n, max_episode_steps=40, autoreset_mode=mode, **config)
+    theirs = sync(n, mode, max_episode_steps=40, **config)
+    assert ours.metadata["autoreset_mode"] is mode
     assert_close(ours.reset(seed=11), theirs.reset(seed=11))
     ends = {"terminated": 0, "truncated": 0}
     for actions in random_actions(n, steps):
@@ -114,6 +117,10 @@ def test_same_results_as_sync_vector_env_of_single_envs_across_autoresets(config
         assert_close(a[4], b[4], "info", atol=1e-6)
         ends["terminated"] += int(a[2].sum())
         ends["truncated"] += int(a[3].sum())
+        done = a[2] | a[3]
+        if mode is AutoresetMode.DISABLED and done.any():  # the caller resets them
+            assert_close(ours.reset(options={"reset_mask": done}),
+                         theirs.reset(options={"reset_mask": done}))
     # both kinds of episode end (and so both autoreset paths) happened
     assert ends["terminated"] > 0 and ends["truncated"] > 0, ends
 
@@ -121,7 +128,7 @@ def test_same_results_as_sync_vector_env_of_single_envs_across_autoresets(config
 def test_same_results_as_single_envs_driven_by_hand():
     """N plain single envs, env i seeded s + i, reset by hand when they end."""
     n, seed = 4, 7
-    venv = native(n, max_episode_steps=30, max_error=0.4)
+    venv = native(n, max_episode_steps=30, max_error=0.4, **SAME_STEP)
     envs = [gym.make(FIGURE_EIGHT_ID, max_episode_steps=30, max_error=0.4) for _ in range(n)]
     obs, _ = venv.reset(seed=seed)
     for i, env in enumerate(envs):
@@ -150,8 +157,7 @@ def test_long_episode_stays_equal_past_the_reference_table_block():
     """Past the first block of the tabulated reference (1024 steps) the numbers go on."""
     config = {"max_error": 1e6}  # never terminates
     ours = native(2, max_episode_steps=None, **config)
-    theirs = gym.vector.SyncVectorEnv([lambda: FigureEightEnv(**config) for _ in range(2)],
-                                      autoreset_mode=AutoresetMode.SAME_STEP)
+    theirs = gym.vector.SyncVectorEnv([lambda: FigureEightEnv(**config) for _ in range(2)])
     ours.reset(seed=0)
     theirs.reset(seed=0)
     for actions in random_actions(2, 1300, seed=2):
@@ -249,8 +255,8 @@ def test_config_keywords_are_the_single_envs():
     assert venv.action_space.high.tolist() == [[0.5, 2.0], [0.5, 2.0]]
 
 
-def test_truncation_returns_reset_obs_and_final_obs():
-    venv = native(2, max_episode_steps=3)
+def test_same_step_truncation_returns_reset_obs_and_final_obs():
+    venv = native(2, max_episode_steps=3, **SAME_STEP)
     obs0, _ = venv.reset(seed=0)
     for _ in range(3):
         obs, _, terminated, truncated, info = venv.step(np.zeros((2, 2), np.float32))
@@ -261,14 +267,43 @@ def test_truncation_returns_reset_obs_and_final_obs():
     assert not np.allclose(info["final_obs"][0], obs[0])
 
 
-def test_gymnasium_vector_conventions():
+def test_next_step_truncation_returns_last_obs_then_reset_obs():
+    venv = native(2, max_episode_steps=3)
+    venv.reset(seed=0)
+    for _ in range(3):
+        obs, _, terminated, truncated, info = venv.step(np.zeros((2, 2), np.float32))
+    assert truncated.all() and not terminated.any() and "final_obs" not in info
+    assert info["time"] == pytest.approx([0.15, 0.15])  # the episode's last step
+    single = gym.make(FIGURE_EIGHT_ID)
+    single.reset(seed=0)
+    single_obs, _ = single.reset()  # env 0's second start
+    obs, reward, terminated, truncated, info = venv.step(np.ones((2, 2), np.float32))
+    np.testing.assert_array_equal(reward, [0.0, 0.0])  # the action is ignored
+    assert not terminated.any() and not truncated.any()
+    np.testing.assert_array_equal(info["time"], [0.0, 0.0])
+    np.testing.assert_allclose(obs[0], single_obs, atol=1e-7)
+    np.testing.assert_array_equal(info["command"], np.zeros((2, 2)))
+    obs, reward, *_ = venv.step(np.zeros((2, 2), np.float32))
+    assert (reward != 0.0).all() and info["time"] == pytest.approx([0.0, 0.0])
+
+
+def test_autoreset_mode_is_checked():
+    assert native(2, autoreset_mode="SameStep").metadata["autoreset_mode"] is \
+        AutoresetMode.SAME_STEP
+    with pytest.raises(ValueError, match="autoreset_mode must be one of"):
+        native(2, autoreset_mode="sometimes")
+
+
+@pytest.mark.parametrize("mode", MODES[:2], ids=[m.value for m in MODES[:2]])
+def test_gymnasium_vector_conventions(mode):
     """Spaces contain what is returned, arrays are fresh, a Gymnasium vector wrapper
     that reads the autoreset mode records the right episodes."""
-    venv = gym.wrappers.vector.RecordEpisodeStatistics(native(3, max_episode_steps=10))
+    venv = gym.wrappers.vector.RecordEpisodeStatistics(
+        native(3, max_episode_steps=10, autoreset_mode=mode))
     obs, info = venv.reset(seed=0)
     assert venv.observation_space.contains(obs)
     returns, lengths, recorded = np.zeros(3), np.zeros(3, int), []
-    previous = obs
+    previous, resetting = obs, np.zeros(3, dtype=bool)
     for actions in random_actions(3, 25, seed=3):
         actions = np.clip(actions, venv.action_space.low, venv.action_space.high)
         assert venv.action_space.contains(actions)
@@ -276,13 +311,16 @@ def test_gymnasium_vector_conventions():
         assert obs is not previous and not np.shares_memory(obs, previous)
         assert venv.observation_space.contains(obs)
         assert reward.dtype == np.float64 and terminated.dtype == truncated.dtype == np.bool_
-        returns += reward
-        lengths += 1
+        counted = ~resetting  # NEXT_STEP: a reset step belongs to no episode
+        returns[counted] += reward[counted]
+        lengths[counted] += 1
         for i in np.flatnonzero(terminated | truncated):
             recorded.append((i, returns[i], lengths[i]))
             assert info["episode"]["r"][i] == pytest.approx(returns[i], rel=1e-5)
             assert info["episode"]["l"][i] == lengths[i]
             returns[i], lengths[i] = 0.0, 0
+        if mode is AutoresetMode.NEXT_STEP:
+            resetting = terminated | truncated
         previous = obs
     assert len(recorded) >= 6
 

@@ -1,12 +1,13 @@
 """Native vector environments: N robots stepped by one batched call of the shared core.
 
-``gym.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point")`` builds them.
-They give the same observations, rewards, terminations, truncations and infos as
-``SyncVectorEnv`` of N single environments seeded ``s, s + 1, ...`` with
-``autoreset_mode=SAME_STEP`` (to floating-point round-off: NumPy's and ``math``'s sines
-may differ in the last bit), at a fraction of the cost: the dynamics, the reference and
-the observation run once on arrays of N robots (:class:`rowbot_env.core.TrackingCore`
-with ``scalar=False``), not N times on floats.
+``gym.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point")`` builds them,
+with ``autoreset_mode=`` any of Gymnasium's three modes (``NEXT_STEP`` by default, as
+Gymnasium's own vector environments). They give the same observations, rewards,
+terminations, truncations and infos as ``SyncVectorEnv`` of N single environments seeded
+``s, s + 1, ...`` with the same ``autoreset_mode`` (to floating-point round-off: NumPy's
+and ``math``'s sines may differ in the last bit), at a fraction of the cost: the
+dynamics, the reference and the observation run once on arrays of N robots
+(:class:`rowbot_env.core.TrackingCore` with ``scalar=False``), not N times on floats.
 """
 
 from __future__ import annotations
@@ -56,6 +57,19 @@ def masked_info(info: dict[str, Any], mask: np.ndarray, filled: bool = False) ->
     return out
 
 
+AUTORESET_MODES = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP, AutoresetMode.DISABLED)
+
+
+def check_autoreset_mode(value: Any) -> AutoresetMode:
+    """``value`` as an :class:`AutoresetMode` (a member or its value, e.g. ``"SameStep"``),
+    else ``ValueError`` naming the valid modes."""
+    for mode in AUTORESET_MODES:
+        if value is mode or value == mode.value:
+            return mode
+    raise ValueError(f"autoreset_mode must be one of {[str(m) for m in AUTORESET_MODES]} "
+                     f"(or their values {[m.value for m in AUTORESET_MODES]}), got {value!r}")
+
+
 class TrackingVectorEnv(TaskAttributes, VectorEnv):
     """N robots of one tracking task as a Gymnasium ``VectorEnv``.
 
@@ -67,12 +81,21 @@ class TrackingVectorEnv(TaskAttributes, VectorEnv):
         max_episode_steps: truncation after that many steps (``gym.make_vec`` passes the
             registered value); ``None`` never truncates.
         render_mode: ``None`` or ``"rgb_array"`` (``render()`` returns one frame per robot).
-        **config: the task configuration, as for the single environment.
+        autoreset_mode: what happens to a robot whose episode ended, as in Gymnasium's
+            ``SyncVectorEnv`` (``metadata["autoreset_mode"]`` says which):
 
-    Episodes end as in the single environment; the finished robots are reset in the same
-    step (``AutoresetMode.SAME_STEP``): the returned observation is already the reset one,
-    the last one of the episode is in ``infos["final_obs"]`` and its info in
-    ``infos["final_info"]`` (with the masks ``_final_obs``, ``_final_info``).
+            * ``AutoresetMode.NEXT_STEP`` (default): the step that ends the episode returns
+              its last observation; the next ``step`` resets the robot (its action is
+              ignored) and returns the reset observation with reward 0,
+              ``terminated = truncated = False`` and the reset info.
+            * ``AutoresetMode.SAME_STEP``: the robot is reset in the step that ends the
+              episode; that step returns the reset observation, and the last one of the
+              episode is in ``infos["final_obs"]``, its info in ``infos["final_info"]``
+              (masks ``_final_obs``, ``_final_info``). Stable-Baselines3 needs this one
+              (:class:`agents.sb3_vec.SB3VecEnv`).
+            * ``AutoresetMode.DISABLED``: no reset; call ``reset(options={"reset_mask":
+              ...})`` for the robots that finished.
+        **config: the task configuration, as for the single environment.
     """
 
     single_env_class: type[TrackingEnv] = TrackingEnv
@@ -81,8 +104,11 @@ class TrackingVectorEnv(TaskAttributes, VectorEnv):
         "autoreset_mode": AutoresetMode.SAME_STEP}
 
     def __init__(self, num_envs: int = 1, max_episode_steps: int | None = None,
-                 render_mode: str | None = None, **config: Any) -> None:
+                 render_mode: str | None = None,
+                 autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+                 **config: Any) -> None:
         self.render_mode = check_render_mode(render_mode, self.metadata["render_modes"])
+        self.autoreset_mode = check_autoreset_mode(autoreset_mode)
         self.task = resolve_config(self.single_env_class.default_config(), config)
         self.core = TrackingCore(self.task, num_envs=num_envs, scalar=False)
         n = self.num_envs = self.core.num_envs
@@ -92,7 +118,8 @@ class TrackingVectorEnv(TaskAttributes, VectorEnv):
             raise ValueError(f"max_episode_steps must be None or an integer >= 1, "
                              f"got {max_episode_steps!r}")
         self.max_episode_steps = max_episode_steps
-        self.metadata = {**self.metadata, "render_fps": max(1, round(1.0 / self.task.dt))}
+        self.metadata = {**self.metadata, "render_fps": max(1, round(1.0 / self.task.dt)),
+                         "autoreset_mode": self.autoreset_mode}
         self.single_action_space = command_space(self.task)
         self.action_space = batch_space(self.single_action_space, n)
         self.observation_layout = self.core.layout
@@ -102,6 +129,7 @@ class TrackingVectorEnv(TaskAttributes, VectorEnv):
         self._seeds: list[int | None] = [None] * n
         self._paths: list[list[tuple[float, float]]] = [[] for _ in range(n)]
         self._needs_reset = True
+        self._autoreset = np.zeros(n, dtype=bool)  # NEXT_STEP: reset at the next step
 
     # ------------------------------------------------------------------ randomness
     @property
@@ -163,18 +191,27 @@ class TrackingVectorEnv(TaskAttributes, VectorEnv):
             starts = _check_starts(options["state"], n)[index]
         self.core.reset(starts, None if mask.all() else index)
         self._needs_reset = False
+        self._autoreset[index] = False
         self._record_paths(index, reset=True)
         return self.core.observation(), masked_info(self.core.info(), mask)
 
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
                                           dict[str, Any]]:
-        """Step all N robots; finished ones are reset in the same step (see the class)."""
+        """Step all N robots; finished ones are reset as ``autoreset_mode`` says (see the
+        class)."""
         if self._needs_reset:
             raise RuntimeError("call reset() before step()")
         core = self.core
         n = self.num_envs
         commands = check_action(actions, (n, 2), name="actions")
-        core.step((commands[:, 0], commands[:, 1]))
+        command = (commands[:, 0], commands[:, 1])
+        resets = None
+        if self.autoreset_mode is AutoresetMode.NEXT_STEP and self._autoreset.any():
+            # The robots that finished last step start again instead of stepping.
+            resets = np.flatnonzero(self._autoreset)
+            core.step(command, (resets, [core.initial_state(self._rng(i)) for i in resets]))
+        else:
+            core.step(command)
         obs = core.observation()
         rewards = core.reward
         terminated = core.terminated()
@@ -182,11 +219,17 @@ class TrackingVectorEnv(TaskAttributes, VectorEnv):
             truncated = np.zeros(n, dtype=bool)
         else:
             truncated = core.steps >= self.max_episode_steps
+        if resets is not None:  # a reset step: reward 0, not ended (as SyncVectorEnv)
+            rewards[resets], terminated[resets], truncated[resets] = 0.0, False, False
         done = terminated | truncated
         all_envs = np.ones(n, dtype=bool)
         time, error, columns = core.info_columns()
-        if not done.any():
+        if self.autoreset_mode is not AutoresetMode.SAME_STEP or not done.any():
+            if self.autoreset_mode is AutoresetMode.NEXT_STEP:
+                self._autoreset = done
             self._record_paths(None)
+            if resets is not None:
+                self._record_paths(resets, reset=True)
             return obs, rewards, terminated, truncated, masked_info(
                 info_dict(time, error, columns), all_envs)
         # SAME_STEP autoreset: keep the last observation and info of the finished robots,
