@@ -145,7 +145,7 @@ class TrackingCore:
         self._neg_error_scale = const(-config.reward_error_scale)  # e / -s == -e / s
         self._max_error = config.max_error
         self._table = ReferenceTable(self.trajectory, self.dt, self._preview_offsets, scalar)
-        self._start: tuple[float, ...] | None = None
+        self._start: tuple[np.ndarray, np.ndarray] | None = None  # mean, std of x, y, psi
         n = self.num_envs
         if scalar:
             self.state: Any = (0.0,) * 5
@@ -181,15 +181,22 @@ class TrackingCore:
         """A start drawn around the reference's start: h ~ N(h_d(0), start_position_std^2)
         per axis, psi ~ N(tangent heading, start_heading_std^2), at rest (u = omega = 0).
         Three normal draws from ``rng``, always (also with zero spread)."""
+        return tuple(self.initial_states((rng,))[0].tolist())
+
+    def initial_states(self, rngs: Sequence[np.random.Generator]) -> np.ndarray:
+        """:meth:`initial_state` of one robot per generator, as a ``(len(rngs), 5)`` array
+        (one draw call per generator, the arithmetic batched)."""
         if self._start is None:  # the trajectory is a function of time: evaluate once
             c = self.config
             x0, y0 = self.trajectory.evaluate_scalar(0.0)[:2]
-            self._start = (x0, y0, self.trajectory.start_heading(),
-                           c.start_position_std, c.start_heading_std)
-        x0, y0, psi0, position_std, heading_std = self._start
-        noise = rng.standard_normal(3).tolist()
-        return (x0 + position_std * noise[0], y0 + position_std * noise[1],
-                psi0 + heading_std * noise[2], 0.0, 0.0)
+            self._start = (np.array([x0, y0, self.trajectory.start_heading()]),
+                           np.array([c.start_position_std, c.start_position_std,
+                                     c.start_heading_std]))
+        mean, std = self._start
+        starts = np.zeros((len(rngs), 5))
+        if len(rngs):
+            starts[:, :3] = mean + std * np.array([rng.standard_normal(3) for rng in rngs])
+        return starts
 
     def reset(self, starts: Sequence[Sequence[float]], index: Any = None,
               name: str = "options['state']") -> None:

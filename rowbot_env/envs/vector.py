@@ -186,7 +186,7 @@ class TrackingVectorEnv(TaskAttributes, VectorEnv):
                 self._rngs[i], self._seeds[i] = seeding.np_random(s)
         index = np.flatnonzero(mask)
         if options.get("state") is None:
-            starts = [self.core.initial_state(self._rng(i)) for i in index]
+            starts = self.core.initial_states([self._rng(i) for i in index])
         else:
             starts = _check_starts(options["state"], n)[index]
         self.core.reset(starts, None if mask.all() else index)
@@ -209,7 +209,7 @@ class TrackingVectorEnv(TaskAttributes, VectorEnv):
         if self.autoreset_mode is AutoresetMode.NEXT_STEP and self._autoreset.any():
             # The robots that finished last step start again instead of stepping.
             resets = np.flatnonzero(self._autoreset)
-            core.step(command, (resets, [core.initial_state(self._rng(i)) for i in resets]))
+            core.step(command, (resets, core.initial_states([self._rng(i) for i in resets])))
         else:
             core.step(command)
         obs = core.observation()
@@ -242,7 +242,7 @@ class TrackingVectorEnv(TaskAttributes, VectorEnv):
         final[0][index], final[1][index], final[2][:, index] = (
             time[index], error[index], columns[:, index])
         self._record_paths(None)
-        core.reset_unchecked([core.initial_state(self._rng(i)) for i in index], index)
+        core.reset_unchecked(core.initial_states([self._rng(i) for i in index]), index)
         time[index], error[index], columns[:, index] = core.info_columns(index)
         self._record_paths(index, reset=True)
         infos = masked_info(info_dict(time, error, columns), all_envs)
