@@ -26,6 +26,17 @@ def _complex_array(real: np.ndarray, imag: np.ndarray) -> np.ndarray:
     return out
 
 
+def _cos_sin_scalar(angle: float) -> tuple[float, float]:
+    return math.cos(angle), math.sin(angle)
+
+
+def _cos_sin_array(angle: np.ndarray) -> np.ndarray:
+    out = np.empty((2, *np.shape(angle)))
+    np.cos(angle, out=out[0])
+    np.sin(angle, out=out[1])
+    return out
+
+
 def _hypot_array(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     # Half the time of np.hypot on float64; within an ulp of it for any physical error.
     return np.sqrt(x * x + y * y)
@@ -40,6 +51,7 @@ SCALAR = SimpleNamespace(
     name="scalar",
     sin=math.sin,
     cos=math.cos,
+    cos_sin=_cos_sin_scalar,
     tanh=math.tanh,
     exp=math.exp,
     sqrt=math.sqrt,
@@ -54,6 +66,7 @@ NUMPY = SimpleNamespace(
     name="numpy",
     sin=np.sin,
     cos=np.cos,
+    cos_sin=_cos_sin_array,  # one (2, n) block: (cos, sin) rows
     tanh=np.tanh,
     exp=np.exp,
     sqrt=np.sqrt,

@@ -22,12 +22,19 @@ Speed notes (see ``docs/throughput.md``):
 from __future__ import annotations
 
 import math
+import warnings
 from array import array
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
+from rowbot_env._kernel import (
+    CompiledIntegrator,
+    KernelUnavailable,
+    check_kernel,
+    compile_integrator,
+)
 from rowbot_env._ops import NUMPY, SCALAR
 from rowbot_env.config import TaskConfig
 from rowbot_env.observation import ObservationLayout
@@ -117,9 +124,15 @@ class TrackingCore:
         config: the resolved task configuration.
         num_envs: number of robots N.
         scalar: hold one robot as Python floats (faster for N = 1).
+        kernel: batched only, how the RK4 of eq. 1 runs: ``"auto"`` (default) as a C
+            loop generated from the model's formulas (:mod:`rowbot_env._kernel`) if a C
+            compiler works, else NumPy (with a warning); ``"c"`` compiled or
+            :class:`rowbot_env._kernel.KernelUnavailable`; ``"numpy"`` NumPy calls.
+            :attr:`kernel` says which runs.
     """
 
-    def __init__(self, config: TaskConfig, num_envs: int = 1, scalar: bool = False) -> None:
+    def __init__(self, config: TaskConfig, num_envs: int = 1, scalar: bool = False,
+                 kernel: str = "auto") -> None:
         if scalar and num_envs != 1:
             raise ValueError(f"scalar=True needs num_envs=1, got num_envs={num_envs!r}")
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
@@ -134,11 +147,15 @@ class TrackingCore:
         self.substeps = self.model.substeps(config.dt)
         self._h = config.dt / self.substeps
         self._integrate = self.model._compiled(self.ops)[1]
+        self._compiled: CompiledIntegrator | None = None
+        self.kernel = "scalar" if scalar else self._load_kernel(check_kernel(kernel))
         self.layout = ObservationLayout(config.preview_steps)
         self._preview_offsets = tuple(k * config.preview_dt
                                       for k in range(1, config.preview_steps + 1))
         u_max, omega_max = config.command_limit
         self.command_limit = (u_max, omega_max)
+        self._command_low = np.array([[-u_max], [-omega_max]])  # batched clip, (2, 1)
+        self._command_high = np.array([[u_max], [omega_max]])
         const = self.ops.constant
         self._effort_scale = (const(0.5 * config.reward_effort_weight / (u_max * u_max)),
                               const(0.5 * config.reward_effort_weight / (omega_max * omega_max)))
@@ -151,11 +168,28 @@ class TrackingCore:
             self.state: Any = (0.0,) * 5
             self.command: Any = (0.0, 0.0)
             self.steps: Any = 0
-        else:
-            self.state = tuple(np.zeros(n) for _ in range(5))
-            self.command = (np.zeros(n), np.zeros(n))
+        else:  # batched: state and command are the rows of (5, N) and (2, N) blocks
+            self._set_state(np.zeros((5, n)))
+            self._command_block = np.zeros((2, n))
+            self.command = tuple(self._command_block)
             self.steps = np.zeros(n, dtype=np.int64)
         self._store(self._outputs(self.state, self.command, self.steps))
+
+    def _load_kernel(self, kernel: str) -> str:
+        if kernel == "numpy":
+            return "numpy"
+        try:
+            self._compiled = compile_integrator(self.model, self._h, self.substeps)
+        except KernelUnavailable as why:
+            if kernel == "c":
+                raise
+            _warn_once(f"rowbot_env: the batched RK4 runs on NumPy (slower): {why}")
+            return "numpy"
+        return "c"
+
+    def _set_state(self, block: np.ndarray) -> None:
+        self._state_block = block
+        self.state = tuple(block)
 
     # ------------------------------------------------------------------ time and state
     @property
@@ -224,8 +258,9 @@ class TrackingCore:
         values = np.asarray(starts, dtype=np.float64).reshape(-1, 5)
         if index is None:
             n = self.num_envs
-            self.state = tuple(np.array(values[:, k]) for k in range(5))
-            self.command = (np.zeros(n), np.zeros(n))
+            self._set_state(np.ascontiguousarray(values.T))
+            self._command_block = np.zeros((2, n))
+            self.command = tuple(self._command_block)
             self.steps = np.zeros(n, dtype=np.int64)
             self._store(self._outputs(self.state, self.command, self.steps))
             return
@@ -246,17 +281,32 @@ class TrackingCore:
     # ------------------------------------------------------------------------- step
     def step(self, command: Sequence[Any], reset: tuple[np.ndarray, Any] | None = None) -> None:
         """Saturate ``command = (u_ref, omega_ref)`` to the command limits (as the motor
-        controller does) and advance every robot one control period.
+        controller does) and advance every robot one control period (batched,
+        ``command`` may be a ``(2, N)`` array).
 
         ``reset = (index, starts)`` (batched only) puts robots ``index`` at ``starts``
         (one row of 5 finite floats each, e.g. from :meth:`initial_state`) at t = 0
         instead of stepping them: the next-step autoreset of a vector environment, with
         the outputs evaluated once for all robots."""
-        clip = self.ops.clip
-        u_max, omega_max = self.command_limit
-        self.command = (clip(command[0], -u_max, u_max), clip(command[1], -omega_max, omega_max))
-        self.state = self._integrate(self.state, self.command, self._h, self.substeps,
-                                     self._heading)
+        if self.scalar:
+            clip = self.ops.clip
+            u_max, omega_max = self.command_limit
+            self.command = (clip(command[0], -u_max, u_max),
+                            clip(command[1], -omega_max, omega_max))
+            self.state = self._integrate(self.state, self.command, self._h, self.substeps,
+                                         self._heading)
+            self.steps += 1
+            self._store(self._outputs(self.state, self.command, self.steps))
+            return
+        block = np.empty((2, self.num_envs))  # the same numbers as ops.clip per row
+        np.maximum(command, self._command_low, out=block)
+        np.minimum(block, self._command_high, out=block)
+        self._command_block, self.command = block, tuple(block)
+        if self._compiled is not None:
+            self._set_state(self._compiled(self._state_block, block, self._heading))
+        else:
+            self._set_state(np.array(self._integrate(self.state, self.command, self._h,
+                                                     self.substeps, tuple(self._heading))))
         self.steps = self.steps + 1
         if reset is not None:  # the arrays above are this step's own: write in place
             index, starts = reset
@@ -277,7 +327,7 @@ class TrackingCore:
         else:
             rows, previews = self._table.rows(steps)
         ex, ey = rows[0] - x, rows[1] - y
-        c, s = ops.cos(psi), ops.sin(psi)
+        c, s = heading = ops.cos_sin(psi)  # batched: one (2, n) block
         comps = [ex, ey, c, s, state[3], state[4], rows[2], rows[3], rows[4], rows[5],
                  command[0], command[1]]
         if self.scalar:
@@ -289,13 +339,13 @@ class TrackingCore:
         cu, cw = command
         reward = (ops.exp(tracking_error / self._neg_error_scale)
                   - self._effort_scale[0] * cu * cu - self._effort_scale[1] * cw * cw)
-        return rows, comps, tracking_error, reward
+        return rows, comps, heading, tracking_error, reward
 
     def _store(self, outputs: tuple, index: Any = None) -> None:
-        rows, comps, tracking_error, reward = outputs
+        rows, comps, heading, tracking_error, reward = outputs
         if self.scalar:
             self._rows, self._obs_components = rows, comps
-            self._heading = (comps[2], comps[3])
+            self._heading = heading
             self.tracking_error, self.reward = tracking_error, reward
             return
         obs = np.empty((self.layout.size, len(tracking_error)), dtype=np.float32)
@@ -305,12 +355,12 @@ class TrackingCore:
             obs[12::2], obs[13::2] = comps[12].real, comps[12].imag
         if index is None:
             self._rows, self._obs = rows, obs.T
-            self._heading = (comps[2], comps[3])
+            self._heading = heading
             self.tracking_error, self.reward = tracking_error, reward
         else:  # write the reset robots into this step's outputs
             self._rows[:, index] = rows
             self._obs[index] = obs.T
-            self._heading[0][index], self._heading[1][index] = comps[2], comps[3]
+            self._heading[:, index] = heading
             self.tracking_error = self.tracking_error.copy()  # callers may hold the old
             self.reward = self.reward.copy()
             self.tracking_error[index] = tracking_error
@@ -351,6 +401,15 @@ class TrackingCore:
         columns[5:11] = self._rows[:6, index]
         columns[11], columns[12] = self.command[0][index], self.command[1][index]
         return self.steps[index] * self.dt, np.array(self.tracking_error[index]), columns
+
+
+_WARNED: set[str] = set()
+
+
+def _warn_once(message: str) -> None:
+    if message not in _WARNED:
+        _WARNED.add(message)
+        warnings.warn(message, RuntimeWarning, stacklevel=4)
 
 
 def info_dict(time: Any, tracking_error: Any, columns: np.ndarray) -> dict[str, Any]:

@@ -95,6 +95,10 @@ class TrackingVectorEnv(TaskAttributes, VectorEnv):
               (:class:`agents.sb3_vec.SB3VecEnv`).
             * ``AutoresetMode.DISABLED``: no reset; call ``reset(options={"reset_mask":
               ...})`` for the robots that finished.
+        kernel: how the RK4 of eq. 1 runs on the batch: ``"auto"`` (default) compiled
+            from the model's own formulas if a C compiler works, else NumPy with a
+            warning; ``"c"`` (raise if it cannot compile) or ``"numpy"``. Same numbers
+            either way; :attr:`kernel` says which runs (see :mod:`rowbot_env._kernel`).
         **config: the task configuration, as for the single environment.
     """
 
@@ -106,11 +110,12 @@ class TrackingVectorEnv(TaskAttributes, VectorEnv):
     def __init__(self, num_envs: int = 1, max_episode_steps: int | None = None,
                  render_mode: str | None = None,
                  autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
-                 **config: Any) -> None:
+                 kernel: str = "auto", **config: Any) -> None:
         self.render_mode = check_render_mode(render_mode, self.metadata["render_modes"])
         self.autoreset_mode = check_autoreset_mode(autoreset_mode)
         self.task = resolve_config(self.single_env_class.default_config(), config)
-        self.core = TrackingCore(self.task, num_envs=num_envs, scalar=False)
+        self.core = TrackingCore(self.task, num_envs=num_envs, scalar=False, kernel=kernel)
+        self.kernel = self.core.kernel
         n = self.num_envs = self.core.num_envs
         if max_episode_steps is not None and (
                 isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, int)
@@ -204,7 +209,7 @@ class TrackingVectorEnv(TaskAttributes, VectorEnv):
         core = self.core
         n = self.num_envs
         commands = check_action(actions, (n, 2), name="actions")
-        command = (commands[:, 0], commands[:, 1])
+        command = commands.T  # (2, N): u_ref, omega_ref rows
         resets = None
         if self.autoreset_mode is AutoresetMode.NEXT_STEP and self._autoreset.any():
             # The robots that finished last step start again instead of stepping.
