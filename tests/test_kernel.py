@@ -3,6 +3,9 @@ formulas, the same float64 numbers as the Python-float path, a clear fallback.""
 
 from __future__ import annotations
 
+import os
+import shutil
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -11,6 +14,9 @@ from rowbot_env import FIGURE_EIGHT_ID, _kernel, core
 from rowbot_env._kernel import KernelUnavailable, compile_integrator, integrator_source
 from rowbot_env._ops import NUMPY, SCALAR
 from rowbot_env.model import THETA_PRESETS, RobotModel
+
+needs_cc = pytest.mark.skipif(shutil.which(os.environ.get("CC", "cc")) is None,
+                              reason="no C compiler (cc): the kernel cannot be built here")
 
 MODELS = [
     pytest.param(RobotModel(THETA_PRESETS["paper"]), id="paper"),
@@ -29,6 +35,7 @@ def batch(n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return state, command, heading
 
 
+@needs_cc
 @pytest.mark.parametrize("model", MODELS)
 def test_kernel_gives_the_python_float_numbers_bit_for_bit(model):
     dt = 0.05
@@ -55,9 +62,13 @@ def test_kernel_follows_the_model():
     assert a == integrator_source(RobotModel(THETA_PRESETS["paper"]), 0.05, 1)
     assert a != integrator_source(RobotModel(THETA_PRESETS["pioneer3dx"]), 0.05, 1)
     assert "sin(" not in a  # one sub-step: no sine (the heading comes in)
-    assert "sin(" in integrator_source(RobotModel(THETA_PRESETS["paper"]), 0.025, 2)
+    two = integrator_source(RobotModel(THETA_PRESETS["paper"]), 0.025, 2)
+    many = integrator_source(RobotModel(THETA_PRESETS["paper"]), 0.025 / 100, 200)
+    assert "sin(" in two and "k < 2;" in two and "k < 200;" in many
+    assert len(many.splitlines()) == len(two.splitlines())  # a C loop, not unrolled
 
 
+@needs_cc
 def test_compiled_and_numpy_vector_envs_agree_over_episodes():
     kwargs = {"num_envs": 16, "vectorization_mode": "vector_entry_point",
               "max_episode_steps": 60, "max_error": 0.4, "dynamics": "slow"}
@@ -97,6 +108,7 @@ def test_bad_kernel_is_rejected():
         gym.make_vec(FIGURE_EIGHT_ID, num_envs=2, kernel="fortran")
 
 
+@needs_cc
 def test_the_kernel_checks_its_blocks():
     model = RobotModel(THETA_PRESETS["paper"])
     kernel = compile_integrator(model, 0.05, 1)
