@@ -211,9 +211,8 @@ def _build(source: str) -> Path:
     directory = cache_dir()
     try:
         directory.mkdir(parents=True, exist_ok=True)
-    except OSError:
-        directory = Path(tempfile.gettempdir()) / f"rowbot_env-{os.getuid()}"
-        directory.mkdir(parents=True, exist_ok=True)
+    except OSError:  # no writable cache: a private directory for this process only
+        directory = Path(tempfile.mkdtemp(prefix="rowbot_env-"))
     library = directory / f"integrate-{key[:20]}.so"
     if library.exists():
         return library
