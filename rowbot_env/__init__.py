@@ -6,6 +6,7 @@ Importing this package registers the environment ids (idempotently) and imports 
 torch nor matplotlib.
 """
 
+from rowbot_env._kernel import KernelUnavailable
 from rowbot_env.config import DYNAMICS_PRESETS, TaskConfig, figure_eight_config, resolve_config
 from rowbot_env.core import TrackingCore
 from rowbot_env.envs.tracking import FigureEightEnv, TrackingEnv, episode_steps
@@ -35,10 +36,32 @@ __version__ = "0.1.0"
 register_envs()
 
 __all__ = [
-    "COMMAND_NAMES", "DYNAMICS_PRESETS", "ENV_SPECS", "FIGURE_EIGHT_ID", "STATE_NAMES",
-    "THETA_PRESETS", "TRAJECTORIES", "Circle", "FigureEight", "FigureEightEnv", "FigureEightVectorEnv",
-    "ObservationLayout", "RobotModel", "StraightLine", "TaskConfig", "TrackingCore",
-    "TrackingEnv", "TrackingVectorEnv", "Trajectory", "Waypoints", "episode_steps", "figure_eight_config",
-    "make_trajectory", "register_envs", "resolve_config", "resolve_theta",
+    "COMMAND_NAMES",
+    "DYNAMICS_PRESETS",
+    "ENV_SPECS",
+    "FIGURE_EIGHT_ID",
+    "STATE_NAMES",
+    "THETA_PRESETS",
+    "TRAJECTORIES",
+    "Circle",
+    "FigureEight",
+    "FigureEightEnv",
+    "FigureEightVectorEnv",
+    "KernelUnavailable",
+    "ObservationLayout",
+    "RobotModel",
+    "StraightLine",
+    "TaskConfig",
+    "TrackingCore",
+    "TrackingEnv",
+    "TrackingVectorEnv",
+    "Trajectory",
+    "Waypoints",
+    "episode_steps",
+    "figure_eight_config",
+    "make_trajectory",
+    "register_envs",
+    "resolve_config",
+    "resolve_theta",
     "theta_from_physical",
 ]

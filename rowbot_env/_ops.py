@@ -4,8 +4,9 @@ The dynamics, the references and the observation are written once, against a sma
 namespace of elementwise functions. :data:`NUMPY` evaluates them on arrays (a batch of
 robots, the vector environment); :data:`SCALAR` evaluates the *same source* on Python
 floats, which is several times faster than NumPy for a single robot (NumPy pays about
-a microsecond of overhead per call on tiny arrays). There is one copy of every
-formula: only the back-end differs.
+a microsecond of overhead per call on tiny arrays). A third back-end,
+:data:`rowbot_env._kernel.TRACE`, runs the integrator on symbols to generate its C
+loop. There is one copy of every formula: only the back-end differs.
 """
 
 from __future__ import annotations

@@ -11,12 +11,15 @@ Speed notes (see ``docs/throughput.md``):
 
 * one robot: everything stays Python floats until the observation and the info arrays
   are built, once per step; the model's parameters are closure constants.
-* a batch: NumPy costs ~1 us per call whatever N, and ~5 ns per element for a float64
-  sin/cos, which dominate.
+* a batch: the RK4 of eq. 1 runs as C generated from the model's formulas
+  (:mod:`rowbot_env._kernel`, the same numbers), or on NumPy without a C compiler;
+  state, command and heading are ``(k, N)`` blocks whose rows the formulas see. The
+  rest costs ~1 us per NumPy call whatever N.
 * both: the reference only depends on the step count (t = steps * dt), so the core
   tabulates it on the control-step grid (:class:`ReferenceTable`) and reads rows
-  instead of evaluating 4 (1 + K) sines per robot per step. After a partial reset (an
-  autoreset of some robots of a batch) only those robots are evaluated again.
+  instead of evaluating 4 (1 + K) sines per robot per step. A next-step autoreset
+  writes the starts before the one evaluation of the step; after a partial reset (a
+  same-step autoreset) only the reset robots are evaluated again.
 """
 
 from __future__ import annotations
