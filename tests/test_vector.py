@@ -345,3 +345,33 @@ def test_info_layout_is_the_single_envs():
                                       *(f"_{k}" for k in single_info["reference"])}
     assert info["state"].shape == (2, 5) and info["time"].shape == (2,)
     assert math.isclose(info["tracking_error"][0], single_info["tracking_error"], abs_tol=1e-12)
+
+
+def test_stateful_baseline_in_next_step_mode_sees_the_same_episodes_as_in_same_step():
+    """The documented loop: in NEXT_STEP mode an observation is an episode's first where
+    the *previous* step ended an episode; the adaptive controller's memory then resets
+    at the same observations as in SAME_STEP mode, and the episodes are the same."""
+    import baselines
+
+    n, kwargs = 3, {"max_episode_steps": 25, "max_error": 0.3, "dynamics": "slow"}
+    rewards = {}
+    for mode in (AutoresetMode.SAME_STEP, AutoresetMode.NEXT_STEP):
+        venv = native(n, autoreset_mode=mode, **kwargs)
+        controller = baselines.make("adaptive_dynamic", venv)
+        obs, _ = venv.reset(seed=4)
+        starts, ended = np.ones(n, dtype=bool), np.zeros(n, dtype=bool)
+        per_env = [[] for _ in range(n)]
+        for _ in range(90):
+            action, _ = controller.predict(obs, episode_start=starts)
+            obs, reward, terminated, truncated, _ = venv.step(action)
+            for i in np.flatnonzero(~ended):  # NEXT_STEP: skip the reset steps (reward 0)
+                per_env[i].append(reward[i])
+            if mode is AutoresetMode.NEXT_STEP:
+                starts, ended = ended, terminated | truncated  # reset next step
+            else:
+                starts = terminated | truncated  # already reset
+        rewards[mode] = per_env
+    for same, nxt in zip(rewards[AutoresetMode.SAME_STEP], rewards[AutoresetMode.NEXT_STEP]):
+        k = min(len(same), len(nxt))
+        assert k > 60
+        np.testing.assert_allclose(nxt[:k], same[:k], rtol=0, atol=1e-12)
