@@ -173,8 +173,7 @@ class TrackingCore:
             self.steps: Any = 0
         else:  # batched: state and command are the rows of (5, N) and (2, N) blocks
             self._set_state(np.zeros((5, n)))
-            self._command_block = np.zeros((2, n))
-            self.command = tuple(self._command_block)
+            self.command = tuple(np.zeros((2, n)))
             self.steps = np.zeros(n, dtype=np.int64)
         self._store(self._outputs(self.state, self.command, self.steps))
 
@@ -262,8 +261,7 @@ class TrackingCore:
         if index is None:
             n = self.num_envs
             self._set_state(np.ascontiguousarray(values.T))
-            self._command_block = np.zeros((2, n))
-            self.command = tuple(self._command_block)
+            self.command = tuple(np.zeros((2, n)))
             self.steps = np.zeros(n, dtype=np.int64)
             self._store(self._outputs(self.state, self.command, self.steps))
             return
@@ -288,7 +286,7 @@ class TrackingCore:
         ``command`` may be a ``(2, N)`` array).
 
         ``reset = (index, starts)`` (batched only) puts robots ``index`` at ``starts``
-        (one row of 5 finite floats each, e.g. from :meth:`initial_state`) at t = 0
+        (one row of 5 finite floats each, e.g. from :meth:`initial_states`) at t = 0
         instead of stepping them: the next-step autoreset of a vector environment, with
         the outputs evaluated once for all robots."""
         if self.scalar:
@@ -304,7 +302,7 @@ class TrackingCore:
         block = np.empty((2, self.num_envs))  # the same numbers as ops.clip per row
         np.maximum(command, self._command_low, out=block)
         np.minimum(block, self._command_high, out=block)
-        self._command_block, self.command = block, tuple(block)
+        self.command = tuple(block)
         if self._compiled is not None:
             self._set_state(self._compiled(self._state_block, block, self._heading))
         else:
