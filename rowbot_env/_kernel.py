@@ -205,7 +205,8 @@ def _compiler() -> str:
     return path
 
 
-def _build(source: str) -> Path:
+def library_path(source: str) -> Path:
+    """Where the library compiled from ``source`` is cached (the directory is made)."""
     cc = _compiler()
     key = hashlib.sha256("\0".join((source, cc, *CFLAGS, sys.platform)).encode()).hexdigest()
     directory = cache_dir()
@@ -213,7 +214,13 @@ def _build(source: str) -> Path:
         directory.mkdir(parents=True, exist_ok=True)
     except OSError:  # no writable cache: a private directory for this process only
         directory = Path(tempfile.mkdtemp(prefix="rowbot_env-"))
-    library = directory / f"integrate-{key[:20]}.so"
+    return directory / f"integrate-{key[:20]}.so"
+
+
+def _build(source: str) -> Path:
+    cc = _compiler()
+    library = library_path(source)
+    directory = library.parent
     if library.exists():
         return library
     with tempfile.TemporaryDirectory(dir=directory) as work:
@@ -264,7 +271,17 @@ def compile_integrator(model: Any, h: float, substeps: int) -> CompiledIntegrato
     :class:`KernelUnavailable` with the reason if it cannot be built."""
     source = integrator_source(model, h, substeps)
     if source not in _LOADED:
-        _LOADED[source] = CompiledIntegrator(_build(source))
+        library = _build(source)
+        try:
+            _LOADED[source] = CompiledIntegrator(library)
+        except (OSError, AttributeError):  # a damaged cache file: build it again, once
+            library.unlink(missing_ok=True)
+            library = _build(source)
+            try:
+                _LOADED[source] = CompiledIntegrator(library)
+            except (OSError, AttributeError) as error:
+                raise KernelUnavailable(f"cannot load the compiled kernel {library}: "
+                                        f"{error}") from None
     return _LOADED[source]
 
 

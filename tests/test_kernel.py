@@ -103,6 +103,21 @@ def test_without_a_compiler_auto_falls_back_with_a_warning_and_c_raises(monkeypa
         gym.make_vec(FIGURE_EIGHT_ID, num_envs=2, kernel="c")
 
 
+@needs_cc
+def test_a_damaged_cache_file_is_rebuilt(monkeypatch, tmp_path):
+    monkeypatch.setenv("ROWBOT_ENV_CACHE", str(tmp_path))
+    monkeypatch.setattr(_kernel, "_LOADED", {})
+    model = RobotModel((1.0, 0.4, 0.2, 1.1, 0.2, 0.9137))  # loaded nowhere yet
+    library = _kernel.library_path(integrator_source(model, 0.05, 1))
+    library.write_bytes(b"not a shared library")  # e.g. a disk that filled up
+    kernel = compile_integrator(model, 0.05, 1)
+    assert kernel.library == library and library.read_bytes()[:4] == b"\x7fELF"  # rebuilt
+    state, command, heading = batch(4)
+    np.testing.assert_array_equal(kernel(state, command, heading),
+                                  np.array(model._compiled(NUMPY)[1](
+                                      tuple(state), tuple(command), 0.05, 1, tuple(heading))))
+
+
 def test_bad_kernel_is_rejected():
     with pytest.raises(ValueError, match=r"kernel must be one of \['auto', 'c', 'numpy'\]"):
         gym.make_vec(FIGURE_EIGHT_ID, num_envs=2, kernel="fortran")
