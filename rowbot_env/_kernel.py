@@ -205,9 +205,10 @@ def _compiler() -> str:
     return path
 
 
-def library_path(source: str) -> Path:
-    """Where the library compiled from ``source`` is cached (the directory is made)."""
-    cc = _compiler()
+def library_path(source: str, cc: str | None = None) -> Path:
+    """Where the library compiled from ``source`` by ``cc`` (default: the compiler
+    found) is cached; the directory is made."""
+    cc = _compiler() if cc is None else cc
     key = hashlib.sha256("\0".join((source, cc, *CFLAGS, sys.platform)).encode()).hexdigest()
     directory = cache_dir()
     try:
@@ -219,7 +220,7 @@ def library_path(source: str) -> Path:
 
 def _build(source: str) -> Path:
     cc = _compiler()
-    library = library_path(source)
+    library = library_path(source, cc)
     directory = library.parent
     if library.exists():
         return library

@@ -115,7 +115,6 @@ class TrackingVectorEnv(TaskAttributes, VectorEnv):
         self.autoreset_mode = check_autoreset_mode(autoreset_mode)
         self.task = resolve_config(self.single_env_class.default_config(), config)
         self.core = TrackingCore(self.task, num_envs=num_envs, scalar=False, kernel=kernel)
-        self.kernel = self.core.kernel
         n = self.num_envs = self.core.num_envs
         if max_episode_steps is not None and (
                 isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, int)
@@ -135,6 +134,11 @@ class TrackingVectorEnv(TaskAttributes, VectorEnv):
         self._paths: list[list[tuple[float, float]]] = [[] for _ in range(n)]
         self._needs_reset = True
         self._autoreset = np.zeros(n, dtype=bool)  # NEXT_STEP: reset at the next step
+
+    @property
+    def kernel(self) -> str:
+        """Which batched RK4 runs: ``"c"`` (compiled) or ``"numpy"``."""
+        return self.core.kernel
 
     # ------------------------------------------------------------------ randomness
     @property
