@@ -95,7 +95,7 @@ def make_env(
             raise ValueError(f"duration must be a positive number of seconds, got {duration!r}")
         steps = max(1, math.ceil(duration / env.unwrapped.dt - 1e-9))
         env.close()
-        env = gym.make(env_id, max_episode_steps=steps, **kwargs)
+        env = gym.make(env_id, episode_steps=steps, **kwargs)
     return env
 
 

@@ -6,9 +6,9 @@ Importing this package registers the environment ids (idempotently) and imports 
 torch nor matplotlib.
 """
 
-from rowbot_env._kernel import KernelUnavailable
 from rowbot_env.config import DYNAMICS_PRESETS, TaskConfig, figure_eight_config, resolve_config
 from rowbot_env.core import TrackingCore
+from rowbot_env.dynamics import Integrator, Plant, make_integrator
 from rowbot_env.envs.tracking import FigureEightEnv, TrackingEnv, episode_steps
 from rowbot_env.envs.vector import FigureEightVectorEnv, TrackingVectorEnv
 from rowbot_env.model import (
@@ -47,8 +47,9 @@ __all__ = [
     "FigureEight",
     "FigureEightEnv",
     "FigureEightVectorEnv",
-    "KernelUnavailable",
+    "Integrator",
     "ObservationLayout",
+    "Plant",
     "RobotModel",
     "StraightLine",
     "TaskConfig",
@@ -59,6 +60,7 @@ __all__ = [
     "Waypoints",
     "episode_steps",
     "figure_eight_config",
+    "make_integrator",
     "make_trajectory",
     "register_envs",
     "resolve_config",

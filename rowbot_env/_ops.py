@@ -1,12 +1,12 @@
 """Elementwise math back-ends for the one simulation core.
 
-The dynamics, the references and the observation are written once, against a small
+The references and the observation are written once, against a small
 namespace of elementwise functions. :data:`NUMPY` evaluates them on arrays (a batch of
 robots, the vector environment); :data:`SCALAR` evaluates the *same source* on Python
 floats, which is several times faster than NumPy for a single robot (NumPy pays about
-a microsecond of overhead per call on tiny arrays). A third back-end,
-:data:`rowbot_env._kernel.TRACE`, runs the integrator on symbols to generate its C
-loop. There is one copy of every formula: only the back-end differs.
+a microsecond of overhead per call on tiny arrays). There is one copy of every formula:
+only the back-end differs. (The integrator of eq. 1 binds its back-ends in
+:mod:`rowbot_env.dynamics`.)
 """
 
 from __future__ import annotations
@@ -43,6 +43,12 @@ def _hypot_array(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     return np.sqrt(x * x + y * y)
 
 
+def _constant_array(value: float) -> np.ndarray:
+    # A 0-d array: array * 0-d array skips converting a Python float on every operation
+    # (about 0.15 us a call); the products are the same float64 numbers.
+    return np.asarray(value, dtype=np.float64)
+
+
 def _clip_array(value: np.ndarray, low: float, high: float) -> np.ndarray:
     # np.clip costs about 1 us more per call than the two ufuncs; same values.
     return np.minimum(np.maximum(value, low), high)
@@ -75,8 +81,6 @@ NUMPY = SimpleNamespace(
     atan2=np.arctan2,
     clip=_clip_array,
     complex=_complex_array,
-    # A 0-d array: array * 0-d array skips converting a Python float on every operation
-    # (about 0.15 us a call); the products are the same float64 numbers.
-    constant=lambda value: np.asarray(value, dtype=np.float64),
+    constant=_constant_array,
 )
 """Back-end for a batch of robots held as 1-D NumPy arrays (one entry per robot)."""

@@ -11,14 +11,20 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from rowbot_env.model import RobotModel, resolve_theta
+from rowbot_env.randomization import PlantDistribution, plant_distribution
 from rowbot_env.trajectories import Trajectory, make_trajectory
-from rowbot_env.validation import choice, float_vector, positive_float
+from rowbot_env.validation import choice, float_vector, integer, positive_float
+
+MAX_PREVIEW_STEPS = 1000
+"""Most preview points the observation may carry."""
+MAX_COMMAND_LIMIT = 1e3
+"""Largest command limit [m/s or rad/s] (the action box must stay finite in float32)."""
 
 DYNAMICS_PRESETS: dict[str, tuple[float, float] | None] = {
     # The paper's simulation (sec. IV): no acceleration saturation.
     "paper": None,
     # Slow motor controller: the saturations published with the Pioneer 3-DX model
-    # (Martins' model library, ../shared/robots.md): |u_dot| <= 0.3 m/s^2,
+    # (F. N. Martins' model library, MATLAB File Exchange 44850): |u_dot| <= 0.3 m/s^2,
     # |omega_dot| <= 1.745 rad/s^2. Steady tracking of the figure eight by h needs at most
     # about 0.24 m/s^2 and 1.31 rad/s^2 (measured with the true-theta dynamic controller),
     # so the caps bite in the start from rest (the reference starts at 0.36 m/s) and in
@@ -50,6 +56,12 @@ def figure_eight_config() -> dict[str, Any]:
         "trajectory": "figure_eight",  # a name of rowbot_env.TRAJECTORIES or a Trajectory
         "trajectory_kwargs": {},  # e.g. {"r_e": 0.6, "omega_e": 0.3} (eq. 57)
         "max_error": 1.0,  # [m] tracking error past which the episode terminates
+        "episode_steps": None,  # truncation [control steps]; None: two laps, or the route
+        # --- domain randomisation, drawn at each reset from the seeded generator ---
+        "theta_choices": None,  # None (use theta), or presets / 6-vectors drawn uniformly
+        "theta_spread": 0.0,  # relative half-width: theta_i * (1 + U(-s, s)), s in [0, 0.9]
+        "dynamics_choices": None,  # None (use dynamics), or DYNAMICS_PRESETS names drawn
+        "disturbance_range": None,  # None, or (low, high): delta of eq. 3 ~ U(low, high)
         "start_position_std": 0.05,  # [m] spread of the start of h around h_d(0), per axis
         "start_heading_std": 0.1,  # [rad] spread of the start heading around the tangent
         # --- observation ---
@@ -71,6 +83,8 @@ class TaskConfig:
     command_limit: tuple[float, float]
     dynamics: str | None
     max_error: float
+    episode_steps: int
+    plants: PlantDistribution
     start_position_std: float
     start_heading_std: float
     preview_steps: int
@@ -83,8 +97,14 @@ class TaskConfig:
     def a(self) -> float:
         return self.model.a
 
+    @property
+    def substeps(self) -> int:
+        """RK4 sub-steps per control period of the nominal robot."""
+        return self.model.substeps(self.dt)
+
     def as_dict(self) -> dict[str, Any]:
-        """The whole resolved configuration as one dict of plain values."""
+        """The whole resolved configuration as one dict of plain values, accepted back by
+        ``gym.make(id, **config)`` (the same task)."""
         return {
             "theta": self.model.theta,
             "a": self.model.a,
@@ -93,9 +113,11 @@ class TaskConfig:
             "command_limit": self.command_limit,
             "disturbance": self.model.disturbance,
             "dt": self.dt,
-            "substeps": self.model.substeps(self.dt),
             "trajectory": self.trajectory,
+            "trajectory_kwargs": {},
             "max_error": self.max_error,
+            "episode_steps": self.episode_steps,
+            **self.plants.as_config(),
             "start_position_std": self.start_position_std,
             "start_heading_std": self.start_heading_std,
             "preview_steps": self.preview_steps,
@@ -112,6 +134,8 @@ def resolve_config(defaults: dict[str, Any], overrides: dict[str, Any]) -> TaskC
     Raises ``TypeError`` for an unknown key (listing the valid ones) and ``ValueError``
     for a bad value (naming the key, the value and what is valid).
     """
+    if not isinstance(overrides, dict):
+        raise TypeError(f"configuration overrides must be a dict, got {overrides!r}")
     unknown = sorted(set(overrides) - set(defaults))
     if unknown:
         raise TypeError(
@@ -123,11 +147,12 @@ def resolve_config(defaults: dict[str, Any], overrides: dict[str, Any]) -> TaskC
     accel_limit = cfg["accel_limit"]
     if dynamics is not None:
         choice("dynamics", dynamics, list(DYNAMICS_PRESETS))
-        if accel_limit is not None:
+        preset = DYNAMICS_PRESETS[dynamics]
+        if accel_limit is not None and (preset is None or tuple(
+                float_vector("accel_limit", accel_limit, 2)) != tuple(preset)):
             raise ValueError(
-                f"dynamics={dynamics!r} sets accel_limit; pass one of dynamics or accel_limit, "
-                f"got both (accel_limit={accel_limit!r})"
-            )
+                f"dynamics={dynamics!r} sets accel_limit={preset!r}; pass one of dynamics or "
+                f"accel_limit, or both agreeing, got accel_limit={accel_limit!r}")
         accel_limit = DYNAMICS_PRESETS[dynamics]
 
     model = RobotModel(
@@ -138,22 +163,38 @@ def resolve_config(defaults: dict[str, Any], overrides: dict[str, Any]) -> TaskC
     )
     command_limit = float_vector("command_limit", cfg["command_limit"], 2)
     for i, v in enumerate(command_limit):
-        positive_float(f"command_limit[{i}]", v)
-    preview_steps = cfg["preview_steps"]
-    if isinstance(preview_steps, bool) or not isinstance(preview_steps, int) or preview_steps < 0:
-        raise ValueError(f"preview_steps must be an integer >= 0, got {preview_steps!r}")
+        if not 0.0 < v <= MAX_COMMAND_LIMIT:
+            raise ValueError(f"command_limit[{i}] must be in (0, {MAX_COMMAND_LIMIT:g}], "
+                             f"got {v!r}")
+    preview_steps = integer("preview_steps", cfg["preview_steps"], 0, MAX_PREVIEW_STEPS)
     max_error = positive_float("max_error", cfg["max_error"])
     dt = positive_float("dt", cfg["dt"])
     if not math.isfinite(dt) or dt > 1.0:
         raise ValueError(f"dt must be a control period in (0, 1] seconds, got {dt!r}")
+    model.substeps(dt)  # refuses a plant whose RK4 would need unbounded work
+    trajectory_kwargs = cfg["trajectory_kwargs"]
+    if trajectory_kwargs is not None and not isinstance(trajectory_kwargs, dict):
+        raise ValueError(f"trajectory_kwargs must be a dict of keyword arguments, got "
+                         f"{trajectory_kwargs!r}")
+    trajectory = make_trajectory(cfg["trajectory"], trajectory_kwargs)
+    episode_steps = cfg["episode_steps"]
+    if episode_steps is None:
+        episode_steps = route_steps(trajectory, dt)
+    episode_steps = integer("episode_steps", episode_steps, 1, 10**9)
+    plants = plant_distribution(
+        model, dynamics=dynamics, dt=dt, theta_choices=cfg["theta_choices"],
+        theta_spread=cfg["theta_spread"], dynamics_choices=cfg["dynamics_choices"],
+        disturbance_range=cfg["disturbance_range"], presets=DYNAMICS_PRESETS)
     known = set(figure_eight_config())
     return TaskConfig(
         model=model,
-        trajectory=make_trajectory(cfg["trajectory"], cfg["trajectory_kwargs"]),
+        trajectory=trajectory,
         dt=dt,
         command_limit=command_limit,  # type: ignore[arg-type]
         dynamics=dynamics,
         max_error=max_error,
+        episode_steps=episode_steps,
+        plants=plants,
         start_position_std=positive_float("start_position_std", cfg["start_position_std"],
                                           allow_zero=True),
         start_heading_std=positive_float("start_heading_std", cfg["start_heading_std"],
@@ -165,3 +206,24 @@ def resolve_config(defaults: dict[str, Any], overrides: dict[str, Any]) -> TaskC
                                             allow_zero=True),
         extra={k: v for k, v in cfg.items() if k not in known},
     )
+
+
+LAPS = 2.0
+"""Laps of a periodic trajectory in one episode."""
+OPEN_PATH_S = 30.0
+"""Episode length [s] of an open path without a duration (e.g. the straight line)."""
+
+
+def route_steps(trajectory: Trajectory, dt: float, laps: float = LAPS) -> int:
+    """Control steps of one episode on ``trajectory``: ``laps`` laps of a periodic one,
+    the duration of one that ends (``duration_s``, e.g. :class:`rowbot_env.Waypoints`),
+    else ``OPEN_PATH_S`` seconds."""
+    period = trajectory.period_s
+    duration = getattr(trajectory, "duration_s", None)
+    if period is not None:
+        seconds = laps * period
+    elif duration is not None:
+        seconds = float(duration)
+    else:
+        seconds = OPEN_PATH_S
+    return max(1, math.ceil(seconds / dt - 1e-9))

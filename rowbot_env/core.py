@@ -11,10 +11,14 @@ Speed notes (see ``docs/throughput.md``):
 
 * one robot: everything stays Python floats until the observation and the info arrays
   are built, once per step; the model's parameters are closure constants.
-* a batch: the RK4 of eq. 1 runs as C generated from the model's formulas
-  (:mod:`rowbot_env._kernel`, the same numbers), or on NumPy without a C compiler;
-  state, command and heading are ``(k, N)`` blocks whose rows the formulas see. The
-  rest costs ~1 us per NumPy call whatever N.
+* a batch: the RK4 of eq. 1 runs compiled by Numba (:mod:`rowbot_env.dynamics`, the
+  same source and numbers as one robot's), or on NumPy without Numba; state and
+  command are ``(k, N)`` blocks whose rows the formulas see. The rest costs ~1 us per
+  NumPy call whatever N.
+* the robots' parameters are run-time arrays (:class:`rowbot_env.dynamics.Plant`): a
+  new theta, acceleration limit or delta per robot at any step costs no compile.
+* a robot whose state turns non-finite or runs away (:data:`RUNAWAY_LIMITS`) ends its
+  episode (``terminated``, ``info["diverged"]``) with a finite observation and reward.
 * both: the reference only depends on the step count (t = steps * dt), so the core
   tabulates it on the control-step grid (:class:`ReferenceTable`) and reads rows
   instead of evaluating 4 (1 + K) sines per robot per step. A next-step autoreset
@@ -25,24 +29,18 @@ Speed notes (see ``docs/throughput.md``):
 from __future__ import annotations
 
 import math
-import warnings
 from array import array
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
-from rowbot_env._kernel import (
-    CompiledIntegrator,
-    KernelUnavailable,
-    check_kernel,
-    compile_integrator,
-)
 from rowbot_env._ops import NUMPY, SCALAR
+from rowbot_env.dynamics import Integrator, make_integrator, rk4
 from rowbot_env.config import TaskConfig
 from rowbot_env.observation import ObservationLayout
 from rowbot_env.trajectories import Trajectory
-from rowbot_env.validation import float_vector
+from rowbot_env.validation import float_vector, real_array
 
 TABLE_MAX_STEPS = 1 << 16
 """Longest tabulated reference of a batch [control steps]: 65536 rows of 6 + 2 K float64
@@ -120,6 +118,12 @@ class ReferenceTable:
         return np.take(self._reference, steps, axis=1), np.take(self._preview, steps, axis=1)
 
 
+RUNAWAY_LIMITS = {"position_m": 1e6, "speed_m_s": 100.0, "yaw_rate_rad_s": 1000.0}
+"""A state past any of these (|x| or |y|, |u|, |omega|) or a non-finite one has diverged:
+its episode terminates with ``info["diverged"] = True``."""
+_SAFE = 1e6  # the bound of a diverged robot's state as its outputs see it
+
+
 class TrackingCore:
     """N robots of one task.
 
@@ -127,31 +131,30 @@ class TrackingCore:
         config: the resolved task configuration.
         num_envs: number of robots N.
         scalar: hold one robot as Python floats (faster for N = 1).
-        kernel: batched only, how the RK4 of eq. 1 runs: ``"auto"`` (default) as a C
-            loop generated from the model's formulas (:mod:`rowbot_env._kernel`) if a C
-            compiler works, else NumPy (with a warning); ``"c"`` compiled or
-            :class:`rowbot_env._kernel.KernelUnavailable`; ``"numpy"`` NumPy calls.
-            :attr:`kernel` says which runs.
+        integrator: batched only, how the RK4 of eq. 1 runs: ``"auto"`` (default)
+            compiled by Numba if it works, else NumPy (with a warning); ``"numba"`` or
+            ``"numpy"`` (:func:`rowbot_env.dynamics.make_integrator`).
+            :attr:`integrator` says which runs.
+
+    The robots' parameters are :attr:`plant` (:class:`rowbot_env.dynamics.Plant`),
+    the configuration's at first; :meth:`set_plant` changes them for some or all robots.
     """
 
     def __init__(self, config: TaskConfig, num_envs: int = 1, scalar: bool = False,
-                 kernel: str = "auto") -> None:
-        if scalar and num_envs != 1:
-            raise ValueError(f"scalar=True needs num_envs=1, got num_envs={num_envs!r}")
+                 integrator: str = "auto") -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        if scalar and num_envs != 1:
+            raise ValueError(f"scalar=True needs num_envs=1, got num_envs={num_envs!r}")
         self.config = config
-        self.model = config.model
         self.trajectory = config.trajectory
         self.num_envs = int(num_envs)
         self.scalar = scalar
         self.ops = SCALAR if scalar else NUMPY
         self.dt = config.dt
-        self.substeps = self.model.substeps(config.dt)
-        self._h = config.dt / self.substeps
-        self._integrate = self.model._compiled(self.ops)[1]
-        self._compiled: CompiledIntegrator | None = None
-        self.kernel = "scalar" if scalar else self._load_kernel(check_kernel(kernel))
+        self.plant = config.model.plant(self.num_envs, config.dt)
+        self._plant_changed()
+        self.integrator: Integrator | None = None if scalar else make_integrator(integrator)
         self.layout = ObservationLayout(config.preview_steps)
         self._preview_offsets = tuple(k * config.preview_dt
                                       for k in range(1, config.preview_steps + 1))
@@ -162,6 +165,7 @@ class TrackingCore:
         const = self.ops.constant
         self._effort_scale = (const(0.5 * config.reward_effort_weight / (u_max * u_max)),
                               const(0.5 * config.reward_effort_weight / (omega_max * omega_max)))
+        self._worst_reward = -config.reward_effort_weight  # tracking term 0, full effort
         self._neg_error_scale = const(-config.reward_error_scale)  # e / -s == -e / s
         self._max_error = config.max_error
         self._table = ReferenceTable(self.trajectory, self.dt, self._preview_offsets, scalar)
@@ -177,22 +181,34 @@ class TrackingCore:
             self.steps = np.zeros(n, dtype=np.int64)
         self._store(self._outputs(self.state, self.command, self.steps))
 
-    def _load_kernel(self, kernel: str) -> str:
-        if kernel == "numpy":
-            return "numpy"
-        try:
-            self._compiled = compile_integrator(self.model, self._h, self.substeps)
-        except KernelUnavailable as why:
-            if kernel == "c":
-                raise
-            _warn_once(f"rowbot_env: the batched RK4 runs on NumPy (slower): {why}")
-            return "numpy"
-        return "c"
+    @property
+    def model(self) -> Any:
+        """The configuration's nominal robot (:class:`rowbot_env.RobotModel`)."""
+        return self.config.model
+
+    @property
+    def substeps(self) -> Any:
+        """RK4 sub-steps per control period: an int for one robot, ``(N,)`` batched."""
+        return int(self.plant.substeps[0]) if self.scalar else self.plant.substeps
+
+    def set_plant(self, theta: Any = None, accel_limit: Any = None, disturbance: Any = None,
+                  index: Any = None) -> None:
+        """Change the parameters of robots ``index`` (default all) from the next step on:
+        ``theta`` ``(n, 6)``, ``accel_limit`` ``(n, 2)`` (``inf`` for none),
+        ``disturbance`` delta of eq. 3 ``(n, 5)``, each one row per robot or one row for
+        all (:meth:`rowbot_env.dynamics.Plant.set`)."""
+        self.plant.set(theta, accel_limit, disturbance, index)
+        self._plant_changed()
+
+    def _plant_changed(self) -> None:
+        plant = self.plant
+        if self.scalar:
+            self._rk4_arguments = plant.scalar_arguments()
+            self._plant_row = (*plant.theta[0], *plant.accel_limit[0], *plant.disturbance[0])
 
     def _set_state(self, block: np.ndarray) -> None:
         self._state_block = block
         self.state = tuple(block)
-
     # ------------------------------------------------------------------ time and state
     @property
     def time(self) -> Any:
@@ -294,8 +310,10 @@ class TrackingCore:
             u_max, omega_max = self.command_limit
             self.command = (clip(command[0], -u_max, u_max),
                             clip(command[1], -omega_max, omega_max))
-            self.state = self._integrate(self.state, self.command, self._h, self.substeps,
-                                         self._heading)
+            try:
+                self.state = rk4(*self.state, *self.command, *self._rk4_arguments)
+            except (ValueError, OverflowError):  # math.cos(inf): the state ran away
+                self.state = (math.nan,) * 5
             self.steps += 1
             self._store(self._outputs(self.state, self.command, self.steps))
             return
@@ -303,32 +321,49 @@ class TrackingCore:
         np.maximum(command, self._command_low, out=block)
         np.minimum(block, self._command_high, out=block)
         self.command = tuple(block)
-        if self._compiled is not None:
-            self._set_state(self._compiled(self._state_block, block, self._heading))
-        else:
-            self._set_state(np.array(self._integrate(self.state, self.command, self._h,
-                                                     self.substeps, tuple(self._heading))))
+        with np.errstate(all="ignore"):  # a runaway robot is flagged, not warned about
+            self._set_state(self.integrator.step(self._state_block, block, self.plant))
         self.steps = self.steps + 1
         if reset is not None:  # the arrays above are this step's own: write in place
             index, starts = reset
             self._write_starts(np.asarray(starts, dtype=np.float64).reshape(-1, 5), index)
         self._store(self._outputs(self.state, self.command, self.steps))
 
+    def _diverged(self, state: Sequence[Any]) -> Any:
+        """True where a state is non-finite or past :data:`RUNAWAY_LIMITS`."""
+        x, y, psi, u, w = state
+        limits = RUNAWAY_LIMITS
+        if self.scalar:
+            return not (abs(x) <= limits["position_m"] and abs(y) <= limits["position_m"]
+                        and abs(u) <= limits["speed_m_s"] and abs(w) <= limits["yaw_rate_rad_s"]
+                        and math.isfinite(psi))
+        with np.errstate(invalid="ignore"):
+            return ~((np.maximum(np.abs(x), np.abs(y)) <= limits["position_m"])
+                     & (np.abs(u) <= limits["speed_m_s"])
+                     & (np.abs(w) <= limits["yaw_rate_rad_s"]) & np.isfinite(psi))
+
     def _outputs(self, state: Sequence[Any], command: Sequence[Any], steps: Any) -> tuple:
-        """Reference, observation components, tracking error and reward of robots in
-        ``state`` after ``steps`` control steps having applied ``command`` last.
+        """Reference, observation components, tracking error, reward and divergence flag
+        of robots in ``state`` after ``steps`` control steps having applied ``command``
+        last. A diverged robot's outputs are those of its state clipped to finite
+        values, its reward the worst a step can give.
 
         The preview points go to the body frame one by one on floats for one robot
         (:func:`to_body_frame`), as one ``(K, n)`` complex block for a batch
         (:func:`to_body_frame_complex`: 2 NumPy calls instead of 8 per point)."""
         ops = self.ops
-        x, y, psi, _, _ = state
+        diverged = self._diverged(state)
         if self.scalar:
+            if diverged:
+                state = tuple(0.0 if v != v else min(max(v, -_SAFE), _SAFE) for v in state)
             rows = self._table.row(steps)
         else:
+            if diverged.any():
+                state = tuple(np.clip(np.nan_to_num(state), -_SAFE, _SAFE))
             rows, previews = self._table.rows(steps)
+        x, y, psi, _, _ = state
         ex, ey = rows[0] - x, rows[1] - y
-        c, s = heading = ops.cos_sin(psi)  # batched: one (2, n) block
+        c, s = ops.cos_sin(psi)  # batched: one (2, n) block
         comps = [ex, ey, c, s, state[3], state[4], rows[2], rows[3], rows[4], rows[5],
                  command[0], command[1]]
         if self.scalar:
@@ -340,14 +375,18 @@ class TrackingCore:
         cu, cw = command
         reward = (ops.exp(tracking_error / self._neg_error_scale)
                   - self._effort_scale[0] * cu * cu - self._effort_scale[1] * cw * cw)
-        return rows, comps, heading, tracking_error, reward
+        if self.scalar:
+            if diverged:
+                reward = self._worst_reward
+        elif diverged.any():
+            reward[diverged] = self._worst_reward
+        return rows, comps, tracking_error, reward, diverged
 
     def _store(self, outputs: tuple, index: Any = None) -> None:
-        rows, comps, heading, tracking_error, reward = outputs
+        rows, comps, tracking_error, reward, diverged = outputs
         if self.scalar:
             self._rows, self._obs_components = rows, comps
-            self._heading = heading
-            self.tracking_error, self.reward = tracking_error, reward
+            self.tracking_error, self.reward, self.diverged = tracking_error, reward, diverged
             return
         obs = np.empty((self.layout.size, len(tracking_error)), dtype=np.float32)
         for k in range(12):
@@ -356,16 +395,16 @@ class TrackingCore:
             obs[12::2], obs[13::2] = comps[12].real, comps[12].imag
         if index is None:
             self._rows, self._obs = rows, obs.T
-            self._heading = heading
-            self.tracking_error, self.reward = tracking_error, reward
+            self.tracking_error, self.reward, self.diverged = tracking_error, reward, diverged
         else:  # write the reset robots into this step's outputs
             self._rows[:, index] = rows
             self._obs[index] = obs.T
-            self._heading[:, index] = heading
             self.tracking_error = self.tracking_error.copy()  # callers may hold the old
             self.reward = self.reward.copy()
+            self.diverged = self.diverged.copy()
             self.tracking_error[index] = tracking_error
             self.reward[index] = reward
+            self.diverged[index] = diverged
 
     # ---------------------------------------------------------------------- outputs
     def observation(self) -> np.ndarray:
@@ -379,44 +418,51 @@ class TrackingCore:
         return self._obs
 
     def terminated(self) -> Any:
-        """True where the tracking error exceeds ``max_error``."""
-        return self.tracking_error > self._max_error
+        """True where the tracking error exceeds ``max_error`` or the robot diverged."""
+        if self.scalar:
+            return self.diverged or not self.tracking_error <= self._max_error
+        return ~(self.tracking_error <= self._max_error) | self.diverged
 
     def info(self, index: Any = None) -> dict[str, Any]:
         """``state``, ``reference`` (position, velocity, acceleration), ``tracking_error``
-        [m], ``time`` [s] and ``command`` (the saturated command applied last); batched,
-        of the robots ``index`` (default all)."""
+        [m], ``time`` [s], ``command`` (the saturated command applied last),
+        ``diverged`` and ``plant`` (theta, accel_limit, disturbance); batched, of the
+        robots ``index`` (default all)."""
         return info_dict(*self.info_columns(index))
 
-    def info_columns(self, index: Any = None) -> tuple[Any, Any, np.ndarray]:
-        """The numbers of :meth:`info` as ``(time, tracking_error, columns)``, ``columns``
-        holding state, reference and command: ``(13,)`` for one robot, ``(13, n)`` for a
-        batch (fresh arrays: a vector environment edits them for its autoresets)."""
+    def info_columns(self, index: Any = None) -> tuple[Any, Any, np.ndarray, Any]:
+        """The numbers of :meth:`info` as ``(time, tracking_error, columns, diverged)``,
+        ``columns`` holding state, reference, command and plant (:data:`INFO_ROWS`):
+        ``(26,)`` for one robot, ``(26, n)`` for a batch (fresh arrays: a vector
+        environment edits them for its autoresets)."""
+        plant = self.plant
         if self.scalar:
-            columns = np.array((*self.state, *self._rows[:6], *self.command), dtype=np.float64)
-            return self.steps * self.dt, self.tracking_error, columns
+            columns = np.array((*self.state, *self._rows[:6], *self.command,
+                                *self._plant_row), dtype=np.float64)
+            return self.steps * self.dt, self.tracking_error, columns, self.diverged
         index = slice(None) if index is None else index
-        columns = np.empty((13, len(self.steps[index])))
+        columns = np.empty((INFO_ROWS, len(self.steps[index])))
         for k in range(5):
             columns[k] = self.state[k][index]
         columns[5:11] = self._rows[:6, index]
         columns[11], columns[12] = self.command[0][index], self.command[1][index]
-        return self.steps[index] * self.dt, np.array(self.tracking_error[index]), columns
+        columns[13:19] = plant.theta[index].T
+        columns[19:21] = plant.accel_limit[index].T
+        columns[21:26] = plant.disturbance[index].T
+        return (self.steps[index] * self.dt, np.array(self.tracking_error[index]), columns,
+                np.array(self.diverged[index]))
 
 
-_WARNED: set[str] = set()
+INFO_ROWS = 26
+"""Rows of :meth:`TrackingCore.info_columns`: state (5), reference position, velocity,
+acceleration (6), command (2), theta (6), accel_limit (2), disturbance (5)."""
 
 
-def _warn_once(message: str) -> None:
-    if message not in _WARNED:
-        _WARNED.add(message)
-        warnings.warn(message, RuntimeWarning, stacklevel=4)
-
-
-def info_dict(time: Any, tracking_error: Any, columns: np.ndarray) -> dict[str, Any]:
+def info_dict(time: Any, tracking_error: Any, columns: np.ndarray,
+              diverged: Any) -> dict[str, Any]:
     """The info of :meth:`TrackingCore.info` from :meth:`TrackingCore.info_columns`: its
-    arrays are views of ``columns`` (one allocation instead of five)."""
-    values = columns.T  # (13,) or (n, 13)
+    arrays are views of ``columns`` (one allocation instead of eight)."""
+    values = columns.T  # (26,) or (n, 26)
     return {
         "time": time,
         "tracking_error": tracking_error,
@@ -427,6 +473,12 @@ def info_dict(time: Any, tracking_error: Any, columns: np.ndarray) -> dict[str, 
             "acceleration": values[..., 9:11],
         },
         "command": values[..., 11:13],
+        "diverged": diverged,
+        "plant": {
+            "theta": values[..., 13:19],
+            "accel_limit": values[..., 19:21],
+            "disturbance": values[..., 21:26],
+        },
     }
 
 
@@ -445,12 +497,9 @@ def to_body_frame_complex(points: Any, h: Any, rotation: Any) -> Any:
 
 def check_action(action: Any, shape: tuple[int, ...], name: str = "action") -> np.ndarray:
     """Return ``action`` as a float64 array of ``shape`` with finite entries, else raise
-    ``ValueError`` naming ``name``, the value and what is valid."""
-    try:
-        arr = np.asarray(action, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be numbers [u_ref m/s, omega_ref rad/s] of shape "
-                         f"{shape}, got {action!r}") from None
+    ``ValueError`` naming ``name``, the value and what is valid (strings, bytes, bools
+    and dicts are not numbers here)."""
+    arr = real_array(name, action, f"numbers [u_ref m/s, omega_ref rad/s] of shape {shape}")
     if arr.shape != shape:
         raise ValueError(f"{name} must have shape {shape} ([u_ref m/s, omega_ref rad/s]"
                          f"{' per env' if len(shape) > 1 else ''}), got shape {arr.shape}")
@@ -461,12 +510,9 @@ def check_action(action: Any, shape: tuple[int, ...], name: str = "action") -> n
 
 def check_scalar_action(action: Any) -> tuple[float, float]:
     """Fast path of :func:`check_action` for one robot: two finite floats."""
-    try:
-        if len(action) == 2 and getattr(action, "ndim", 1) == 1:
-            u_ref, omega_ref = float(action[0]), float(action[1])
-            if math.isfinite(u_ref) and math.isfinite(omega_ref):
-                return u_ref, omega_ref
-    except (TypeError, ValueError):
-        pass
+    if type(action) is np.ndarray and action.shape == (2,) and action.dtype.kind == "f":
+        u_ref, omega_ref = float(action[0]), float(action[1])
+        if math.isfinite(u_ref) and math.isfinite(omega_ref):
+            return u_ref, omega_ref
     arr = check_action(action, (2,))
     return float(arr[0]), float(arr[1])

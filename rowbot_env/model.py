@@ -28,9 +28,7 @@ hold) and ``n`` sub-steps per period. ``n`` comes from the model's fastest time 
 the robotic wheelchair (theta2 = 0.0188 s) or the Khepera III integrate as accurately as
 the paper's slow robot.
 
-Every function works on a state given as a sequence of five components, each either a
-Python float (one robot, back-end :data:`rowbot_env._ops.SCALAR`) or a 1-D array with one
-entry per robot (a batch, back-end :data:`rowbot_env._ops.NUMPY`).
+The formulas and the integrator live in :mod:`rowbot_env.dynamics`, written once.
 """
 
 from __future__ import annotations
@@ -38,11 +36,16 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
-from rowbot_env._ops import NUMPY, SCALAR
+from rowbot_env.dynamics import (
+    Plant,
+    coefficients_of,
+    _rates_numpy,  _rk4_numpy,
+    substeps_for,
+    theta_checked,
+)
 from rowbot_env.validation import float_vector, positive_float
 
 STATE_NAMES: tuple[str, ...] = ("x", "y", "psi", "u", "omega")
@@ -50,12 +53,7 @@ STATE_NAMES: tuple[str, ...] = ("x", "y", "psi", "u", "omega")
 COMMAND_NAMES: tuple[str, ...] = ("u_ref", "omega_ref")
 """Names of the two command components, in order (m/s, rad/s)."""
 
-SUBSTEP_FRACTION = 0.25
-"""RK4 sub-step as a fraction of the fastest time constant (error per sub-step ~ 1e-5)."""
-MAX_SUBSTEP_S = 0.05
-"""Longest RK4 sub-step [s], whatever the time constants (keeps the kinematics accurate)."""
-
-# Published parameter sets (../shared/robots.md). Units: theta1 [s], theta2 [s],
+# Published parameter sets (each line names its publication). Units: theta1 [s], theta2 [s],
 # theta3 [s m/rad^2], theta4 [-], theta5 [s/m], theta6 [-].
 THETA_PRESETS: dict[str, tuple[float, float, float, float, float, float]] = {
     # The paper, sec. IV: the simulated robot.
@@ -80,8 +78,9 @@ THETA_PRESETS: dict[str, tuple[float, float, float, float, float, float]] = {
 def resolve_theta(theta: str | Sequence[float], name: str = "theta") -> tuple[float, ...]:
     """Return the 6 parameters theta1..theta6 of eq. 1 from a preset name or 6 numbers.
 
-    Raises ``ValueError`` for an unknown preset, a wrong length, a non-finite entry, or
-    ``theta1 <= 0`` / ``theta2 <= 0`` (they divide the accelerations in eq. 1).
+    Raises ``ValueError`` for an unknown preset, a wrong length, a non-finite entry,
+    ``theta1 <= 0`` / ``theta2 <= 0`` (they divide the accelerations in eq. 1), or
+    ``theta4 <= 0`` / ``theta6 <= 0`` (a robot that accelerates by itself).
     """
     if isinstance(theta, str):
         if theta not in THETA_PRESETS:
@@ -90,12 +89,7 @@ def resolve_theta(theta: str | Sequence[float], name: str = "theta") -> tuple[fl
             )
         return THETA_PRESETS[theta]
     values = float_vector(name, theta, 6)
-    for index in (0, 1):
-        if values[index] <= 0.0:
-            raise ValueError(
-                f"{name}[{index}] (theta{index + 1}, an inertia in seconds) must be > 0, "
-                f"got {values[index]!r}"
-            )
+    theta_checked(values, name)
     return values
 
 
@@ -144,7 +138,10 @@ def theta_from_physical(
 
 @dataclass(frozen=True)
 class RobotModel:
-    """Eq. 1 with its parameters, ready to integrate.
+    """Eq. 1 with one robot's parameters, for direct use (tests, studies): the
+    environments hold the same parameters as run-time arrays
+    (:class:`rowbot_env.dynamics.Plant`) and integrate with the same
+    :func:`rowbot_env.dynamics.rk4`.
 
     Arguments:
         theta: theta1..theta6 of eq. 1 (use :func:`resolve_theta` for presets).
@@ -180,154 +177,50 @@ class RobotModel:
     def time_constants_s(self) -> tuple[float, float]:
         """Time constants [s] of the speed (theta1/theta4) and yaw-rate (theta2/theta6) loops."""
         t1, t2, _, t4, _, t6 = self.theta
-        tau_u = t1 / abs(t4) if t4 != 0.0 else math.inf
-        tau_omega = t2 / abs(t6) if t6 != 0.0 else math.inf
-        return tau_u, tau_omega
+        return t1 / t4, t2 / t6
 
     def substeps(self, dt: float) -> int:
-        """Number of RK4 sub-steps for a control period ``dt`` [s]."""
-        h_max = min(SUBSTEP_FRACTION * min(self.time_constants_s), MAX_SUBSTEP_S)
-        return max(1, math.ceil(dt / h_max - 1e-9))
+        """Number of RK4 sub-steps for a control period ``dt`` [s]
+        (:func:`rowbot_env.dynamics.substeps_for`)."""
+        return int(substeps_for(np.array([self.theta]), dt)[0])
 
-    def _compiled(self, ops: Any) -> tuple[Any, Any, Any]:
-        """``(rates, integrate, inputs)`` for back-end ``ops``, built once per model and
-        back-end.
-
-        ``inputs(u_ref, omega_ref) -> (b_u, b_w)`` are the command terms of eq. 1
-        (``u_ref / theta1``, ``omega_ref / theta2``, plus delta); ``rates(cos_psi,
-        sin_psi, u, omega, b_u, b_w) -> (x_dot, y_dot, u_dot, omega_dot)`` is eq. 1
-        (``psi_dot = omega``) at heading psi; ``integrate(state, command, h, n,
-        heading=None)`` runs ``n`` RK4 sub-steps of ``h`` seconds, with ``heading = (cos
-        psi, sin psi)`` of ``state`` if the caller has them already (the core keeps them
-        from the observation). The parameters are bound as closure constants, so one
-        robot on Python floats pays no attribute look-ups; the formulas exist only here.
-
-        The RK4 stages carry the heading as the unit vector ``(cos psi, sin psi)``, an
-        equivalent form of ``psi_dot = omega`` (its rates are ``(-omega sin psi, omega
-        cos psi)``): the same fourth order, no sine or cosine inside a sub-step (they
-        cost more than all other operations of a batched step together), and ``psi``
-        itself is integrated as before. ``docs/throughput.md`` gives the accuracy
-        against 400 sub-steps: the same as the stages with sines to within 2 %.
-        """
-        cache = self.__dict__.setdefault("_compiled_cache", {})
-        key = ops.name
-        if key in cache:
-            return cache[key]
-        const = ops.constant
-        t1, t2, t3, t4, t5, t6 = self.theta
-        # Eq. 1 divided through by theta1, theta2 once (the command terms are formed once
-        # per step in ``integrate``): u_dot = k_uw omega^2 - k_uu u + b_u,
-        # omega_dot = omega (k_wu u - k_ww) + b_w.
-        k_uw, k_uu = const(t3 / t1), const(t4 / t1)
-        k_wu, k_ww = const(-t5 / t2), const(t6 / t2)
-        inv_t1, inv_t2 = const(1.0 / t1), const(1.0 / t2)
-        a = const(self.a)
-        sin, cos, clip = ops.sin, ops.cos, ops.clip
-        disturbance = self.disturbance
-        dx, dy, _, du, dw = (const(v) for v in disturbance or (0.0,) * 5)
-        saturated = self.accel_limit is not None
-        u_dot_max, omega_dot_max = self.accel_limit if saturated else (0.0, 0.0)
-        step_constants: list[Any] = [None, None]  # [h, (h, h/2, h/6, h/3) as constants]
-
-        def inputs(u_ref: Any, omega_ref: Any) -> tuple[Any, Any]:
-            """The command terms ``(b_u, b_w)`` of u_dot and omega_dot (with delta)."""
-            b_u, b_w = u_ref * inv_t1, omega_ref * inv_t2
-            if disturbance is not None:
-                b_u, b_w = b_u + du, b_w + dw
-            return b_u, b_w
-
-        def rates(cos_psi: Any, sin_psi: Any, u: Any, omega: Any, b_u: Any,
-                  b_w: Any) -> tuple:
-            a_omega = a * omega
-            x_dot = u * cos_psi - a_omega * sin_psi
-            y_dot = u * sin_psi + a_omega * cos_psi
-            u_dot = k_uw * omega * omega - k_uu * u + b_u
-            omega_dot = omega * (k_wu * u - k_ww) + b_w
-            if disturbance is not None:
-                x_dot, y_dot = x_dot + dx, y_dot + dy
-            if saturated:
-                u_dot = clip(u_dot, -u_dot_max, u_dot_max)
-                omega_dot = clip(omega_dot, -omega_dot_max, omega_dot_max)
-            return x_dot, y_dot, u_dot, omega_dot
-
-        def integrate(state: Sequence[Any], command: Sequence[Any], h: float, n: int,
-                      heading: Sequence[Any] | None = None) -> tuple:
-            # Classical RK4 on eq. 1 with the heading carried as the unit vector
-            # (cos psi, sin psi), whose rates are (-omega sin psi, omega cos psi): the
-            # stages need no sine. After each sub-step the vector is taken again from
-            # the integrated psi. Eq. 1 does not depend on the position, so stage
-            # positions are never formed.
-            x, y, psi, u, omega = state
-            b_u, b_w = inputs(*command)
-            if step_constants[0] != h:
-                step_constants[:] = h, (const(h), const(0.5 * h), const(h / 6.0),
-                                        const(h / 3.0))
-            h, hh, h6, h3 = step_constants[1]
-            c1, s1 = (cos(psi), sin(psi)) if heading is None else heading
-            for i in range(n):
-                if i:
-                    c1, s1 = cos(psi), sin(psi)
-                vx1, vy1, du1, dw1 = rates(c1, s1, u, omega, b_u, b_w)
-                turn, w2 = hh * omega, omega + hh * dw1
-                c2, s2 = c1 - s1 * turn, s1 + c1 * turn
-                vx2, vy2, du2, dw2 = rates(c2, s2, u + hh * du1, w2, b_u, b_w)
-                turn, w3 = hh * w2, omega + hh * dw2
-                c3, s3 = c1 - s2 * turn, s1 + c2 * turn
-                vx3, vy3, du3, dw3 = rates(c3, s3, u + hh * du2, w3, b_u, b_w)
-                turn, w4 = h * w3, omega + h * dw3
-                c4, s4 = c1 - s3 * turn, s1 + c3 * turn
-                vx4, vy4, du4, dw4 = rates(c4, s4, u + h * du3, w4, b_u, b_w)
-                x = x + (h6 * (vx1 + vx4) + h3 * (vx2 + vx3))
-                y = y + (h6 * (vy1 + vy4) + h3 * (vy2 + vy3))
-                psi = psi + (h6 * (omega + w4) + h3 * (w2 + w3))
-                u = u + (h6 * (du1 + du4) + h3 * (du2 + du3))
-                omega = omega + (h6 * (dw1 + dw4) + h3 * (dw2 + dw3))
-            return (x, y, psi, u, omega)
-
-        cache[key] = (rates, integrate, inputs)
-        return cache[key]
-
-    def __getstate__(self) -> dict[str, Any]:
-        # The compiled closures are rebuilt on demand; they do not pickle.
-        return {k: v for k, v in self.__dict__.items() if k != "_compiled_cache"}
-
-    def derivatives(self, state: Sequence[Any], command: Sequence[Any], ops: Any = NUMPY) -> tuple:
-        """Right-hand side of eq. 1 (with delta of eq. 3 and the acceleration saturation)."""
-        _, _, psi, u, omega = state
-        rates, _, inputs = self._compiled(ops)
-        x_dot, y_dot, u_dot, omega_dot = rates(ops.cos(psi), ops.sin(psi), u, omega,
-                                               *inputs(*command))
-        return (x_dot, y_dot, omega, u_dot, omega_dot)
-
-    def step(
-        self,
-        state: Sequence[Any],
-        command: Sequence[Any],
-        dt: float,
-        *,
-        substeps: int | None = None,
-        ops: Any = NUMPY,
-    ) -> tuple:
-        """Advance ``state`` by ``dt`` seconds under a constant ``command`` (RK4)."""
-        n = self.substeps(dt) if substeps is None else int(substeps)
-        return self._compiled(ops)[1](state, command, dt / n, n)
+    def plant(self, num_robots: int, dt: float) -> Plant:
+        """This robot's parameters for ``num_robots`` robots and control period ``dt``."""
+        plant = Plant(num_robots, dt, self.a)
+        plant.set(theta=self.theta,
+                  accel_limit=(math.inf, math.inf) if self.accel_limit is None
+                  else self.accel_limit,
+                  disturbance=self.disturbance or (0.0,) * 5)
+        return plant
 
     def step_array(
         self, state: np.ndarray, command: np.ndarray, dt: float, *, substeps: int | None = None
     ) -> np.ndarray:
-        """:meth:`step` on arrays: ``state`` of shape ``(5,)`` or ``(n, 5)``, ``command`` of
-        shape ``(2,)`` or ``(n, 2)``; returns the same shape as ``state``."""
+        """Advance ``state`` by ``dt`` seconds under a constant ``command`` (RK4 of eq. 1):
+        ``state`` of shape ``(5,)`` or ``(n, 5)``, ``command`` of shape ``(2,)`` or
+        ``(n, 2)``; returns the same shape as ``state``. ``substeps`` overrides the
+        sub-step count."""
         state = np.asarray(state, dtype=np.float64)
-        command = np.asarray(command, dtype=np.float64)
-        if state.ndim == 1:
-            out = self.step(tuple(float(v) for v in state), tuple(float(v) for v in command),
-                            dt, substeps=substeps, ops=SCALAR)
-            return np.array(out, dtype=np.float64)
-        out = self.step(tuple(state.T), tuple(command.T), dt, substeps=substeps, ops=NUMPY)
-        return np.stack(out, axis=-1)
+        command = np.broadcast_to(np.asarray(command, dtype=np.float64),
+                                  (*state.shape[:-1], 2))
+        block = np.atleast_2d(state).T
+        plant = self.plant(block.shape[1], dt)
+        n = plant.substeps if substeps is None else np.full(block.shape[1], int(substeps))
+        out = np.array(_rk4_numpy(*block, *np.atleast_2d(command).T, *plant.coefficients,
+                                  plant.a, dt / n, int(n[0])))
+        return out.T.reshape(state.shape)
 
     def derivatives_array(self, state: np.ndarray, command: np.ndarray) -> np.ndarray:
-        """:meth:`derivatives` on arrays of shape ``(n, 5)`` and ``(n, 2)``."""
+        """Right-hand side of eq. 1 (with delta of eq. 3 and the acceleration saturation)
+        on arrays of shape ``(n, 5)`` and ``(n, 2)``: rows ``(x_dot, y_dot, psi_dot,
+        u_dot, omega_dot)``."""
         state = np.atleast_2d(np.asarray(state, dtype=np.float64))
         command = np.atleast_2d(np.asarray(command, dtype=np.float64))
-        return np.stack(self.derivatives(tuple(state.T), tuple(command.T), NUMPY), axis=-1)
+        k_uw, k_uu, k_wu, k_ww, i1, i2, umax, wmax, dx, dy, du, dw = coefficients_of(
+            np.array(self.theta), np.array(self.accel_limit or (math.inf, math.inf)),
+            np.array(self.disturbance or (0.0,) * 5))
+        _, _, psi, u, w = state.T
+        x_dot, y_dot, u_dot, w_dot = _rates_numpy(
+            np.cos(psi), np.sin(psi), u, w, command[:, 0] * i1 + du, command[:, 1] * i2 + dw,
+            k_uw, k_uu, k_wu, k_ww, self.a, umax, wmax, dx, dy)
+        return np.stack([x_dot, y_dot, w, u_dot, w_dot], axis=-1)

@@ -17,8 +17,10 @@ ENV_SPECS: dict[str, dict] = {
         # gym.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point"): N robots
         # in one batched core (rowbot_env/envs/vector.py).
         "vector_entry_point": "rowbot_env.envs.vector:FigureEightVectorEnv",
-        # Two laps of eq. 57 at the defaults: 2 * (2 pi / 0.3 s) / 0.05 s = 837.8 -> 838.
-        "max_episode_steps": 838,
+        # No TimeLimit in the spec: the env truncates itself after its configuration's
+        # ``episode_steps``, derived from the trajectory (two laps of eq. 57 at the
+        # defaults: 2 * (2 pi / 0.3 s) / 0.05 s = 837.8 -> 838 steps). Gymnasium's
+        # ``max_episode_steps=`` (a TimeLimit outside the env) can only shorten that.
     },
 }
 

@@ -11,7 +11,10 @@ import numpy as np
 
 
 def positive_float(name: str, value: Any, *, allow_zero: bool = False) -> float:
-    """Return ``value`` as a finite float > 0 (or >= 0), else raise ``ValueError``."""
+    """Return ``value`` as a finite float > 0 (or >= 0), else raise ``ValueError``
+    (a string or a bool is not a number here)."""
+    if isinstance(value, (str, bytes, bool, np.bool_)):
+        raise ValueError(f"{name} must be a real number, got {value!r}")
     try:
         out = float(value)
     except (TypeError, ValueError):
@@ -23,14 +26,34 @@ def positive_float(name: str, value: Any, *, allow_zero: bool = False) -> float:
     return out
 
 
+def integer(name: str, value: Any, low: int, high: int) -> int:
+    """Return ``value`` as an int in ``[low, high]`` (NumPy integers too, not bools),
+    else raise ``ValueError``."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise ValueError(f"{name} must be an integer in [{low}, {high}], got {value!r}")
+    if not low <= int(value) <= high:
+        raise ValueError(f"{name} must be an integer in [{low}, {high}], got {value!r}")
+    return int(value)
+
+
+def real_array(name: str, value: Any, what: str) -> np.ndarray:
+    """``value`` as a float64 array if it holds only real numbers (ints, floats; not
+    strings, bytes, bools, dicts or objects), else ``ValueError`` saying ``what`` is
+    valid."""
+    if isinstance(value, (str, bytes, dict)):
+        raise ValueError(f"{name} must be {what}, got {value!r}")
+    try:
+        arr = np.asarray(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be {what}, got {value!r}") from None
+    if arr.dtype.kind not in "iuf":
+        raise ValueError(f"{name} must be {what}, got {value!r}")
+    return arr.astype(np.float64, copy=False)
+
+
 def float_vector(name: str, value: Any, length: int) -> tuple[float, ...]:
     """Return ``value`` as a tuple of ``length`` finite floats, else raise ``ValueError``."""
-    if isinstance(value, (str, bytes)):
-        raise ValueError(f"{name} must be {length} finite numbers, got the string {value!r}")
-    try:
-        arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be {length} finite numbers, got {value!r}") from None
+    arr = real_array(name, value, f"{length} finite numbers")
     if arr.shape != (length,):
         raise ValueError(f"{name} must be {length} finite numbers (shape ({length},)), "
                          f"got shape {arr.shape}: {value!r}")

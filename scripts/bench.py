@@ -10,8 +10,9 @@ Measures, in one process:
     CartPole-v1's native vector environment and against ``SyncVectorEnv`` of our single
     environment at the same N, all three in Gymnasium's default ``NEXT_STEP`` autoreset
     (CartPole's only mode); and ours in ``SAME_STEP`` mode (the one SB3 needs) and with
-    the NumPy RK4 (``kernel="numpy"``, what runs without a C compiler) against the same
-    CartPole run;
+    the NumPy RK4 (``integrator="numpy"``, what runs without Numba) against the same
+    CartPole run; the headline rows draw a different random theta per robot at every
+    reset (``theta_spread=0.3``), beside a fixed-theta row;
 (c) each paper baseline's ``predict`` on a batch of 1024 observations (if the
     ``baselines`` package is importable);
 (d) Stable-Baselines3 PPO training steps/s on our task (native vector env through
@@ -38,7 +39,6 @@ import os
 import platform
 import subprocess
 import sys
-import tempfile
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
@@ -198,25 +198,23 @@ t2 = time.perf_counter()
 env.step(env.action_space.sample())
 t3 = time.perf_counter()
 heavy = [m for m in ("torch", "matplotlib", "stable_baselines3") if m in sys.modules]
-venv = gym.make_vec(rowbot_env.FIGURE_EIGHT_ID, num_envs=1024)  # compiles: empty cache
+venv = gym.make_vec(rowbot_env.FIGURE_EIGHT_ID, num_envs=1024)  # compiles (Numba, in memory)
 venv.reset(seed=0)
 t4 = time.perf_counter()
 venv.step(venv.action_space.sample())
 t5 = time.perf_counter()
 print(json.dumps({"import_s": t1 - t0, "make_reset_s": t2 - t1, "first_step_s": t3 - t2,
                   "heavy_modules": heavy, "make_vec_reset_s": t4 - t3,
-                  "first_vector_step_s": t5 - t4, "kernel": venv.unwrapped.kernel}))
+                  "first_vector_step_s": t5 - t4, "integrator": venv.unwrapped.integrator}))
 """
 
 
 def bench_import() -> list[Row]:
     """Import time, make + reset and first step of rowbot_env in a fresh interpreter; the
-    same for the native vector env at N = 1024 with an empty kernel cache (so its first
-    make includes compiling the batched RK4)."""
-    with tempfile.TemporaryDirectory() as cache:
-        out = subprocess.run([sys.executable, "-c", IMPORT_PROBE], capture_output=True,
-                             text=True, check=True, cwd=Path(__file__).resolve().parents[1],
-                             env={**os.environ, "ROWBOT_ENV_CACHE": cache})
+    same for the native vector env at N = 1024 (its first make includes compiling the
+    batched RK4 with Numba, in memory: nothing is cached on disk)."""
+    out = subprocess.run([sys.executable, "-c", IMPORT_PROBE], capture_output=True,
+                         text=True, check=True, cwd=Path(__file__).resolve().parents[1])
     probe = json.loads(out.stdout.strip().splitlines()[-1])
     return [Row("import", "import rowbot_env (fresh process)", None, probe["import_s"],
                 unit="s", target="import", notes=probe)]
@@ -226,26 +224,34 @@ def bench_import() -> list[Row]:
 def bench_vector(s: Settings) -> list[Row]:
     rows = []
     for n in s.vector_sizes:
-        ours = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point")
+        # A different random theta per robot (the paper's robot +-30 % per component),
+        # redrawn at every reset: the parameters are run-time inputs of the core.
+        ours = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point",
+                            theta_spread=0.3)
+        fixed = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point")
         same_step = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point",
                                  autoreset_mode=AutoresetMode.SAME_STEP)
         cartpole = gym.make_vec(REFERENCE_ID, num_envs=n, vectorization_mode="vector_entry_point")
         numpy_kernel = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point",
-                                    kernel="numpy")
+                                    integrator="numpy", theta_spread=0.3)
         sync = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="sync")
         env_steps, sync_steps = s.vector_env_steps, min(s.sync_env_steps, s.vector_env_steps)
         rates = best_rates([vector_runner(ours, env_steps, s.seed),
                             vector_runner(cartpole, env_steps, s.seed),
                             vector_runner(sync, sync_steps, s.seed),
                             vector_runner(same_step, env_steps, s.seed),
-                            vector_runner(numpy_kernel, env_steps, s.seed)], s.repeats)
-        kernel = ours.unwrapped.kernel
-        for v in (ours, same_step, cartpole, sync, numpy_kernel):
+                            vector_runner(numpy_kernel, env_steps, s.seed),
+                            vector_runner(fixed, env_steps, s.seed)], s.repeats)
+        integrator = ours.unwrapped.integrator
+        for v in (ours, same_step, cartpole, sync, numpy_kernel, fixed):
             v.close()
-        rows.append(Row("vector", f"native vector env (kernel {kernel!r})", n, rates[0],
+        rows.append(Row("vector", f"native vector env, random theta per robot and reset "
+                        f"(integrator {integrator!r})", n, rates[0],
                         f"{REFERENCE_ID} native vector env", rates[1],
                         target="vector_cartpole" if n == 1024 else None,
-                        notes={"kernel": kernel}))
+                        notes={"integrator": integrator}))
+        rows.append(Row("vector", "native vector env, fixed theta", n, rates[5],
+                        f"{REFERENCE_ID} native vector env", rates[1]))
         rows.append(Row("vector", "native vector env", n, rates[0],
                         "SyncVectorEnv of our single env", rates[2],
                         target="vector_sync" if n == 1024 else None,
@@ -253,7 +259,8 @@ def bench_vector(s: Settings) -> list[Row]:
                                min(2000, max(10, sync_steps // n))}))
         rows.append(Row("vector", "native vector env, SAME_STEP autoreset", n, rates[3],
                         f"{REFERENCE_ID} native vector env", rates[1]))
-        rows.append(Row("vector", "native vector env, kernel 'numpy'", n, rates[4],
+        rows.append(Row("vector", "native vector env, random theta, integrator 'numpy'", n,
+                        rates[4],
                         f"{REFERENCE_ID} native vector env", rates[1]))
     return rows
 
@@ -401,8 +408,9 @@ def markdown(rows: Sequence[Row], missing: Sequence[str], info: dict[str, Any],
         lines.append(f"Fresh process: import rowbot_env {n['import_s']:.3f} s, make + reset "
                      f"{n['make_reset_s'] * 1e3:.1f} ms, first step {n['first_step_s'] * 1e3:.2f} "
                      f"ms; heavy modules imported: {n['heavy_modules'] or 'none'}. Native vector "
-                     f"env, N = 1024, empty kernel cache: make_vec + reset "
-                     f"{n['make_vec_reset_s']:.3f} s (kernel {n['kernel']!r}), first step "
+                     f"env, N = 1024: make_vec + reset "
+                     f"{n['make_vec_reset_s']:.3f} s (integrator {n['integrator']!r}, "
+                     f"compiled in that process), first step "
                      f"{n['first_vector_step_s'] * 1e3:.2f} ms.")
     for note in missing:
         lines.append(f"Missing: {note}.")

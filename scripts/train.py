@@ -68,7 +68,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     max_steps = 100 if quick else None  # quick: short episodes, so some end
 
     def make_env(seed: int) -> VecMonitor:
-        kwargs = {} if max_steps is None else {"max_episode_steps": max_steps}
+        kwargs = {} if max_steps is None else {"episode_steps": max_steps}
         # PPO reads no info: skip the dicts
         env = make_sb3_vec_env(args.env_id, args.n_envs, keep_info=False, **kwargs)
         env.seed(seed)

@@ -33,7 +33,7 @@ def make_env(dynamics: str | None = None, laps: float = 2, **config) -> gym.Env:
     reference unless the spreads are given."""
     config = {"start_position_std": 0.0, "start_heading_std": 0.0, **config}
     steps = math.ceil(laps * LAP * DT / config.get("dt", DT) - 1e-9)
-    return gym.make(rowbot_env.FIGURE_EIGHT_ID, dynamics=dynamics, max_episode_steps=steps,
+    return gym.make(rowbot_env.FIGURE_EIGHT_ID, dynamics=dynamics, episode_steps=steps,
                     **config)
 
 

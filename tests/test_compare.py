@@ -65,7 +65,7 @@ def test_recorded_observations_are_those_of_a_manual_rollout():
 
     rec = E.run_episode(Proportional(), seed=5, dynamics="slow", duration=1.0, observations=True)
     assert E.run_episode(Proportional(), seed=5, duration=1.0).observation is None
-    env = gym.make("RowBot/FigureEight-v0", dynamics="slow", max_episode_steps=20)
+    env = gym.make("RowBot/FigureEight-v0", dynamics="slow", episode_steps=20)
     obs, _ = env.reset(seed=5)
     manual, policy = [obs], Proportional()
     for _ in range(20):

@@ -153,9 +153,9 @@ def test_terminates_past_max_error_and_truncates_after_two_laps():
     assert terminated and not truncated and info["tracking_error"] > 0.2
     assert k < 50
     env = gym.make(FIGURE_EIGHT_ID, max_error=100.0)
-    assert env.spec.max_episode_steps == rowbot_env.episode_steps(env.unwrapped.task, laps=2)
+    assert env.unwrapped.task.episode_steps == rowbot_env.episode_steps(env.unwrapped.task, laps=2)
     env.reset(seed=0)
-    for k in range(env.spec.max_episode_steps):
+    for k in range(env.unwrapped.task.episode_steps):
         *_, terminated, truncated, _ = env.step([0.0, 0.0])
     assert truncated and not terminated
     assert (k + 1) * env.unwrapped.dt == pytest.approx(2 * 2 * math.pi / 0.3, abs=0.05)
@@ -169,7 +169,9 @@ def test_configuration_is_readable_after_make():
     cfg = u.config
     assert cfg["theta"] == THETA_PRESETS["pioneer3dx"]
     assert cfg["accel_limit"] == rowbot_env.DYNAMICS_PRESETS["slow"]
-    assert cfg["trajectory"].r_e == 1.0 and cfg["substeps"] >= 1
+    assert cfg["trajectory"].r_e == 1.0 and u.task.substeps >= 1
+    again = gym.make(FIGURE_EIGHT_ID, **cfg).unwrapped  # the readable config round-trips
+    assert again.config == cfg
     assert gym.make(FIGURE_EIGHT_ID, accel_limit=(0.2, 0.4)).unwrapped.config["accel_limit"] == (
         0.2, 0.4)
     assert gym.make(FIGURE_EIGHT_ID, dynamics="paper").unwrapped.config["accel_limit"] is None
@@ -198,7 +200,7 @@ def test_a_trajectory_object_can_be_passed():
         ({"dynamics": "slow", "accel_limit": (1, 1)}, ValueError, r"pass one of dynamics or"),
         ({"command_limit": (1.0, -1.0)}, ValueError, r"command_limit\[1\]"),
         ({"max_error": 0}, ValueError, r"max_error must be a finite number > 0"),
-        ({"preview_steps": -1}, ValueError, r"preview_steps must be an integer >= 0"),
+        ({"preview_steps": -1}, ValueError, r"preview_steps must be an integer in \[0, 1000\]"),
         ({"trajectory": "spiral"}, ValueError, r"trajectory must be"),
         ({"render_mode": "ascii"}, ValueError, r"render_mode must be None or one of"),
     ],
@@ -263,7 +265,7 @@ class Parabola(rowbot_env.Trajectory):
 
 
 def test_a_user_trajectory_subclass_works_in_the_single_and_the_vector_env():
-    env = gym.make(FIGURE_EIGHT_ID, trajectory=Parabola(), max_episode_steps=50)
+    env = gym.make(FIGURE_EIGHT_ID, trajectory=Parabola(), episode_steps=50)
     venv = gym.make_vec(FIGURE_EIGHT_ID, num_envs=3, vectorization_mode="vector_entry_point",
                         trajectory=Parabola())
     obs, info = env.reset(seed=4)

@@ -74,7 +74,7 @@ def test_every_task_has_a_native_vector_env(env_id):
     assert venv.single_action_space == single.action_space
     assert venv.action_space.shape == (3, 2)
     assert venv.observation_space.shape == (3, *single.observation_space.shape)
-    assert venv.unwrapped.max_episode_steps == ENV_SPECS[env_id]["max_episode_steps"]
+    assert venv.unwrapped.max_episode_steps is None  # the task's episode_steps apply
     base = single.unwrapped
     for name in ("dt", "a", "command_limit"):
         assert getattr(venv.unwrapped, name) == getattr(base, name)
@@ -129,7 +129,7 @@ def test_same_results_as_single_envs_driven_by_hand():
     """N plain single envs, env i seeded s + i, reset by hand when they end."""
     n, seed = 4, 7
     venv = native(n, max_episode_steps=30, max_error=0.4, **SAME_STEP)
-    envs = [gym.make(FIGURE_EIGHT_ID, max_episode_steps=30, max_error=0.4) for _ in range(n)]
+    envs = [gym.make(FIGURE_EIGHT_ID, episode_steps=30, max_error=0.4) for _ in range(n)]
     obs, _ = venv.reset(seed=seed)
     for i, env in enumerate(envs):
         np.testing.assert_allclose(obs[i], env.reset(seed=seed + i)[0], atol=1e-6)
@@ -155,8 +155,8 @@ def test_same_results_as_single_envs_driven_by_hand():
 
 def test_long_episode_stays_equal_past_the_reference_table_block():
     """Past the first block of the tabulated reference (1024 steps) the numbers go on."""
-    config = {"max_error": 1e6}  # never terminates
-    ours = native(2, max_episode_steps=None, **config)
+    config = {"max_error": 1e6, "episode_steps": 2000}  # never ends in the test
+    ours = native(2, **config)
     theirs = gym.vector.SyncVectorEnv([lambda: FigureEightEnv(**config) for _ in range(2)])
     ours.reset(seed=0)
     theirs.reset(seed=0)

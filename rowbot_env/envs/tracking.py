@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from rowbot_env.config import TaskConfig, figure_eight_config, resolve_config
+from rowbot_env.config import TaskConfig, figure_eight_config, resolve_config, route_steps
 from rowbot_env.core import TrackingCore, check_scalar_action
 from rowbot_env.render import draw_scene
 
@@ -18,10 +17,9 @@ RESET_OPTIONS = ("state",)
 
 
 def episode_steps(task: TaskConfig, laps: float = 2.0) -> int:
-    """Control steps for ``laps`` laps of the task's trajectory (30 s for an open path)."""
-    period = task.trajectory.period_s
-    duration = laps * period if period is not None else 30.0
-    return math.ceil(duration / task.dt - 1e-9)
+    """Control steps for ``laps`` laps of the task's trajectory (its duration for a path
+    that ends, 30 s for an open path): :func:`rowbot_env.config.route_steps`."""
+    return route_steps(task.trajectory, task.dt, laps)
 
 
 def check_render_mode(render_mode: str | None, valid: list[str]) -> str | None:
@@ -32,7 +30,11 @@ def check_render_mode(render_mode: str | None, valid: list[str]) -> str | None:
 
 
 def check_reset_options(options: dict[str, Any] | None, valid: tuple[str, ...]) -> dict[str, Any]:
-    """``options`` as a dict, ``ValueError`` for an unknown key."""
+    """``options`` as a dict, ``ValueError`` for one that is not a dict or has an unknown
+    key."""
+    if options is not None and not isinstance(options, dict):
+        raise ValueError(f"reset options must be None or a dict with keys {list(valid)}, "
+                         f"got {options!r}")
     options = dict(options or {})
     unknown = sorted(set(options) - set(valid))
     if unknown:
@@ -130,6 +132,9 @@ class TrackingEnv(TaskAttributes, gym.Env[np.ndarray, np.ndarray]):
         if start is None:
             start = self.core.initial_state(self.np_random)
         self.core.reset([start])
+        if self.task.plants.enabled:
+            theta, accel_limit, disturbance = self.task.plants.sample(self.np_random)
+            self.core.set_plant(theta, accel_limit, disturbance)
         self._path = [(self.core.state[0], self.core.state[1])]
         if self.render_mode == "human":
             self.render()
@@ -142,8 +147,8 @@ class TrackingEnv(TaskAttributes, gym.Env[np.ndarray, np.ndarray]):
             self._path.append((core.state[0], core.state[1]))
             if self.render_mode == "human":
                 self.render()
-        return (core.observation(), float(core.reward), bool(core.terminated()), False,
-                core.info())
+        return (core.observation(), float(core.reward), bool(core.terminated()),
+                core.steps >= self.task.episode_steps, core.info())
 
     # ------------------------------------------------------------------- rendering
     def render(self) -> np.ndarray | None:
@@ -225,10 +230,14 @@ class FigureEightEnv(TrackingEnv):
 
     ## Episode End
 
-    Terminated when the tracking error exceeds ``max_error`` (1.0 m). Truncated by
-    Gymnasium's ``max_episode_steps``: 838 steps = two laps at the default dt and omega_e
-    (pass ``max_episode_steps=`` to ``gym.make`` when you change them;
-    :func:`rowbot_env.episode_steps` computes it).
+    Terminated when the tracking error exceeds ``max_error`` (1.0 m), or when the state
+    diverges (non-finite, or past ``rowbot_env.core.RUNAWAY_LIMITS``; then
+    ``info["diverged"]`` is True and the observation and reward stay finite). Truncated
+    after ``episode_steps`` steps (a keyword), by default derived from the trajectory:
+    two laps of a periodic one (838 steps at the default dt and omega_e), the duration
+    of one that ends (``Waypoints``), 30 s of an open path. Set the length with
+    ``episode_steps=``: Gymnasium's ``max_episode_steps=`` adds a ``TimeLimit`` outside
+    the environment, which can shorten an episode but not lengthen it.
 
     ## Arguments
 
@@ -238,12 +247,22 @@ class FigureEightEnv(TrackingEnv):
     ``command_limit``, ``disturbance`` (delta of eq. 3), ``trajectory`` (name or a
     :class:`rowbot_env.Trajectory`), ``trajectory_kwargs``, ``max_error``,
     ``start_position_std``, ``start_heading_std``, ``preview_steps``, ``preview_dt``,
-    ``reward_error_scale``, ``reward_effort_weight``; and ``render_mode``
-    (``"rgb_array"`` or ``"human"``).
+    ``reward_error_scale``, ``reward_effort_weight``, ``episode_steps``; and
+    ``render_mode`` (``"rgb_array"`` or ``"human"``).
+
+    Domain randomisation, drawn at every reset from the generator seeded by
+    ``reset(seed=...)`` (after the start): ``theta_choices`` (presets or 6-vectors, one
+    drawn uniformly; default the configured ``theta``), ``theta_spread`` (each theta_i
+    times ``1 + U(-s, s)``), ``dynamics_choices`` (names of ``DYNAMICS_PRESETS``, one
+    drawn), ``disturbance_range`` (``(low, high)`` 5-vectors, delta of eq. 3 uniform in
+    between). ``info["plant"]`` says which ``theta``, ``accel_limit`` (``inf``: none)
+    and ``disturbance`` the episode got.
 
     ## Version History
 
-    * v0: initial version.
+    * v0: initial version; robot parameters are run-time inputs of the core (domain
+      randomisation keywords, ``info["plant"]``, ``info["diverged"]``), the episode
+      length follows the trajectory (``episode_steps``).
     """
 
     @staticmethod

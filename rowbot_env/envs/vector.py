@@ -78,8 +78,8 @@ class TrackingVectorEnv(TaskAttributes, VectorEnv):
 
     Arguments:
         num_envs: number of robots N.
-        max_episode_steps: truncation after that many steps (``gym.make_vec`` passes the
-            registered value); ``None`` never truncates.
+        max_episode_steps: truncation after that many steps; ``None`` (default): the
+            task's ``episode_steps``, derived from its trajectory.
         render_mode: ``None`` or ``"rgb_array"`` (``render()`` returns one frame per robot).
         autoreset_mode: what happens to a robot whose episode ended, as in Gymnasium's
             ``SyncVectorEnv`` (``metadata["autoreset_mode"]`` says which):
@@ -95,10 +95,10 @@ class TrackingVectorEnv(TaskAttributes, VectorEnv):
               (:class:`agents.sb3_vec.SB3VecEnv`).
             * ``AutoresetMode.DISABLED``: no reset; call ``reset(options={"reset_mask":
               ...})`` for the robots that finished.
-        kernel: how the RK4 of eq. 1 runs on the batch: ``"auto"`` (default) compiled
-            from the model's own formulas if a C compiler works, else NumPy with a
-            warning; ``"c"`` (raise if it cannot compile) or ``"numpy"``. Same numbers
-            either way; :attr:`kernel` says which runs (see :mod:`rowbot_env._kernel`).
+        integrator: how the RK4 of eq. 1 runs on the batch: ``"auto"`` (default)
+            compiled by Numba if it works, else NumPy with a warning; ``"numba"``
+            (``ImportError`` without it) or ``"numpy"``. Same numbers either way;
+            :attr:`integrator` says which runs (see :mod:`rowbot_env.dynamics`).
         **config: the task configuration, as for the single environment.
     """
 
@@ -110,11 +110,12 @@ class TrackingVectorEnv(TaskAttributes, VectorEnv):
     def __init__(self, num_envs: int = 1, max_episode_steps: int | None = None,
                  render_mode: str | None = None,
                  autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
-                 kernel: str = "auto", **config: Any) -> None:
+                 integrator: str = "auto", **config: Any) -> None:
         self.render_mode = check_render_mode(render_mode, self.metadata["render_modes"])
         self.autoreset_mode = check_autoreset_mode(autoreset_mode)
         self.task = resolve_config(self.single_env_class.default_config(), config)
-        self.core = TrackingCore(self.task, num_envs=num_envs, scalar=False, kernel=kernel)
+        self.core = TrackingCore(self.task, num_envs=num_envs, scalar=False,
+                                 integrator=integrator)
         n = self.num_envs = self.core.num_envs
         if max_episode_steps is not None and (
                 isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, int)
@@ -122,6 +123,8 @@ class TrackingVectorEnv(TaskAttributes, VectorEnv):
             raise ValueError(f"max_episode_steps must be None or an integer >= 1, "
                              f"got {max_episode_steps!r}")
         self.max_episode_steps = max_episode_steps
+        self._episode_steps = (self.task.episode_steps if max_episode_steps is None
+                               else max_episode_steps)
         self.metadata = {**self.metadata, "render_fps": max(1, round(1.0 / self.task.dt)),
                          "autoreset_mode": self.autoreset_mode}
         self.single_action_space = command_space(self.task)
@@ -136,9 +139,9 @@ class TrackingVectorEnv(TaskAttributes, VectorEnv):
         self._autoreset = np.zeros(n, dtype=bool)  # NEXT_STEP: reset at the next step
 
     @property
-    def kernel(self) -> str:
-        """Which batched RK4 runs: ``"c"`` (compiled) or ``"numpy"``."""
-        return self.core.kernel
+    def integrator(self) -> str:
+        """Which batched RK4 runs: ``"numba"`` or ``"numpy"``."""
+        return self.core.integrator.name
 
     # ------------------------------------------------------------------ randomness
     @property
@@ -163,7 +166,13 @@ class TrackingVectorEnv(TaskAttributes, VectorEnv):
             return [None] * n
         if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
             return [int(seed) + i for i in range(n)]
+        if isinstance(seed, (str, bytes)) or not hasattr(seed, "__len__"):
+            raise ValueError(f"seed must be None, an int or {n} seeds (one per env), "
+                             f"got {seed!r}")
         seeds = list(seed)
+        for s in seeds:
+            if s is not None and (isinstance(s, bool) or not isinstance(s, (int, np.integer))):
+                raise ValueError(f"seed must hold ints or None (one per env), got {seed!r}")
         if len(seeds) != n:
             raise ValueError(f"seed must be None, an int or {n} seeds (one per env), "
                              f"got {len(seeds)} seeds")
@@ -199,6 +208,7 @@ class TrackingVectorEnv(TaskAttributes, VectorEnv):
         else:
             starts = _check_starts(options["state"], n)[index]
         self.core.reset(starts, None if mask.all() else index)
+        self._draw_plants(index)
         self._needs_reset = False
         self._autoreset[index] = False
         self._record_paths(index, reset=True)
@@ -219,20 +229,18 @@ class TrackingVectorEnv(TaskAttributes, VectorEnv):
             # The robots that finished last step start again instead of stepping.
             resets = np.flatnonzero(self._autoreset)
             core.step(command, (resets, core.initial_states([self._rng(i) for i in resets])))
+            self._draw_plants(resets)
         else:
             core.step(command)
         obs = core.observation()
         rewards = core.reward
         terminated = core.terminated()
-        if self.max_episode_steps is None:
-            truncated = np.zeros(n, dtype=bool)
-        else:
-            truncated = core.steps >= self.max_episode_steps
+        truncated = core.steps >= self._episode_steps
         if resets is not None:  # a reset step: reward 0, not ended (as SyncVectorEnv)
             rewards[resets], terminated[resets], truncated[resets] = 0.0, False, False
         done = terminated | truncated
         all_envs = np.ones(n, dtype=bool)
-        time, error, columns = core.info_columns()
+        time, error, columns, diverged = core.info_columns()
         if self.autoreset_mode is not AutoresetMode.SAME_STEP or not done.any():
             if self.autoreset_mode is AutoresetMode.NEXT_STEP:
                 self._autoreset = done
@@ -240,25 +248,34 @@ class TrackingVectorEnv(TaskAttributes, VectorEnv):
             if resets is not None:
                 self._record_paths(resets, reset=True)
             return obs, rewards, terminated, truncated, masked_info(
-                info_dict(time, error, columns), all_envs)
+                info_dict(time, error, columns, diverged), all_envs)
         # SAME_STEP autoreset: keep the last observation and info of the finished robots,
         # reset them, and write their reset info over the step's.
         index = np.flatnonzero(done)
         final_obs = np.empty(n, dtype=object)  # None everywhere
         for i, row in zip(index, obs[index]):
             final_obs[i] = row
-        final = (np.zeros(n), np.zeros(n), np.zeros_like(columns))
-        final[0][index], final[1][index], final[2][:, index] = (
-            time[index], error[index], columns[:, index])
+        final = (np.zeros(n), np.zeros(n), np.zeros_like(columns), np.zeros(n, dtype=bool))
+        final[0][index], final[1][index], final[2][:, index], final[3][index] = (
+            time[index], error[index], columns[:, index], diverged[index])
         self._record_paths(None)
         core.reset_unchecked(core.initial_states([self._rng(i) for i in index]), index)
-        time[index], error[index], columns[:, index] = core.info_columns(index)
+        self._draw_plants(index)
+        time[index], error[index], columns[:, index], diverged[index] = core.info_columns(index)
         self._record_paths(index, reset=True)
-        infos = masked_info(info_dict(time, error, columns), all_envs)
+        infos = masked_info(info_dict(time, error, columns, diverged), all_envs)
         infos.update(final_obs=final_obs, _final_obs=done.copy(),
                      final_info=masked_info(info_dict(*final), done, filled=True),
                      _final_info=done.copy())
         return core.observation(), rewards, terminated, truncated, infos
+
+    def _draw_plants(self, index: np.ndarray) -> None:
+        """Draw the plants of the robots ``index`` starting an episode (after their
+        starts, from their own generators), if the task randomises them."""
+        plants = self.task.plants
+        if plants.enabled and len(index):
+            theta, accel_limit, disturbance = plants.sample_many([self._rng(i) for i in index])
+            self.core.set_plant(theta, accel_limit, disturbance, index)
 
     # ------------------------------------------------------------------- rendering
     def _record_paths(self, index: np.ndarray | None, reset: bool = False) -> None:

@@ -1,0 +1,406 @@
+"""Eq. 1 integrated by RK4, written once, with the robot's parameters as run-time inputs.
+
+The formulas of eq. 1 (:func:`rates`) and the RK4 sub-steps (:func:`rk4`) are written
+once, as plain Python on numbers. Three back-ends evaluate that one source:
+
+* ``"scalar"``: the functions as written, on Python floats (one robot; the single
+  environment).
+* ``"numba"``: the same functions compiled by Numba (``numba.njit``) and called in a
+  loop over the robots of a batch: no system C compiler, no file written or loaded
+  (the compile runs in memory, once per process, about a second).
+* ``"numpy"``: the same functions evaluated on NumPy arrays (one entry per robot), for a
+  machine without Numba.
+
+A back-end differs only in what the names ``cos``, ``sin`` and ``clip`` (and ``rates``
+inside ``rk4``) mean: :func:`_bind` makes a copy of a function whose global names are
+bound to that back-end's. Every back-end gives a robot's new state as the same float64
+numbers (IEEE arithmetic in the written order, the C library's ``sin`` and ``cos``):
+the vector environment equals N single environments.
+
+The robot's parameters enter as coefficient arrays (:class:`Plant`), one column per
+robot, changeable between steps: a different theta per robot, re-drawn at each reset
+(domain randomisation) or changing within an episode (a tank that empties), costs no
+compile.
+
+State ``[x, y, psi, u, omega]``: position of h [m] and heading [rad] in the world frame,
+forward speed u [m/s] and yaw rate omega [rad/s] in the body frame. Command ``[u_ref,
+omega_ref]`` [m/s, rad/s], held over the control period (zero-order hold).
+"""
+
+from __future__ import annotations
+
+import math
+import types
+import warnings
+from collections.abc import Callable
+from typing import Any, Protocol
+
+import numpy as np
+
+from rowbot_env.validation import positive_float
+
+SUBSTEP_FRACTION = 0.25
+"""RK4 sub-step as a fraction of the fastest time constant (error per sub-step ~ 1e-5)."""
+MAX_SUBSTEP_S = 0.05
+"""Longest RK4 sub-step [s], whatever the time constants (keeps the kinematics accurate)."""
+MAX_SUBSTEPS = 1000
+"""Most RK4 sub-steps one control period may take: a plant needing more (a time constant
+under ``SUBSTEP_FRACTION * dt / MAX_SUBSTEPS``, 12.5 us at dt = 0.05 s) is refused with
+an error rather than silently costing seconds per step."""
+
+COEFFICIENTS: tuple[str, ...] = (
+    "k_uw", "k_uu", "k_wu", "k_ww", "inv_theta1", "inv_theta2",
+    "u_dot_max", "omega_dot_max", "delta_x", "delta_y", "delta_u", "delta_omega",
+)
+"""Rows of :attr:`Plant.coefficients`: eq. 1 divided through by theta1 and theta2
+(``k_uw = theta3/theta1``, ``k_uu = theta4/theta1``, ``k_wu = -theta5/theta2``,
+``k_ww = theta6/theta2``, ``1/theta1``, ``1/theta2``), the acceleration limits
+(``inf`` for none) and delta of eq. 3."""
+
+
+# ----------------------------------------------------------------- the one source
+def clip(value: float, low: float, high: float) -> float:
+    """``value`` limited to ``[low, high]`` (the motor controller's saturation)."""
+    return min(max(value, low), high)
+
+
+def rates(c: Any, s: Any, u: Any, w: Any, b_u: Any, b_w: Any, k_uw: Any, k_uu: Any,
+          k_wu: Any, k_ww: Any, a: Any, u_dot_max: Any, w_dot_max: Any, d_x: Any,
+          d_y: Any) -> tuple[Any, Any, Any, Any]:
+    """Eq. 1 at heading ``(cos psi, sin psi) = (c, s)``: ``(x_dot, y_dot, u_dot,
+    omega_dot)`` (``psi_dot = omega``). ``b_u = u_ref/theta1 + delta_u`` and ``b_w =
+    omega_ref/theta2 + delta_omega`` are the command terms; the accelerations are
+    saturated at ``u_dot_max``, ``w_dot_max`` (eq. 1 with the motor controller's limit,
+    sec. IV); ``d_x``, ``d_y`` are delta_x, delta_y of eq. 3."""
+    a_w = a * w
+    x_dot = u * c - a_w * s + d_x
+    y_dot = u * s + a_w * c + d_y
+    u_dot = clip(k_uw * w * w - k_uu * u + b_u, -u_dot_max, u_dot_max)
+    w_dot = clip(w * (k_wu * u - k_ww) + b_w, -w_dot_max, w_dot_max)
+    return x_dot, y_dot, u_dot, w_dot
+
+
+def rk4(x: Any, y: Any, psi: Any, u: Any, w: Any, u_ref: Any, w_ref: Any, k_uw: Any,
+        k_uu: Any, k_wu: Any, k_ww: Any, inv_t1: Any, inv_t2: Any, u_dot_max: Any,
+        w_dot_max: Any, d_x: Any, d_y: Any, d_u: Any, d_w: Any, a: Any, h: Any,
+        n: int) -> tuple[Any, Any, Any, Any, Any]:
+    """``n`` classical RK4 sub-steps of ``h`` seconds of eq. 1 under a constant command.
+
+    The stages carry the heading as the unit vector ``(cos psi, sin psi)``, whose rates
+    are ``(-omega sin psi, omega cos psi)`` (an equivalent form of ``psi_dot = omega``):
+    the same fourth order, with one sine and cosine per sub-step instead of four; psi
+    itself is integrated as before. Eq. 1 does not depend on the position, so stage
+    positions are never formed."""
+    b_u = u_ref * inv_t1 + d_u
+    b_w = w_ref * inv_t2 + d_w
+    hh = 0.5 * h
+    h6 = h / 6.0
+    h3 = h / 3.0
+    for _ in range(n):
+        c1 = cos(psi)
+        s1 = sin(psi)
+        vx1, vy1, du1, dw1 = rates(c1, s1, u, w, b_u, b_w, k_uw, k_uu, k_wu, k_ww, a,
+                                   u_dot_max, w_dot_max, d_x, d_y)
+        turn = hh * w
+        w2 = w + hh * dw1
+        c2 = c1 - s1 * turn
+        s2 = s1 + c1 * turn
+        vx2, vy2, du2, dw2 = rates(c2, s2, u + hh * du1, w2, b_u, b_w, k_uw, k_uu, k_wu,
+                                   k_ww, a, u_dot_max, w_dot_max, d_x, d_y)
+        turn = hh * w2
+        w3 = w + hh * dw2
+        c3 = c1 - s2 * turn
+        s3 = s1 + c2 * turn
+        vx3, vy3, du3, dw3 = rates(c3, s3, u + hh * du2, w3, b_u, b_w, k_uw, k_uu, k_wu,
+                                   k_ww, a, u_dot_max, w_dot_max, d_x, d_y)
+        turn = h * w3
+        w4 = w + h * dw3
+        c4 = c1 - s3 * turn
+        s4 = s1 + c3 * turn
+        vx4, vy4, du4, dw4 = rates(c4, s4, u + h * du3, w4, b_u, b_w, k_uw, k_uu, k_wu,
+                                   k_ww, a, u_dot_max, w_dot_max, d_x, d_y)
+        x = x + (h6 * (vx1 + vx4) + h3 * (vx2 + vx3))
+        y = y + (h6 * (vy1 + vy4) + h3 * (vy2 + vy3))
+        psi = psi + (h6 * (w + w4) + h3 * (w2 + w3))
+        u = u + (h6 * (du1 + du4) + h3 * (du2 + du3))
+        w = w + (h6 * (dw1 + dw4) + h3 * (dw2 + dw3))
+    return x, y, psi, u, w
+
+
+cos, sin = math.cos, math.sin  # the scalar back-end's meaning of the names above
+
+
+def _bind(function: Callable, name: str, **names: Any) -> Callable:
+    """A copy of ``function`` whose global ``names`` mean other functions (a back-end),
+    published as this module's attribute ``name`` (so it pickles by reference)."""
+    bound = types.FunctionType(function.__code__, {**function.__globals__, **names},
+                               name, function.__defaults__, function.__closure__)
+    bound.__qualname__ = name
+    bound.__doc__ = function.__doc__
+    globals()[name] = bound
+    return bound
+
+
+def _np_clip(value: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    # The same numbers as min(max(value, low), high) per element.
+    return np.minimum(np.maximum(value, low), high)
+
+
+_rates_numpy = _bind(rates, "_rates_numpy", clip=_np_clip)
+_rk4_numpy = _bind(rk4, "_rk4_numpy", cos=np.cos, sin=np.sin, rates=_rates_numpy)
+
+
+# ------------------------------------------------------------------------- plants
+def theta_checked(theta: Any, name: str = "theta") -> np.ndarray:
+    """``theta`` as a float64 array ``(..., 6)`` of a physically valid plant, else
+    ``ValueError`` naming ``name``: finite, theta1, theta2 > 0 (inertias [s]; they
+    divide eq. 1) and theta4, theta6 > 0 (the damping of u and omega: a value <= 0 is a
+    robot that accelerates by itself)."""
+    if isinstance(theta, (str, bytes)):
+        raise ValueError(f"{name} must be 6 finite numbers per robot, got {theta!r}")
+    try:
+        arr = np.array(theta, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be 6 finite numbers per robot, got {theta!r}") from None
+    if arr.ndim == 0 or arr.shape[-1] != 6:
+        raise ValueError(f"{name} must have 6 entries theta1..theta6 per robot, got shape "
+                         f"{arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite, got {theta!r}")
+    for k, what in ((0, "an inertia in seconds"), (1, "an inertia in seconds"),
+                    (3, "a damping"), (5, "a damping")):
+        bad = arr[..., k] <= 0.0
+        if np.any(bad):
+            raise ValueError(f"{name}[{k}] (theta{k + 1}, {what}) must be > 0, got "
+                             f"{float(arr[..., k][bad].ravel()[0])!r}")
+    return arr
+
+
+def substeps_for(theta: np.ndarray, dt: float) -> np.ndarray:
+    """RK4 sub-steps per control period ``dt`` for each row of ``theta`` ``(N, 6)``:
+    the sub-step is at most ``SUBSTEP_FRACTION`` of the fastest time constant
+    (``theta1/theta4`` of the speed, ``theta2/theta6`` of the yaw rate) and at most
+    ``MAX_SUBSTEP_S``. ``ValueError`` if a plant needs more than ``MAX_SUBSTEPS``."""
+    tau = np.minimum(theta[:, 0] / theta[:, 3], theta[:, 1] / theta[:, 5])
+    h_max = np.minimum(SUBSTEP_FRACTION * tau, MAX_SUBSTEP_S)
+    with np.errstate(over="ignore", divide="ignore"):
+        n = np.maximum(1.0, np.ceil(dt / h_max - 1e-9))
+    worst = int(np.argmax(n)) if n.size else 0
+    if n.size and not n[worst] <= MAX_SUBSTEPS:
+        raise ValueError(
+            f"theta={tuple(float(v) for v in theta[worst])} with dt={dt!r} s needs "
+            f"{n[worst]:.3g} RK4 sub-steps per control period (time constant "
+            f"{tau[worst]:.3g} s), more than MAX_SUBSTEPS={MAX_SUBSTEPS}: make theta1/theta4 "
+            f"and theta2/theta6 at least {SUBSTEP_FRACTION * dt / MAX_SUBSTEPS:.3g} s, or "
+            f"shorten dt")
+    return n.astype(np.int64)
+
+
+def coefficients_of(theta: np.ndarray, accel_limit: np.ndarray,
+                    disturbance: np.ndarray) -> np.ndarray:
+    """The :data:`COEFFICIENTS` rows ``(12, n)`` of robots with ``theta`` ``(n, 6)``,
+    ``accel_limit`` ``(n, 2)`` and ``disturbance`` ``(n, 5)``."""
+    t1, t2, t3, t4, t5, t6 = np.reshape(theta, (-1, 6)).T
+    limit = np.reshape(accel_limit, (-1, 2)).T
+    delta = np.reshape(disturbance, (-1, 5)).T
+    return np.array(np.broadcast_arrays(
+        t3 / t1, t4 / t1, -t5 / t2, t6 / t2, 1.0 / t1, 1.0 / t2, limit[0], limit[1],
+        delta[0], delta[1], delta[3], delta[4]))
+
+
+class Plant:
+    """The parameters of N robots as the integrator needs them, changeable between steps.
+
+    Arguments:
+        num_robots: N.
+        dt: control period [s].
+        a: distance from the wheel axle to the controlled point h [m] (all robots).
+
+    :meth:`set` writes theta ``(n, 6)``, acceleration limits ``(n, 2)``
+    (``inf`` for none) and delta of eq. 3 ``(n, 5)`` for some or all robots; the
+    coefficient rows (:data:`COEFFICIENTS`), the sub-step counts and lengths follow.
+    ``theta``, ``accel_limit`` and ``disturbance`` are read-only views, ``(N, 6)``,
+    ``(N, 2)``, ``(N, 5)``; each :meth:`set` replaces the arrays (a caller holding the
+    old ones, e.g. in an ``info``, keeps what it got).
+    """
+
+    def __init__(self, num_robots: int, dt: float, a: float) -> None:
+        self.num_robots = int(num_robots)
+        self.dt = positive_float("dt", dt)
+        self.a = positive_float("a", a, allow_zero=True)
+        n = self.num_robots
+        self._theta = np.tile(np.array([1.0, 1.0, 0.0, 1.0, 0.0, 1.0]), (n, 1))
+        self._accel_limit = np.full((n, 2), np.inf)
+        self._disturbance = np.zeros((n, 5))
+        self.coefficients = np.zeros((len(COEFFICIENTS), n))
+        self.substeps = np.ones(n, dtype=np.int64)
+        self.substep_s = np.full(n, self.dt)
+        self._refresh(slice(None))
+
+    theta = property(lambda self: self._theta, doc="theta1..theta6 per robot, (N, 6).")
+    accel_limit = property(lambda self: self._accel_limit,
+                           doc="(u_dot_max [m/s^2], omega_dot_max [rad/s^2]) per robot "
+                               "(inf: no limit), (N, 2).")
+    disturbance = property(lambda self: self._disturbance,
+                           doc="delta of eq. 3 per robot, (N, 5).")
+
+    def set(self, theta: Any = None, accel_limit: Any = None, disturbance: Any = None,
+            index: Any = None) -> None:
+        """Write the given parameters for robots ``index`` (default all), each as one row
+        per robot or one row for all of them; ``ValueError`` (nothing written) for an
+        invalid one."""
+        rows = np.arange(self.num_robots)[slice(None) if index is None else index]
+        count = len(np.atleast_1d(rows))
+        new = {}
+        if theta is not None:
+            new["_theta"] = np.broadcast_to(theta_checked(theta), (count, 6))
+            substeps_for(new["_theta"], self.dt)  # refuses unbounded work first
+        if accel_limit is not None:
+            limit = np.broadcast_to(np.asarray(accel_limit, dtype=np.float64), (count, 2))
+            if not np.all(limit > 0.0) or np.any(np.isnan(limit)):
+                raise ValueError(f"accel_limit must be > 0 (inf for no limit), got "
+                                 f"{accel_limit!r}")
+            new["_accel_limit"] = limit
+        if disturbance is not None:
+            delta = np.broadcast_to(np.asarray(disturbance, dtype=np.float64), (count, 5))
+            if not np.all(np.isfinite(delta)) or np.any(delta[:, 2] != 0.0):
+                raise ValueError(f"disturbance must be finite with disturbance[2] = 0 (no "
+                                 f"delta on psi_dot, eq. 3), got {disturbance!r}")
+            new["_disturbance"] = delta
+        for attr, value in new.items():
+            array = getattr(self, attr).copy()
+            array[rows] = value
+            array.flags.writeable = False
+            setattr(self, attr, array)
+        self._refresh(rows)
+
+    def _refresh(self, rows: Any) -> None:
+        coefficients = self.coefficients.copy()
+        coefficients[:, rows] = coefficients_of(self._theta[rows], self._accel_limit[rows],
+                                                self._disturbance[rows])
+        self.coefficients = coefficients
+        substeps = self.substeps.copy()
+        substeps[rows] = substeps_for(self._theta[rows].reshape(-1, 6), self.dt)
+        self.substeps = substeps
+        self.substep_s = self.dt / substeps
+        self._groups: list[tuple[int, np.ndarray | None]] | None = None
+
+    def substep_groups(self) -> list[tuple[int, np.ndarray | None]]:
+        """``(n, robots)`` per distinct sub-step count (``robots`` None: all)."""
+        if self._groups is None:
+            counts = np.unique(self.substeps)
+            self._groups = ([(int(counts[0]), None)] if len(counts) == 1 else
+                            [(int(c), np.flatnonzero(self.substeps == c)) for c in counts])
+        return self._groups
+
+    def scalar_arguments(self) -> tuple[float, ...]:
+        """Robot 0's coefficients, ``a`` and sub-step ``(h, n)`` as the trailing
+        arguments of :func:`rk4` on floats (the single environment)."""
+        return (*(float(v) for v in self.coefficients[:, 0]), self.a,
+                float(self.substep_s[0]), int(self.substeps[0]))
+
+
+# -------------------------------------------------------------------- integrators
+class Integrator(Protocol):
+    """How a batch of robots advances one control period: the one interface of every
+    back-end. ``state`` is a ``(5, N)`` float64 block (rows x, y, psi, u, omega),
+    ``command`` a ``(2, N)`` block (u_ref, omega_ref); returns the new ``(5, N)``."""
+
+    name: str
+
+    def step(self, state: np.ndarray, command: np.ndarray, plant: Plant) -> np.ndarray: ...
+
+
+class NumpyIntegrator:
+    """:func:`rk4` on NumPy arrays, once per distinct sub-step count of the batch."""
+
+    name = "numpy"
+
+    def step(self, state: np.ndarray, command: np.ndarray, plant: Plant) -> np.ndarray:
+        coefficients, a = plant.coefficients, plant.a
+        groups = plant.substep_groups()
+        if len(groups) == 1:
+            n = groups[0][0]
+            return np.array(_rk4_numpy(*state, *command, *coefficients, a,
+                                       plant.substep_s, n))
+        out = np.empty_like(state)
+        for n, robots in groups:
+            out[:, robots] = _rk4_numpy(*state[:, robots], *command[:, robots],
+                                        *coefficients[:, robots], a,
+                                        plant.substep_s[robots], n)
+        return out
+
+
+class NumbaIntegrator:
+    """:func:`rk4` compiled by Numba, in a loop over the robots (each with its own
+    sub-step count). Compiled in memory on first use, once per process."""
+
+    name = "numba"
+
+    def step(self, state: np.ndarray, command: np.ndarray, plant: Plant) -> np.ndarray:
+        out = np.empty_like(state)
+        _numba_kernel()(state, command, plant.coefficients, plant.a, plant.substep_s,
+                        plant.substeps, out)
+        return out
+
+
+_NUMBA: dict[str, Any] = {}
+
+
+def _numba_kernel() -> Callable:
+    """The compiled batch loop (built on first use; ``ImportError`` without Numba)."""
+    kernel = _NUMBA.get("kernel")
+    if kernel is not None:
+        return kernel
+    import numba
+
+    jit = numba.njit(cache=False, fastmath=False, error_model="numpy")
+    rk4_nb = jit(_bind(rk4, "_rk4_numba_source", cos=math.cos, sin=math.sin,
+                       rates=jit(_bind(rates, "_rates_numba_source", clip=jit(clip)))))
+
+    def batch(state, command, coef, a, h, n, out):  # pragma: no cover (compiled)
+        for i in range(state.shape[1]):
+            (out[0, i], out[1, i], out[2, i], out[3, i], out[4, i]) = rk4_nb(
+                state[0, i], state[1, i], state[2, i], state[3, i], state[4, i],
+                command[0, i], command[1, i], coef[0, i], coef[1, i], coef[2, i],
+                coef[3, i], coef[4, i], coef[5, i], coef[6, i], coef[7, i], coef[8, i],
+                coef[9, i], coef[10, i], coef[11, i], a, h[i], n[i])
+
+    _NUMBA["kernel"] = kernel = jit(batch)
+    return kernel
+
+
+BACKENDS = ("auto", "numba", "numpy")
+"""Valid values of the ``integrator`` keyword of the vector environment."""
+
+
+def make_integrator(name: str = "auto") -> Integrator:
+    """The batch integrator ``name``: ``"numba"`` (``ImportError`` without a working
+    Numba), ``"numpy"``, or ``"auto"``: Numba if it imports and compiles, else NumPy
+    with one ``RuntimeWarning``."""
+    if not isinstance(name, str) or name not in BACKENDS:
+        raise ValueError(f"integrator must be one of {list(BACKENDS)}, got {name!r}")
+    if name == "numpy":
+        return NumpyIntegrator()
+    try:
+        kernel = _numba_kernel()
+        probe = np.zeros((5, 1))
+        kernel(probe, np.zeros((2, 1)), np.ones((len(COEFFICIENTS), 1)), 0.1,
+               np.full(1, 0.05), np.ones(1, dtype=np.int64), probe.copy())
+    except Exception as why:  # ImportError, or a broken Numba/LLVM install
+        if name == "numba":
+            raise ImportError(f"the 'numba' integrator is unavailable: {why!r}; install "
+                              f"numba or pass integrator='numpy'") from why
+        _warn_once(f"rowbot_env: Numba is unavailable ({why!r}); the batched RK4 runs on "
+                   f"NumPy (slower, the same numbers)")
+        return NumpyIntegrator()
+    return NumbaIntegrator()
+
+
+_WARNED: set[str] = set()
+
+
+def _warn_once(message: str) -> None:
+    if message not in _WARNED:
+        _WARNED.add(message)
+        warnings.warn(message, RuntimeWarning, stacklevel=3)

@@ -1,0 +1,126 @@
+"""Domain randomisation: the plant of each episode drawn from the seeded generator.
+
+A :class:`PlantDistribution` says which robot parameters an episode may get: theta
+(one of ``theta_choices``, or the configuration's, scaled per component by ``1 + U(-s,
+s)``), the motor controller's acceleration limits (one of ``dynamics_choices``) and
+delta of eq. 3 (uniform in ``disturbance_range``). With every option off (the default)
+no number is drawn, so the episodes of a seed are those of a fixed plant.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from rowbot_env.dynamics import substeps_for, theta_checked
+from rowbot_env.model import RobotModel, resolve_theta
+from rowbot_env.validation import choice, positive_float
+
+MAX_THETA_SPREAD = 0.9
+"""Largest relative spread of theta (keeps theta1, theta2, theta4, theta6 > 0)."""
+NO_LIMIT = (math.inf, math.inf)
+
+
+@dataclass(frozen=True)
+class PlantDistribution:
+    """Where each episode's plant comes from (see the module docstring).
+
+    ``theta_choices`` ``(k, 6)``, ``accel_choices`` ``(m, 2)`` (``inf``: no limit) and
+    ``disturbance_low``/``high`` ``(5,)`` are the resolved options; ``config`` the
+    keywords they came from (for ``as_dict``)."""
+
+    theta_choices: np.ndarray
+    theta_spread: float
+    accel_choices: np.ndarray
+    disturbance_low: np.ndarray | None
+    disturbance_high: np.ndarray | None
+    config: dict[str, Any]
+
+    @property
+    def enabled(self) -> bool:
+        """True if anything is drawn at reset."""
+        return (len(self.theta_choices) > 1 or self.theta_spread > 0.0
+                or len(self.accel_choices) > 1 or self.disturbance_low is not None)
+
+    def as_config(self) -> dict[str, Any]:
+        return dict(self.config)
+
+    def sample(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(theta (6,), accel_limit (2,), disturbance (5,))`` of one episode; draws, in
+        this order and only for the options that are on: the theta choice, the spread,
+        the dynamics choice, the disturbance."""
+        theta = self.theta_choices[rng.integers(len(self.theta_choices))
+                                   if len(self.theta_choices) > 1 else 0]
+        if self.theta_spread > 0.0:
+            theta = theta * (1.0 + rng.uniform(-self.theta_spread, self.theta_spread, 6))
+        accel = self.accel_choices[rng.integers(len(self.accel_choices))
+                                   if len(self.accel_choices) > 1 else 0]
+        if self.disturbance_low is None:
+            delta = np.zeros(5)
+        else:
+            delta = rng.uniform(self.disturbance_low, self.disturbance_high)
+        return theta, accel, delta
+
+    def sample_many(self, rngs: Sequence[np.random.Generator]) -> tuple[np.ndarray, ...]:
+        """:meth:`sample` of one robot per generator, stacked: ``(n, 6)``, ``(n, 2)``,
+        ``(n, 5)``."""
+        draws = [self.sample(rng) for rng in rngs]
+        return tuple(np.array([d[k] for d in draws]).reshape(len(draws), size)
+                     for k, size in enumerate((6, 2, 5)))
+
+
+def plant_distribution(model: RobotModel, *, dynamics: str | None, dt: float,
+                       theta_choices: Any, theta_spread: Any, dynamics_choices: Any,
+                       disturbance_range: Any,
+                       presets: dict[str, tuple[float, float] | None]) -> PlantDistribution:
+    """Check the randomisation keywords of a task and resolve them (``ValueError``
+    naming the keyword for a bad one). Every plant the options can draw is checked
+    against :func:`rowbot_env.dynamics.substeps_for` at its worst corner, so a draw at
+    reset never fails."""
+    config = {"theta_choices": theta_choices, "theta_spread": theta_spread,
+              "dynamics_choices": dynamics_choices, "disturbance_range": disturbance_range}
+    if theta_choices is None:
+        thetas = np.array([model.theta])
+    else:
+        if isinstance(theta_choices, (str, bytes)) or not isinstance(theta_choices, Sequence) \
+                or len(theta_choices) == 0:
+            raise ValueError(f"theta_choices must be None or a non-empty list of presets "
+                             f"or 6-vectors, got {theta_choices!r}")
+        thetas = np.array([resolve_theta(t, f"theta_choices[{i}]")
+                           for i, t in enumerate(theta_choices)])
+    spread = positive_float("theta_spread", theta_spread, allow_zero=True)
+    if spread > MAX_THETA_SPREAD:
+        raise ValueError(f"theta_spread must be in [0, {MAX_THETA_SPREAD}], got {theta_spread!r}")
+    # The worst corner: smallest inertias, largest dampings (the shortest time constant).
+    worst = thetas * np.array([1 - spread, 1 - spread, 1, 1 + spread, 1, 1 + spread])
+    theta_checked(worst, "theta (at the theta_spread corner)")
+    substeps_for(worst, dt)
+    if dynamics_choices is None:
+        nominal = model.accel_limit if model.accel_limit is not None else NO_LIMIT
+        accels = np.array([nominal])
+    else:
+        if isinstance(dynamics_choices, (str, bytes)) or not isinstance(dynamics_choices,
+                                                                        Sequence) \
+                or len(dynamics_choices) == 0:
+            raise ValueError(f"dynamics_choices must be None or a non-empty list of "
+                             f"{sorted(presets)}, got {dynamics_choices!r}")
+        accels = np.array([presets[choice(f"dynamics_choices[{i}]", d, list(presets))]
+                           or NO_LIMIT for i, d in enumerate(dynamics_choices)])
+    low = high = None
+    if disturbance_range is not None:
+        try:
+            low, high = (np.asarray(v, dtype=np.float64) for v in disturbance_range)
+        except (TypeError, ValueError):
+            low = None
+        if (low is None or low.shape != (5,) or high.shape != (5,)
+                or not np.all(np.isfinite(low)) or not np.all(np.isfinite(high))
+                or np.any(low > high) or low[2] != 0.0 or high[2] != 0.0):
+            raise ValueError(
+                f"disturbance_range must be None or (low, high), two 5-vectors of delta of "
+                f"eq. 3 with low <= high and 0 in component 2, got {disturbance_range!r}")
+    del dynamics  # the nominal limits are the model's
+    return PlantDistribution(thetas, spread, accels, low, high, config)
