@@ -289,7 +289,16 @@ class BaselineController(Component):
         fresh = starts.copy()
         for memory in self.memories():
             fresh |= memory.sync(starts)
-        action = self.act(self.context.layout.split(obs), fresh)
+        with np.errstate(all="ignore"):
+            action = self.act(self.context.layout.split(obs), fresh)
+        bad = ~np.all(np.isfinite(action), axis=-1)
+        if np.any(bad):
+            i = int(np.flatnonzero(bad)[0])
+            raise ValueError(
+                f"{type(self).__name__}.predict computed a non-finite command {action[i]} "
+                f"for env {i} from the observation {obs[i]}: the observation is outside "
+                f"what the controller's arithmetic can take (or its internal state "
+                f"diverged); check the observation or reset the episode")
         action = np.clip(action, -self._limit, self._limit).astype(np.float32)
         return (action[0] if single else action), state
 

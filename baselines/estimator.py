@@ -101,6 +101,12 @@ class ParameterEstimator(Component):
         self.context: ControllerContext = controller_context(context)
         self.theta_hat0 = np.array(resolve_theta(theta_hat, name="theta_hat"))
         self.gamma = positive_gains("gamma", gamma, 6)
+        if not self.context.dt * float(np.max(self.gamma)) < 2.0:
+            raise ValueError(
+                f"gamma must satisfy dt * max(gamma) < 2 for the discretised gradient law "
+                f"(eq. 34, forward Euler) to be stable; got max(gamma) = "
+                f"{float(np.max(self.gamma))!r} with dt = {self.context.dt!r} s: valid "
+                f"gamma < {2.0 / self.context.dt:g}")
         self.lam = positive_gain("lam", lam)
         self.theta_min = positive_gains("theta_min", theta_min, 2)
         if np.any(self.theta_hat0[:2] < self.theta_min):

@@ -53,6 +53,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode
 
 import rowbot_env
+from scripts.outputs import writable_dir
 
 ENV_ID = rowbot_env.FIGURE_EIGHT_ID
 REFERENCE_ID = "CartPole-v1"
@@ -465,6 +466,7 @@ def parse_settings(argv: Sequence[str] | None) -> Settings:
 
 def main(argv: Sequence[str] | None = None) -> int:
     s = parse_settings(argv)
+    writable_dir(Path(s.out).parent, given=s.out)  # fail now, not after the whole run
     info = machine()
     rows: list[Row] = []
     missing: list[str] = []
@@ -487,7 +489,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     table = markdown(rows, missing, info, s, command.strip())
     print(table)
     out = Path(s.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(table)
     payload = {"settings": asdict(s), "machine": info, "missing": missing,
                "rows": [{**asdict(r), "ratio": r.ratio, "met": r.met} for r in rows]}

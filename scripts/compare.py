@@ -51,6 +51,7 @@ from agents.evaluation import (
     resolve_task,
 )
 from rowbot_env import metrics as M
+from scripts.outputs import publish, staged_dir
 
 # ------------------------------------------------------------------- controllers
 MRAC_GAINS = ("k_u", "l_u", "k_omega", "l_omega")
@@ -228,6 +229,9 @@ def parse_settings(argv: Sequence[str] | None, controllers: Mapping[str, Control
     if not (math.isfinite(args.tolerance) and args.tolerance >= 0):
         parser.error(f"--tolerance must be a distance >= 0 in metres, got {args.tolerance!r}")
     seeds = args.seeds if args.seeds else list(QUICK_SEEDS if args.quick else DEFAULT_SEEDS)
+    for seed in seeds:
+        if seed < 0:
+            parser.error(f"--seeds must be integers >= 0, got {seed}")
     settings = Settings(
         tasks=list(dict.fromkeys(task_names)),
         controllers=_pick(parser, "controllers", args.controllers, list(controllers)),
@@ -363,8 +367,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     controllers = {**BASELINES, **agents}
     settings, args = parse_settings(argv, controllers)
     labels = {name: c.label for name, c in controllers.items()}
-    out = Path(settings.out)
-    out.mkdir(parents=True, exist_ok=True)
+    final = Path(settings.out)
+    out = staged_dir(final)  # written whole, then renamed onto --out (scripts.outputs)
 
     policies = {name: controllers[name].spec() for name in settings.controllers}
     n_runs = len(settings.tasks) * len(settings.dynamics) * len(policies) * len(settings.seeds)
@@ -413,9 +417,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                                           for k, (u, f) in M.METRIC_INFO.items()},
     }, indent=1, default=str) + "\n")
     figures = write_figures(records, settings, labels, out) if settings.figures else []
+    publish(out, final)
 
     print(report)
-    print("Wrote " + ", ".join(str(p) for p in
+    print("Wrote " + ", ".join(str(final / Path(p).name) for p in
                                [out / "table.md", out / "table.csv", out / "runs.csv",
                                 out / "results.json", *figures]))
     print(f"{n_runs} runs in {time.perf_counter() - started:.1f} s wall time on {machine()}.")

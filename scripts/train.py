@@ -24,6 +24,7 @@ if __package__ in (None, ""):  # run as a file: python scripts/train.py
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import rowbot_env
+from scripts.outputs import writable_dir
 
 
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
@@ -41,6 +42,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument("--torch-threads", type=int, default=1)
     p.add_argument("--out", default="results/agents", help="folder for the zip and the json")
     args = p.parse_args(argv)
+    writable_dir(args.out)  # fail now, not after training
     defaults = (512, 2, 2) if args.quick else (100_000, 8, 8)
     for name, default in zip(("timesteps", "n_envs", "eval_episodes"), defaults):
         if getattr(args, name) is None:
