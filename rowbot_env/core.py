@@ -36,7 +36,15 @@ from typing import Any
 import numpy as np
 
 from rowbot_env._ops import NUMPY, SCALAR
-from rowbot_env.dynamics import Integrator, make_integrator, rk4
+from rowbot_env.dynamics import (
+    RUNAWAY_POSITION_M,
+    RUNAWAY_SPEED_M_S,
+    RUNAWAY_YAW_RATE_RAD_S,
+    Integrator,
+    healthy,
+    make_integrator,
+    rk4,
+)
 from rowbot_env.config import TaskConfig
 from rowbot_env.observation import ObservationLayout
 from rowbot_env.trajectories import Trajectory
@@ -118,9 +126,11 @@ class ReferenceTable:
         return np.take(self._reference, steps, axis=1), np.take(self._preview, steps, axis=1)
 
 
-RUNAWAY_LIMITS = {"position_m": 1e6, "speed_m_s": 100.0, "yaw_rate_rad_s": 1000.0}
-"""A state past any of these (|x| or |y|, |u|, |omega|) or a non-finite one has diverged:
-its episode terminates with ``info["diverged"] = True``."""
+RUNAWAY_LIMITS = {"position_m": RUNAWAY_POSITION_M, "speed_m_s": RUNAWAY_SPEED_M_S,
+                  "yaw_rate_rad_s": RUNAWAY_YAW_RATE_RAD_S}
+"""A state past any of these (|x| or |y|, |u|, |omega|) or a non-finite one has diverged
+(:func:`rowbot_env.dynamics.healthy`): its episode terminates with ``info["diverged"] =
+True``."""
 _SAFE = 1e6  # the bound of a diverged robot's state as its outputs see it
 
 
@@ -200,11 +210,17 @@ class TrackingCore:
         self.plant.set(theta, accel_limit, disturbance, index)
         self._plant_changed()
 
+    def write_plant(self, block: np.ndarray, index: Any = None) -> None:
+        """:meth:`set_plant` without the checks, for parameters known valid: ``block``
+        ``(13, n)`` (:meth:`rowbot_env.dynamics.Plant.write`)."""
+        self.plant.write(slice(None) if index is None else index, block)
+        self._plant_changed()
+
     def _plant_changed(self) -> None:
         plant = self.plant
         if self.scalar:
             self._rk4_arguments = plant.scalar_arguments()
-            self._plant_row = (*plant.theta[0], *plant.accel_limit[0], *plant.disturbance[0])
+            self._plant_row = tuple(plant.columns[:, 0].tolist())
 
     def _set_state(self, block: np.ndarray) -> None:
         self._state_block = block
@@ -311,7 +327,8 @@ class TrackingCore:
             self.command = (clip(command[0], -u_max, u_max),
                             clip(command[1], -omega_max, omega_max))
             try:
-                self.state = rk4(*self.state, *self.command, *self._rk4_arguments)
+                self.state = rk4(*self.state, *self._heading, *self.command,
+                                 *self._rk4_arguments)
             except (ValueError, OverflowError):  # math.cos(inf): the state ran away
                 self.state = (math.nan,) * 5
             self.steps += 1
@@ -322,48 +339,47 @@ class TrackingCore:
         np.minimum(block, self._command_high, out=block)
         self.command = tuple(block)
         with np.errstate(all="ignore"):  # a runaway robot is flagged, not warned about
-            self._set_state(self.integrator.step(self._state_block, block, self.plant))
+            result = self.integrator.step(self._state_block, self._heading, block,
+                                          self.plant)
+        self._set_state(result[:5])
         self.steps = self.steps + 1
         if reset is not None:  # the arrays above are this step's own: write in place
             index, starts = reset
-            self._write_starts(np.asarray(starts, dtype=np.float64).reshape(-1, 5), index)
-        self._store(self._outputs(self.state, self.command, self.steps))
+            starts = np.asarray(starts, dtype=np.float64).reshape(-1, 5)
+            self._write_starts(starts, index)
+            result[5, index], result[6, index] = np.cos(starts[:, 2]), np.sin(starts[:, 2])
+            result[7, index] = ~healthy(*starts.T)
+        self._store(self._outputs(self.state, self.command, self.steps, result[5:7],
+                                  result[7] > 0.0))
 
-    def _diverged(self, state: Sequence[Any]) -> Any:
-        """True where a state is non-finite or past :data:`RUNAWAY_LIMITS`."""
-        x, y, psi, u, w = state
-        limits = RUNAWAY_LIMITS
-        if self.scalar:
-            return not (abs(x) <= limits["position_m"] and abs(y) <= limits["position_m"]
-                        and abs(u) <= limits["speed_m_s"] and abs(w) <= limits["yaw_rate_rad_s"]
-                        and math.isfinite(psi))
-        with np.errstate(invalid="ignore"):
-            return ~((np.maximum(np.abs(x), np.abs(y)) <= limits["position_m"])
-                     & (np.abs(u) <= limits["speed_m_s"])
-                     & (np.abs(w) <= limits["yaw_rate_rad_s"]) & np.isfinite(psi))
-
-    def _outputs(self, state: Sequence[Any], command: Sequence[Any], steps: Any) -> tuple:
+    def _outputs(self, state: Sequence[Any], command: Sequence[Any], steps: Any,
+                 heading: Any = None, diverged: Any = None) -> tuple:
         """Reference, observation components, tracking error, reward and divergence flag
         of robots in ``state`` after ``steps`` control steps having applied ``command``
-        last. A diverged robot's outputs are those of its state clipped to finite
-        values, its reward the worst a step can give.
+        last (batched: ``heading`` ``(cos psi, sin psi)`` and ``diverged`` if the
+        integrator gave them). A diverged robot's outputs are those of its state
+        clipped to finite values, its reward the worst a step can give.
 
         The preview points go to the body frame one by one on floats for one robot
         (:func:`to_body_frame`), as one ``(K, n)`` complex block for a batch
         (:func:`to_body_frame_complex`: 2 NumPy calls instead of 8 per point)."""
         ops = self.ops
-        diverged = self._diverged(state)
         if self.scalar:
+            diverged = not healthy(*state)
             if diverged:
                 state = tuple(0.0 if v != v else min(max(v, -_SAFE), _SAFE) for v in state)
             rows = self._table.row(steps)
         else:
+            if diverged is None:
+                with np.errstate(invalid="ignore"):
+                    diverged = ~healthy(*state)
             if diverged.any():
                 state = tuple(np.clip(np.nan_to_num(state), -_SAFE, _SAFE))
+                heading = None
             rows, previews = self._table.rows(steps)
         x, y, psi, _, _ = state
         ex, ey = rows[0] - x, rows[1] - y
-        c, s = ops.cos_sin(psi)  # batched: one (2, n) block
+        c, s = ops.cos_sin(psi) if heading is None else heading
         comps = [ex, ey, c, s, state[3], state[4], rows[2], rows[3], rows[4], rows[5],
                  command[0], command[1]]
         if self.scalar:
@@ -380,11 +396,12 @@ class TrackingCore:
                 reward = self._worst_reward
         elif diverged.any():
             reward[diverged] = self._worst_reward
-        return rows, comps, tracking_error, reward, diverged
+        return rows, comps, tracking_error, reward, diverged, (c, s)
 
     def _store(self, outputs: tuple, index: Any = None) -> None:
-        rows, comps, tracking_error, reward, diverged = outputs
+        rows, comps, tracking_error, reward, diverged, heading = outputs
         if self.scalar:
+            self._heading = heading
             self._rows, self._obs_components = rows, comps
             self.tracking_error, self.reward, self.diverged = tracking_error, reward, diverged
             return
@@ -394,9 +411,12 @@ class TrackingCore:
         if len(comps) > 12:  # the body-frame preview, interleaved x_1, y_1, x_2, ...
             obs[12::2], obs[13::2] = comps[12].real, comps[12].imag
         if index is None:
+            self._heading = np.asarray(heading)
             self._rows, self._obs = rows, obs.T
             self.tracking_error, self.reward, self.diverged = tracking_error, reward, diverged
         else:  # write the reset robots into this step's outputs
+            self._heading = self._heading.copy()
+            self._heading[:, index] = heading
             self._rows[:, index] = rows
             self._obs[index] = obs.T
             self.tracking_error = self.tracking_error.copy()  # callers may hold the old
@@ -446,9 +466,7 @@ class TrackingCore:
             columns[k] = self.state[k][index]
         columns[5:11] = self._rows[:6, index]
         columns[11], columns[12] = self.command[0][index], self.command[1][index]
-        columns[13:19] = plant.theta[index].T
-        columns[19:21] = plant.accel_limit[index].T
-        columns[21:26] = plant.disturbance[index].T
+        columns[13:26] = plant.columns[:, index]
         return (self.steps[index] * self.dt, np.array(self.tracking_error[index]), columns,
                 np.array(self.diverged[index]))
 

@@ -80,11 +80,14 @@ def rates(c: Any, s: Any, u: Any, w: Any, b_u: Any, b_w: Any, k_uw: Any, k_uu: A
     return x_dot, y_dot, u_dot, w_dot
 
 
-def rk4(x: Any, y: Any, psi: Any, u: Any, w: Any, u_ref: Any, w_ref: Any, k_uw: Any,
+def rk4(x: Any, y: Any, psi: Any, u: Any, w: Any, c1: Any, s1: Any, u_ref: Any,
+        w_ref: Any, k_uw: Any,
         k_uu: Any, k_wu: Any, k_ww: Any, inv_t1: Any, inv_t2: Any, u_dot_max: Any,
         w_dot_max: Any, d_x: Any, d_y: Any, d_u: Any, d_w: Any, a: Any, h: Any,
         n: int) -> tuple[Any, Any, Any, Any, Any]:
-    """``n`` classical RK4 sub-steps of ``h`` seconds of eq. 1 under a constant command.
+    """``n`` classical RK4 sub-steps of ``h`` seconds of eq. 1 under a constant command,
+    from the state ``(x, y, psi, u, w)`` whose heading has ``cos psi = c1``, ``sin psi =
+    s1`` (the caller has them from the last observation).
 
     The stages carry the heading as the unit vector ``(cos psi, sin psi)``, whose rates
     are ``(-omega sin psi, omega cos psi)`` (an equivalent form of ``psi_dot = omega``):
@@ -96,9 +99,10 @@ def rk4(x: Any, y: Any, psi: Any, u: Any, w: Any, u_ref: Any, w_ref: Any, k_uw: 
     hh = 0.5 * h
     h6 = h / 6.0
     h3 = h / 3.0
-    for _ in range(n):
-        c1 = cos(psi)
-        s1 = sin(psi)
+    for i in range(n):
+        if i > 0:
+            c1 = cos(psi)
+            s1 = sin(psi)
         vx1, vy1, du1, dw1 = rates(c1, s1, u, w, b_u, b_w, k_uw, k_uu, k_wu, k_ww, a,
                                    u_dot_max, w_dot_max, d_x, d_y)
         turn = hh * w
@@ -125,6 +129,21 @@ def rk4(x: Any, y: Any, psi: Any, u: Any, w: Any, u_ref: Any, w_ref: Any, k_uw: 
         u = u + (h6 * (du1 + du4) + h3 * (du2 + du3))
         w = w + (h6 * (dw1 + dw4) + h3 * (dw2 + dw3))
     return x, y, psi, u, w
+
+
+RUNAWAY_POSITION_M = 1e6
+RUNAWAY_SPEED_M_S = 100.0
+RUNAWAY_YAW_RATE_RAD_S = 1000.0
+
+
+def healthy(x: Any, y: Any, psi: Any, u: Any, w: Any) -> Any:
+    """True where a state is finite and within the runaway limits (|x|, |y| <= 1e6 m,
+    |u| <= 100 m/s, |omega| <= 1000 rad/s); a state past them has diverged. Written
+    with operators only, so it is the same source on floats, arrays and in Numba
+    (``psi - psi == 0`` is False for NaN and infinities)."""
+    return ((abs(x) <= RUNAWAY_POSITION_M) & (abs(y) <= RUNAWAY_POSITION_M)
+            & (abs(u) <= RUNAWAY_SPEED_M_S) & (abs(w) <= RUNAWAY_YAW_RATE_RAD_S)
+            & (psi - psi == 0.0))
 
 
 cos, sin = math.cos, math.sin  # the scalar back-end's meaning of the names above
@@ -181,6 +200,7 @@ def substeps_for(theta: np.ndarray, dt: float) -> np.ndarray:
     the sub-step is at most ``SUBSTEP_FRACTION`` of the fastest time constant
     (``theta1/theta4`` of the speed, ``theta2/theta6`` of the yaw rate) and at most
     ``MAX_SUBSTEP_S``. ``ValueError`` if a plant needs more than ``MAX_SUBSTEPS``."""
+    theta = np.reshape(theta, (-1, 6))
     tau = np.minimum(theta[:, 0] / theta[:, 3], theta[:, 1] / theta[:, 5])
     h_max = np.minimum(SUBSTEP_FRACTION * tau, MAX_SUBSTEP_S)
     with np.errstate(over="ignore", divide="ignore"):
@@ -216,32 +236,32 @@ class Plant:
         dt: control period [s].
         a: distance from the wheel axle to the controlled point h [m] (all robots).
 
-    :meth:`set` writes theta ``(n, 6)``, acceleration limits ``(n, 2)``
-    (``inf`` for none) and delta of eq. 3 ``(n, 5)`` for some or all robots; the
-    coefficient rows (:data:`COEFFICIENTS`), the sub-step counts and lengths follow.
-    ``theta``, ``accel_limit`` and ``disturbance`` are read-only views, ``(N, 6)``,
-    ``(N, 2)``, ``(N, 5)``; each :meth:`set` replaces the arrays (a caller holding the
-    old ones, e.g. in an ``info``, keeps what it got).
+    :meth:`set` writes theta ``(n, 6)``, acceleration limits ``(n, 2)`` (``inf`` for
+    none) and delta of eq. 3 ``(n, 5)`` for some or all robots; the coefficient rows
+    (:data:`COEFFICIENTS`), the sub-step counts and lengths follow. :attr:`columns`
+    holds the parameters as one ``(13, N)`` block (theta, accel_limit, disturbance
+    rows); ``theta``, ``accel_limit`` and ``disturbance`` are ``(N, k)`` views of it.
     """
 
     def __init__(self, num_robots: int, dt: float, a: float) -> None:
-        self.num_robots = int(num_robots)
+        self.num_robots = n = int(num_robots)
         self.dt = positive_float("dt", dt)
         self.a = positive_float("a", a, allow_zero=True)
-        n = self.num_robots
-        self._theta = np.tile(np.array([1.0, 1.0, 0.0, 1.0, 0.0, 1.0]), (n, 1))
-        self._accel_limit = np.full((n, 2), np.inf)
-        self._disturbance = np.zeros((n, 5))
+        self.columns = np.zeros((13, n))
+        self.columns[[0, 1, 3, 5]] = 1.0
+        self.columns[6:8] = np.inf
         self.coefficients = np.zeros((len(COEFFICIENTS), n))
         self.substeps = np.ones(n, dtype=np.int64)
         self.substep_s = np.full(n, self.dt)
-        self._refresh(slice(None))
+        self._groups: list[tuple[int, np.ndarray | None]] | None = None
+        self.write(slice(None), self.columns)
 
-    theta = property(lambda self: self._theta, doc="theta1..theta6 per robot, (N, 6).")
-    accel_limit = property(lambda self: self._accel_limit,
+    theta = property(lambda self: self.columns[0:6].T,
+                     doc="theta1..theta6 per robot, (N, 6) (a view: use set() to change).")
+    accel_limit = property(lambda self: self.columns[6:8].T,
                            doc="(u_dot_max [m/s^2], omega_dot_max [rad/s^2]) per robot "
                                "(inf: no limit), (N, 2).")
-    disturbance = property(lambda self: self._disturbance,
+    disturbance = property(lambda self: self.columns[8:13].T,
                            doc="delta of eq. 3 per robot, (N, 5).")
 
     def set(self, theta: Any = None, accel_limit: Any = None, disturbance: Any = None,
@@ -249,41 +269,50 @@ class Plant:
         """Write the given parameters for robots ``index`` (default all), each as one row
         per robot or one row for all of them; ``ValueError`` (nothing written) for an
         invalid one."""
-        rows = np.arange(self.num_robots)[slice(None) if index is None else index]
-        count = len(np.atleast_1d(rows))
-        new = {}
+        rows = slice(None) if index is None else np.asarray(index, dtype=np.intp)
+        count = self.num_robots if index is None else len(np.atleast_1d(rows))
+        block = self.columns[:, rows].copy()
         if theta is not None:
-            new["_theta"] = np.broadcast_to(theta_checked(theta), (count, 6))
-            substeps_for(new["_theta"], self.dt)  # refuses unbounded work first
+            block[0:6] = np.broadcast_to(theta_checked(theta), (count, 6)).T
         if accel_limit is not None:
             limit = np.broadcast_to(np.asarray(accel_limit, dtype=np.float64), (count, 2))
-            if not np.all(limit > 0.0) or np.any(np.isnan(limit)):
+            if not np.all(limit > 0.0):  # also refuses NaN
                 raise ValueError(f"accel_limit must be > 0 (inf for no limit), got "
                                  f"{accel_limit!r}")
-            new["_accel_limit"] = limit
+            block[6:8] = limit.T
         if disturbance is not None:
             delta = np.broadcast_to(np.asarray(disturbance, dtype=np.float64), (count, 5))
             if not np.all(np.isfinite(delta)) or np.any(delta[:, 2] != 0.0):
                 raise ValueError(f"disturbance must be finite with disturbance[2] = 0 (no "
                                  f"delta on psi_dot, eq. 3), got {disturbance!r}")
-            new["_disturbance"] = delta
-        for attr, value in new.items():
-            array = getattr(self, attr).copy()
-            array[rows] = value
-            array.flags.writeable = False
-            setattr(self, attr, array)
-        self._refresh(rows)
+            block[8:13] = delta.T
+        substeps_for(block[0:6].T, self.dt)  # refuses unbounded work before writing
+        self.write(rows, block)
 
-    def _refresh(self, rows: Any) -> None:
-        coefficients = self.coefficients.copy()
-        coefficients[:, rows] = coefficients_of(self._theta[rows], self._accel_limit[rows],
-                                                self._disturbance[rows])
-        self.coefficients = coefficients
-        substeps = self.substeps.copy()
-        substeps[rows] = substeps_for(self._theta[rows].reshape(-1, 6), self.dt)
-        self.substeps = substeps
-        self.substep_s = self.dt / substeps
-        self._groups: list[tuple[int, np.ndarray | None]] | None = None
+    def write(self, rows: Any, block: np.ndarray) -> None:
+        """:meth:`set` without the checks, for parameters known valid (e.g. drawn from a
+        checked :class:`rowbot_env.randomization.PlantDistribution`): ``block`` is
+        ``(13, n)`` rows of theta, accel_limit, disturbance for the robots ``rows``."""
+        if block is not self.columns:
+            self.columns[:, rows] = block
+        theta = block[0:6]
+        t1, t2, t3, t4, t5, t6 = theta
+        tau = np.minimum(t1 / t4, t2 / t6)
+        substeps = np.maximum(1, np.ceil(self.dt / np.minimum(SUBSTEP_FRACTION * tau,
+                                                              MAX_SUBSTEP_S) - 1e-9))
+        coefficients = self.coefficients
+        coefficients[0, rows] = t3 / t1
+        coefficients[1, rows] = t4 / t1
+        coefficients[2, rows] = -t5 / t2
+        coefficients[3, rows] = t6 / t2
+        coefficients[4, rows] = 1.0 / t1
+        coefficients[5, rows] = 1.0 / t2
+        coefficients[6:10, rows] = block[[6, 7, 8, 9]]
+        coefficients[10:12, rows] = block[[11, 12]]
+        if not np.array_equal(self.substeps[rows], substeps):
+            self.substeps[rows] = substeps
+            self.substep_s = self.dt / self.substeps
+            self._groups = None
 
     def substep_groups(self) -> list[tuple[int, np.ndarray | None]]:
         """``(n, robots)`` per distinct sub-step count (``robots`` None: all)."""
@@ -301,14 +330,22 @@ class Plant:
 
 
 # -------------------------------------------------------------------- integrators
+STEP_ROWS = 8
+"""Rows of :meth:`Integrator.step`'s result: the new state x, y, psi, u, omega (0-4),
+cos psi and sin psi of the new heading (5, 6), 1.0 where the robot is not
+:func:`healthy` (diverged) else 0.0 (7)."""
+
+
 class Integrator(Protocol):
     """How a batch of robots advances one control period: the one interface of every
     back-end. ``state`` is a ``(5, N)`` float64 block (rows x, y, psi, u, omega),
-    ``command`` a ``(2, N)`` block (u_ref, omega_ref); returns the new ``(5, N)``."""
+    ``heading`` ``(2, N)`` its cos psi, sin psi, ``command`` a ``(2, N)`` block (u_ref,
+    omega_ref); returns a new ``(STEP_ROWS, N)`` block (:data:`STEP_ROWS`)."""
 
     name: str
 
-    def step(self, state: np.ndarray, command: np.ndarray, plant: Plant) -> np.ndarray: ...
+    def step(self, state: np.ndarray, heading: np.ndarray, command: np.ndarray,
+             plant: Plant) -> np.ndarray: ...
 
 
 class NumpyIntegrator:
@@ -316,18 +353,22 @@ class NumpyIntegrator:
 
     name = "numpy"
 
-    def step(self, state: np.ndarray, command: np.ndarray, plant: Plant) -> np.ndarray:
+    def step(self, state: np.ndarray, heading: np.ndarray, command: np.ndarray,
+             plant: Plant) -> np.ndarray:
         coefficients, a = plant.coefficients, plant.a
         groups = plant.substep_groups()
+        out = np.empty((STEP_ROWS, state.shape[1]))
         if len(groups) == 1:
-            n = groups[0][0]
-            return np.array(_rk4_numpy(*state, *command, *coefficients, a,
-                                       plant.substep_s, n))
-        out = np.empty_like(state)
-        for n, robots in groups:
-            out[:, robots] = _rk4_numpy(*state[:, robots], *command[:, robots],
-                                        *coefficients[:, robots], a,
-                                        plant.substep_s[robots], n)
+            out[:5] = _rk4_numpy(*state, *heading, *command, *coefficients, a,
+                                 plant.substep_s, groups[0][0])
+        else:
+            for n, robots in groups:
+                out[:5, robots] = _rk4_numpy(*state[:, robots], *heading[:, robots],
+                                             *command[:, robots], *coefficients[:, robots],
+                                             a, plant.substep_s[robots], n)
+        np.cos(out[2], out=out[5])
+        np.sin(out[2], out=out[6])
+        out[7] = ~healthy(*out[:5])
         return out
 
 
@@ -337,10 +378,11 @@ class NumbaIntegrator:
 
     name = "numba"
 
-    def step(self, state: np.ndarray, command: np.ndarray, plant: Plant) -> np.ndarray:
-        out = np.empty_like(state)
-        _numba_kernel()(state, command, plant.coefficients, plant.a, plant.substep_s,
-                        plant.substeps, out)
+    def step(self, state: np.ndarray, heading: np.ndarray, command: np.ndarray,
+             plant: Plant) -> np.ndarray:
+        out = np.empty((STEP_ROWS, state.shape[1]))
+        _numba_kernel()(state, heading, command, plant.coefficients, plant.a,
+                        plant.substep_s, plant.substeps, out)
         return out
 
 
@@ -357,14 +399,19 @@ def _numba_kernel() -> Callable:
     jit = numba.njit(cache=False, fastmath=False, error_model="numpy")
     rk4_nb = jit(_bind(rk4, "_rk4_numba_source", cos=math.cos, sin=math.sin,
                        rates=jit(_bind(rates, "_rates_numba_source", clip=jit(clip)))))
+    healthy_nb = jit(healthy)
 
-    def batch(state, command, coef, a, h, n, out):  # pragma: no cover (compiled)
+    def batch(state, heading, command, coef, a, h, n, out):  # pragma: no cover (compiled)
         for i in range(state.shape[1]):
-            (out[0, i], out[1, i], out[2, i], out[3, i], out[4, i]) = rk4_nb(
+            x, y, psi, u, w = rk4_nb(
                 state[0, i], state[1, i], state[2, i], state[3, i], state[4, i],
-                command[0, i], command[1, i], coef[0, i], coef[1, i], coef[2, i],
+                heading[0, i], heading[1, i], command[0, i], command[1, i], coef[0, i], coef[1, i], coef[2, i],
                 coef[3, i], coef[4, i], coef[5, i], coef[6, i], coef[7, i], coef[8, i],
                 coef[9, i], coef[10, i], coef[11, i], a, h[i], n[i])
+            out[0, i], out[1, i], out[2, i], out[3, i], out[4, i] = x, y, psi, u, w
+            out[5, i] = math.cos(psi)
+            out[6, i] = math.sin(psi)
+            out[7, i] = 0.0 if healthy_nb(x, y, psi, u, w) else 1.0
 
     _NUMBA["kernel"] = kernel = jit(batch)
     return kernel
@@ -384,9 +431,9 @@ def make_integrator(name: str = "auto") -> Integrator:
         return NumpyIntegrator()
     try:
         kernel = _numba_kernel()
-        probe = np.zeros((5, 1))
-        kernel(probe, np.zeros((2, 1)), np.ones((len(COEFFICIENTS), 1)), 0.1,
-               np.full(1, 0.05), np.ones(1, dtype=np.int64), probe.copy())
+        kernel(np.zeros((5, 1)), np.ones((2, 1)), np.zeros((2, 1)),
+               np.ones((len(COEFFICIENTS), 1)), 0.1,
+               np.full(1, 0.05), np.ones(1, dtype=np.int64), np.zeros((STEP_ROWS, 1)))
     except Exception as why:  # ImportError, or a broken Numba/LLVM install
         if name == "numba":
             raise ImportError(f"the 'numba' integrator is unavailable: {why!r}; install "

@@ -206,7 +206,8 @@ class RobotModel:
         block = np.atleast_2d(state).T
         plant = self.plant(block.shape[1], dt)
         n = plant.substeps if substeps is None else np.full(block.shape[1], int(substeps))
-        out = np.array(_rk4_numpy(*block, *np.atleast_2d(command).T, *plant.coefficients,
+        out = np.array(_rk4_numpy(*block, np.cos(block[2]), np.sin(block[2]),
+                                  *np.atleast_2d(command).T, *plant.coefficients,
                                   plant.a, dt / n, int(n[0])))
         return out.T.reshape(state.shape)
 

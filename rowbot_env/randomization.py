@@ -50,27 +50,44 @@ class PlantDistribution:
         return dict(self.config)
 
     def sample(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(theta (6,), accel_limit (2,), disturbance (5,))`` of one episode; draws, in
-        this order and only for the options that are on: the theta choice, the spread,
-        the dynamics choice, the disturbance."""
-        theta = self.theta_choices[rng.integers(len(self.theta_choices))
-                                   if len(self.theta_choices) > 1 else 0]
-        if self.theta_spread > 0.0:
-            theta = theta * (1.0 + rng.uniform(-self.theta_spread, self.theta_spread, 6))
-        accel = self.accel_choices[rng.integers(len(self.accel_choices))
-                                   if len(self.accel_choices) > 1 else 0]
-        if self.disturbance_low is None:
-            delta = np.zeros(5)
-        else:
-            delta = rng.uniform(self.disturbance_low, self.disturbance_high)
-        return theta, accel, delta
+        """``(theta (6,), accel_limit (2,), disturbance (5,))`` of one episode
+        (:meth:`sample_block` of one generator)."""
+        block = self.sample_block([rng])[:, 0]
+        return block[0:6], block[6:8], block[8:13]
 
-    def sample_many(self, rngs: Sequence[np.random.Generator]) -> tuple[np.ndarray, ...]:
-        """:meth:`sample` of one robot per generator, stacked: ``(n, 6)``, ``(n, 2)``,
-        ``(n, 5)``."""
-        draws = [self.sample(rng) for rng in rngs]
-        return tuple(np.array([d[k] for d in draws]).reshape(len(draws), size)
-                     for k, size in enumerate((6, 2, 5)))
+    def sample_block(self, rngs: Sequence[np.random.Generator]) -> np.ndarray:
+        """The plants of one episode per generator, as the ``(13, n)`` block of
+        :meth:`rowbot_env.dynamics.Plant.write` (theta, accel_limit, disturbance rows).
+
+        Each generator draws, in this order and only for the options that are on: the
+        theta choice (``integers``), the spread (``random(6)``: theta_i times ``1 + s (2
+        r_i - 1)``), the dynamics choice (``integers``), the disturbance (``random(5)``:
+        ``low + (high - low) r``). The arithmetic runs once on the whole batch."""
+        n = len(rngs)
+        thetas, accels = self.theta_choices, self.accel_choices
+        spread, low = self.theta_spread, self.disturbance_low
+        theta_pick = np.zeros(n, dtype=np.intp)
+        accel_pick = np.zeros(n, dtype=np.intp)
+        r_theta = np.empty((n, 6)) if spread > 0.0 else None
+        r_delta = np.empty((n, 5)) if low is not None else None
+        for i, rng in enumerate(rngs):
+            if len(thetas) > 1:
+                theta_pick[i] = rng.integers(len(thetas))
+            if r_theta is not None:
+                r_theta[i] = rng.random(6)
+            if len(accels) > 1:
+                accel_pick[i] = rng.integers(len(accels))
+            if r_delta is not None:
+                r_delta[i] = rng.random(5)
+        block = np.empty((13, n))
+        theta = thetas[theta_pick]
+        if r_theta is not None:
+            theta = theta * (1.0 + spread * (2.0 * r_theta - 1.0))
+        block[0:6] = theta.T
+        block[6:8] = accels[accel_pick].T
+        block[8:13] = 0.0 if r_delta is None else (
+            low + (self.disturbance_high - low) * r_delta).T
+        return block
 
 
 def plant_distribution(model: RobotModel, *, dynamics: str | None, dt: float,

@@ -133,8 +133,7 @@ class TrackingEnv(TaskAttributes, gym.Env[np.ndarray, np.ndarray]):
             start = self.core.initial_state(self.np_random)
         self.core.reset([start])
         if self.task.plants.enabled:
-            theta, accel_limit, disturbance = self.task.plants.sample(self.np_random)
-            self.core.set_plant(theta, accel_limit, disturbance)
+            self.core.write_plant(self.task.plants.sample_block([self.np_random]))
         self._path = [(self.core.state[0], self.core.state[1])]
         if self.render_mode == "human":
             self.render()

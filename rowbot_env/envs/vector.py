@@ -274,8 +274,7 @@ class TrackingVectorEnv(TaskAttributes, VectorEnv):
         starts, from their own generators), if the task randomises them."""
         plants = self.task.plants
         if plants.enabled and len(index):
-            theta, accel_limit, disturbance = plants.sample_many([self._rng(i) for i in index])
-            self.core.set_plant(theta, accel_limit, disturbance, index)
+            self.core.write_plant(plants.sample_block([self._rng(i) for i in index]), index)
 
     # ------------------------------------------------------------------- rendering
     def _record_paths(self, index: np.ndarray | None, reset: bool = False) -> None:
