@@ -1,0 +1,234 @@
+"""A row-crop field: parallel crop rows with a headland at each end.
+
+Two frames are used:
+
+* the **world frame** (x, y) of the environments [m];
+* the **field frame** (along, lateral) [m]: origin at the start of row 0, ``along`` in the
+  driving direction of the rows (start to end), ``lateral`` to the left of it. Row ``i``
+  is the segment ``along in [0, length]`` at ``lateral = offsets[i]``.
+
+Defaults follow the virtual_maize_field benchmark (Gazebo, the Field Robot Event's
+simulator): 0.75 m between rows and a 2 m headland. Its rows are 12 m long; the default
+here is 10 m (issue 10: "4 rows of 10-12 m", so that a study run stays short).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from rowbot_env.validation import float_vector, positive_float
+
+DEFAULT_ROWS = 4
+"""Number of rows of the default field (issue 10: a small field, a short study run)."""
+DEFAULT_ROW_LENGTH = 10.0
+"""[m] row length; virtual_maize_field uses 12 m, shortened here for short runs."""
+DEFAULT_ROW_SPACING = 0.75
+"""[m] distance between row centre lines: virtual_maize_field's default row width."""
+DEFAULT_HEADLAND = 2.0
+"""[m] headland depth at each row end: virtual_maize_field's default."""
+
+# Variations of :meth:`CropField.generate` (project choices, not published figures).
+GENERATE_LENGTH_RANGE = (10.0, 12.0)
+"""[m] row length drawn uniformly (issue 10's 10-12 m; 12 m is virtual_maize_field's)."""
+GENERATE_SPACING_SD = 0.01
+"""[m] standard deviation of each gap between rows around the nominal spacing."""
+GENERATE_SPACING_CLIP = 0.03
+"""[m] the gap jitter is clipped to +- this."""
+_TOL = 1e-6  # [m] / [rad] geometric tolerance for a user's row lines
+
+
+def _rows_count(n_rows: object) -> int:
+    if isinstance(n_rows, bool) or not isinstance(n_rows, (int, np.integer)) or n_rows < 1:
+        raise ValueError(f"n_rows must be an integer >= 1, got {n_rows!r}")
+    return int(n_rows)
+
+
+@dataclass(frozen=True)
+class CropField:
+    """Parallel crop rows of equal length with a headland at each end (see the module
+    docstring for the frames).
+
+    Attributes:
+        offsets: lateral positions [m] of the row centre lines in the field frame,
+            ``offsets[0] == 0``, strictly increasing (each row left of the previous).
+        length: row length [m] > 0.
+        headland: depth [m] > 0 of the headland beyond each row end.
+        origin: world position [m] of the start of row 0.
+        heading: world direction [rad] of the rows (start to end).
+    """
+
+    offsets: tuple[float, ...] = tuple(i * DEFAULT_ROW_SPACING for i in range(DEFAULT_ROWS))
+    length: float = DEFAULT_ROW_LENGTH
+    headland: float = DEFAULT_HEADLAND
+    origin: tuple[float, float] = (0.0, 0.0)
+    heading: float = 0.0
+
+    def __post_init__(self) -> None:
+        offsets = np.asarray(self.offsets, dtype=np.float64).reshape(-1)
+        if offsets.size < 1:
+            raise ValueError(f"offsets must hold at least one row, got {self.offsets!r}")
+        if not np.all(np.isfinite(offsets)) or offsets[0] != 0.0:
+            raise ValueError(f"offsets must be finite with offsets[0] == 0, got {self.offsets!r}")
+        gaps = np.diff(offsets)
+        if np.any(gaps <= 0.0):
+            i = int(np.argmax(gaps <= 0.0))
+            raise ValueError(f"offsets must increase strictly (each row left of the previous), "
+                             f"got gap {gaps[i]!r} m between rows {i} and {i + 1}")
+        object.__setattr__(self, "offsets", tuple(float(v) for v in offsets))
+        object.__setattr__(self, "length", positive_float("length", self.length))
+        object.__setattr__(self, "headland", positive_float("headland", self.headland))
+        object.__setattr__(self, "origin", float_vector("origin", self.origin, 2))
+        object.__setattr__(self, "heading", float_vector("heading", [self.heading], 1)[0])
+
+    # ------------------------------------------------------------ construction
+    @classmethod
+    def regular(
+        cls,
+        n_rows: int = DEFAULT_ROWS,
+        length: float = DEFAULT_ROW_LENGTH,
+        spacing: float = DEFAULT_ROW_SPACING,
+        headland: float = DEFAULT_HEADLAND,
+        origin: Sequence[float] = (0.0, 0.0),
+        heading: float = 0.0,
+    ) -> CropField:
+        """``n_rows`` rows ``spacing`` [m] apart (defaults: virtual_maize_field's 0.75 m
+        rows and 2 m headland, 4 rows of 10 m)."""
+        n = _rows_count(n_rows)
+        spacing = positive_float("spacing", spacing)
+        return cls(tuple(i * spacing for i in range(n)), length, headland,
+                   tuple(origin), heading)  # type: ignore[arg-type]
+
+    @classmethod
+    def from_lines(
+        cls, lines: Sequence[Sequence[Sequence[float]]], headland: float = DEFAULT_HEADLAND
+    ) -> CropField:
+        """A field from a user's row centre lines ``[((x0, y0), (x1, y1)), ...]`` [m],
+        world frame, each from its start to its end.
+
+        The rows must be parallel and point the same way, start on one line
+        perpendicular to them, have the same length (within 1e-6 m / rad), and be listed
+        from right to left (each row to the left of the previous, looking from start to
+        end); reverse the list, or swap every start and end, if yours run the other way.
+        """
+        pts = np.asarray(lines, dtype=np.float64)
+        if pts.ndim != 3 or pts.shape[1:] != (2, 2) or pts.shape[0] < 1:
+            raise ValueError(f"lines must be a list of ((x0, y0), (x1, y1)) with at least one "
+                             f"row, got shape {pts.shape}")
+        if not np.all(np.isfinite(pts)):
+            raise ValueError("lines must be finite numbers")
+        d = pts[:, 1] - pts[:, 0]
+        lengths = np.hypot(d[:, 0], d[:, 1])
+        if np.any(lengths <= 0.0):
+            raise ValueError(f"row {int(np.argmin(lengths))} has zero length")
+        heading = math.atan2(d[0, 1], d[0, 0])
+        angles = np.angle(np.exp(1j * (np.arctan2(d[:, 1], d[:, 0]) - heading)))
+        if np.any(np.abs(angles) > _TOL):
+            i = int(np.argmax(np.abs(angles)))
+            raise ValueError(f"rows must be parallel and point the same way: row {i} is "
+                             f"{math.degrees(angles[i]):.4g} deg off row 0")
+        if np.any(np.abs(lengths - lengths[0]) > _TOL):
+            raise ValueError(f"rows must have equal lengths, got {lengths.tolist()}")
+        t = np.array([math.cos(heading), math.sin(heading)])
+        n = np.array([-t[1], t[0]])
+        rel = pts[:, 0] - pts[0, 0]
+        along0, lateral = rel @ t, rel @ n
+        if np.any(np.abs(along0) > _TOL):
+            raise ValueError(f"rows must start on one line perpendicular to them; row starts "
+                             f"are at along-row positions {along0.tolist()} m")
+        if np.any(np.diff(lateral) <= 0.0):
+            raise ValueError(f"rows must be listed right to left (each left of the previous, "
+                             f"looking from start to end); their lateral positions are "
+                             f"{lateral.tolist()} m")
+        lateral[0] = 0.0
+        return cls(tuple(lateral.tolist()), float(lengths[0]), headland,
+                   (float(pts[0, 0, 0]), float(pts[0, 0, 1])), heading)
+
+    @classmethod
+    def generate(
+        cls,
+        rng: np.random.Generator,
+        n_rows: int = DEFAULT_ROWS,
+        spacing: float = DEFAULT_ROW_SPACING,
+        headland: float = DEFAULT_HEADLAND,
+    ) -> CropField:
+        """A field drawn from ``rng``: row length uniform in :data:`GENERATE_LENGTH_RANGE`,
+        each gap ``spacing`` plus N(0, :data:`GENERATE_SPACING_SD`) clipped to
+        +- :data:`GENERATE_SPACING_CLIP`, heading uniform in [-pi, pi), origin (0, 0)."""
+        if not isinstance(rng, np.random.Generator):
+            raise TypeError(f"rng must be a numpy.random.Generator, got {rng!r}")
+        n = _rows_count(n_rows)
+        spacing = positive_float("spacing", spacing)
+        if spacing <= GENERATE_SPACING_CLIP:
+            raise ValueError(f"spacing must be > {GENERATE_SPACING_CLIP} m to be jittered, "
+                             f"got {spacing!r}")
+        length = rng.uniform(*GENERATE_LENGTH_RANGE)
+        jitter = np.clip(rng.normal(0.0, GENERATE_SPACING_SD, n - 1),
+                         -GENERATE_SPACING_CLIP, GENERATE_SPACING_CLIP)
+        offsets = np.concatenate([[0.0], np.cumsum(spacing + jitter)])
+        heading = rng.uniform(-math.pi, math.pi)
+        return cls(tuple(offsets.tolist()), float(length), headland, (0.0, 0.0), float(heading))
+
+    # ------------------------------------------------------------ geometry
+    @property
+    def n_rows(self) -> int:
+        return len(self.offsets)
+
+    @property
+    def min_spacing(self) -> float:
+        """Smallest distance [m] between neighbouring rows (inf for one row)."""
+        return float(np.min(np.diff(self.offsets))) if self.n_rows > 1 else math.inf
+
+    @property
+    def direction(self) -> np.ndarray:
+        """Unit vector of the rows (start to end), world frame."""
+        return np.array([math.cos(self.heading), math.sin(self.heading)])
+
+    @property
+    def normal(self) -> np.ndarray:
+        """Unit vector to the left of the rows, world frame."""
+        return np.array([-math.sin(self.heading), math.cos(self.heading)])
+
+    def to_field(self, xy: np.ndarray) -> np.ndarray:
+        """World points ``(..., 2)`` [m] to field-frame (along, lateral) ``(..., 2)``."""
+        rel = np.asarray(xy, dtype=np.float64) - np.asarray(self.origin)
+        return np.stack([rel @ self.direction, rel @ self.normal], axis=-1)
+
+    def to_world(self, fl: np.ndarray) -> np.ndarray:
+        """Field-frame points (along, lateral) ``(..., 2)`` [m] to the world frame."""
+        fl = np.asarray(fl, dtype=np.float64)
+        return (np.asarray(self.origin) + fl[..., :1] * self.direction
+                + fl[..., 1:2] * self.normal)
+
+    def row_line(self, i: int) -> tuple[np.ndarray, np.ndarray]:
+        """World start and end points [m] of row ``i``'s centre line."""
+        if not 0 <= int(i) < self.n_rows:
+            raise ValueError(f"row index must be in [0, {self.n_rows - 1}], got {i!r}")
+        off = self.offsets[int(i)]
+        return self.to_world(np.array([0.0, off])), self.to_world(np.array([self.length, off]))
+
+    def row_lines(self) -> np.ndarray:
+        """All row centre lines, world frame, shape ``(n_rows, 2, 2)`` (start, end)."""
+        return np.stack([np.stack(self.row_line(i)) for i in range(self.n_rows)])
+
+    def lateral_offset(self, row: np.ndarray, xy: np.ndarray) -> np.ndarray:
+        """Signed distance [m] of world points ``xy`` ``(..., 2)`` to the centre line of
+        ``row`` (int array broadcastable to ``xy.shape[:-1]``), positive to the left of
+        the row direction (start to end)."""
+        row = np.asarray(row)
+        if np.any((row < 0) | (row >= self.n_rows)):
+            raise ValueError(f"row indices must be in [0, {self.n_rows - 1}], got {row!r}")
+        return self.to_field(xy)[..., 1] - np.asarray(self.offsets)[row]
+
+    def contains(self, xy: np.ndarray, side_margin: float | None = None) -> np.ndarray:
+        """Whether world points ``(..., 2)`` lie on the field: the rows' rectangle grown
+        by the headland at both ends and by ``side_margin`` [m] (default: the headland)
+        on both sides."""
+        side = self.headland if side_margin is None else positive_float(
+            "side_margin", side_margin, allow_zero=True)
+        fl = self.to_field(xy)
+        return ((fl[..., 0] >= -self.headland) & (fl[..., 0] <= self.length + self.headland)
+                & (fl[..., 1] >= -side) & (fl[..., 1] <= self.offsets[-1] + side))
