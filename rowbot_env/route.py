@@ -1,0 +1,474 @@
+"""The row-crop route: along each row centre, a headland turn into the next row, back.
+
+The route is a :class:`~rowbot_env.trajectories.Trajectory` for the point h (Fig. 2 of
+the paper, a = 0.10 m ahead of the wheel axle), so every baseline follows it unchanged.
+It is a path of segments parametrised by arc length s [m] (straight lines, clothoids and
+circular arcs, all written as "curvature linear in s") plus a speed profile s(t):
+
+* geometry, world frame: heading ``theta(s) = theta_0 + kappa_0 sigma + kappa' sigma^2/2``
+  and curvature ``kappa(s) = kappa_0 + kappa' sigma`` in closed form; the position
+  ``p(s) = p_0 + int_0^sigma (cos theta, sin theta)`` by 24-point Gauss-Legendre
+  quadrature (exact to rounding for the short clothoids and arcs used here);
+* timing: on each segment the speed goes from v0 to v1 by a cosine ramp in time,
+  ``s_dot = v0 + (v1 - v0)(1 - cos(pi t'/tau))/2`` (C1 speed, continuous acceleration),
+  with ``s`` and ``s_ddot`` in closed form;
+* velocity ``T(s) s_dot`` and acceleration ``T(s) s_ddot + kappa N(s) s_dot^2``
+  (T the unit tangent, N the unit normal to its left), analytic.
+
+Headland turns are continuous-curvature turns as planned for field machines (clothoids
+ramping from 0 to 1/R inside Dubins-like U- and Omega-turns: Sabelhaus et al. 2013;
+Backman et al. 2015, Biosystems Engineering). Each turn is three continuous-curvature
+(CC) turns of deflections ``(-alpha, pi + 2 alpha, -alpha)`` (toward the next row
+positive), or, when the row gap allows it, the flat U-turn: a CC quarter turn, a
+straight across the headland and a CC quarter turn.
+
+* ``"u"``: the flat U-turn; with the default ``turn_radius=None`` its radius is fitted
+  to the gap (the gentlest turn that lands on the next row).
+* ``"omega"``: the three-part turn, alpha found by bisection so that it lands on the
+  next row; alpha > 0 is the Omega (bulb) turn, turning away from the next row first,
+  which field machines use when the gap is narrower than their turning circle.
+
+**Default pattern**: U-turns into the neighbouring row. The default gap of 0.75 m fits a
+flat U-turn of radius 0.30 m (clothoid length 0.5 R), above the default minimum radius
+of 0.2 m, and such a turn fits in the 2 m headland with the body clearance, so neither
+the longer Omega turn nor skipping rows (which would need the headland longer and the
+row order more complex) is needed. ``turn="auto"`` switches to the Omega turn at
+``min_turn_radius`` when the fitted U-turn would be tighter than that.
+
+Speed: rows at ``working_speed``; each turn at a lower constant speed so that
+``|omega| = kappa v`` and ``|omega_dot| = kappa' v^2`` stay within ``margin`` times the
+limits; speed changes happen on straights in the headland (before and after each turn,
+from rest at the start, to rest at the end), with ``|u_dot| <= margin u_dot_max``. The
+route starts and ends at rest in the headland and holds its last point afterwards.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from rowbot_env.field import CropField
+from rowbot_env.trajectories import Components, Trajectory
+from rowbot_env.validation import choice, positive_float
+
+# Command limits: the environments' default command_limit (|u_ref|, |omega_ref|).
+DEFAULT_SPEED_LIMIT = 1.0  # [m/s]
+DEFAULT_YAW_RATE_LIMIT = 3.0  # [rad/s]
+# Acceleration limits of the "slow" dynamics preset: the saturations published with the
+# Pioneer 3-DX model in Martins' model library (MATLAB File Exchange 44850).
+DEFAULT_ACCEL_LIMIT = 0.3  # [m/s^2]
+DEFAULT_YAW_ACCEL_LIMIT = 1.745  # [rad/s^2]
+DEFAULT_MARGIN = 0.8
+"""Fraction of every limit the route may use (project choice: room for the feedback)."""
+DEFAULT_A = 0.10
+"""[m] wheel axle to the point h (the paper, sec. IV)."""
+DEFAULT_MIN_TURN_RADIUS = 0.2
+"""[m] project choice, 2 a: on a circle of radius R the axle lags h's path by
+asin(a / R) <= 30 deg, and the point h cannot be steered on radii <= a at all."""
+DEFAULT_BODY_CLEARANCE = 0.55
+"""[m] room kept between the route and the headland's outer edge: half the robot's
+length c = 1.1 m (the paper, sec. IV)."""
+DEFAULT_WORKING_SPEED = 0.5
+"""[m/s] speed along the rows (project choice: 4 rows of 10 m in under 2 minutes)."""
+DEFAULT_CLOTHOID_RATIO = 0.5
+"""Clothoid length / turn radius (project choice: each clothoid turns 0.25 rad)."""
+TURN_PATTERNS = ("auto", "u", "omega")
+
+_GL_X, _GL_W = np.polynomial.legendre.leggauss(24)
+
+
+@dataclass(frozen=True)
+class DriveLimits:
+    """Limits the route respects for the point h, each scaled by ``margin``.
+
+    Attributes:
+        speed: |u| max [m/s]; yaw_rate: |omega| max [rad/s] (the command limits).
+        accel: |u_dot| max [m/s^2]; yaw_accel: |omega_dot| max [rad/s^2] (the
+            acceleration saturation of the dynamics preset, default "slow").
+        margin: fraction in (0, 1] of each limit the route uses.
+        a: distance [m] from the wheel axle to h.
+    """
+
+    speed: float = DEFAULT_SPEED_LIMIT
+    yaw_rate: float = DEFAULT_YAW_RATE_LIMIT
+    accel: float = DEFAULT_ACCEL_LIMIT
+    yaw_accel: float = DEFAULT_YAW_ACCEL_LIMIT
+    margin: float = DEFAULT_MARGIN
+    a: float = DEFAULT_A
+
+    def __post_init__(self) -> None:
+        for name in ("speed", "yaw_rate", "accel", "yaw_accel", "margin"):
+            object.__setattr__(self, name, positive_float(name, getattr(self, name)))
+        if self.margin > 1.0:
+            raise ValueError(f"margin must be in (0, 1], got {self.margin!r}")
+        object.__setattr__(self, "a", positive_float("a", self.a, allow_zero=True))
+
+
+# ------------------------------------------------------------------ geometry
+Piece = tuple[float, float, float]
+"""``(length [m], kappa_0 [1/m], kappa_1 [1/m])``: curvature linear in arc length."""
+
+
+def _integrate(x0: Any, y0: Any, th0: Any, k0: Any, dk: Any, sigma: Any) -> tuple[Any, Any]:
+    """Position after arc length ``sigma`` from ``(x0, y0)`` with heading ``th0`` and
+    curvature ``k0 + dk s`` (arrays broadcast), by Gauss-Legendre quadrature."""
+    tau = (np.asarray(sigma)[..., None] * (_GL_X + 1.0) / 2.0)
+    th = np.asarray(th0)[..., None] + tau * (np.asarray(k0)[..., None]
+                                             + np.asarray(dk)[..., None] * tau / 2.0)
+    w = np.asarray(sigma)[..., None] * _GL_W / 2.0
+    return x0 + np.sum(w * np.cos(th), -1), y0 + np.sum(w * np.sin(th), -1)
+
+
+def _advance(state: tuple[float, float, float], pieces: list[Piece]) -> tuple[float, float, float]:
+    """State ``(x, y, heading)`` after driving ``pieces`` from ``state``."""
+    x, y, th = state
+    for length, k0, k1 in pieces:
+        dk = (k1 - k0) / length
+        x, y = (float(v) for v in _integrate(x, y, th, k0, dk, length))
+        th += length * (k0 + k1) / 2.0
+    return x, y, th
+
+
+def cc_turn(deflection: float, radius: float, clothoid: float) -> list[Piece]:
+    """A continuous-curvature turn by ``deflection`` [rad] (> 0 left): clothoid 0 -> 1/R,
+    arc, clothoid 1/R -> 0; below ``clothoid / R`` rad, two clothoids of lower peak."""
+    if deflection == 0.0:
+        return []
+    sign, mag = math.copysign(1.0, deflection), abs(deflection)
+    if mag < clothoid / radius:
+        kp = sign * mag / clothoid
+        return [(clothoid, 0.0, kp), (clothoid, kp, 0.0)]
+    arc = (mag - clothoid / radius) * radius
+    k = sign / radius
+    return [(clothoid, 0.0, k)] + ([(arc, k, k)] if arc > 0.0 else []) + [(clothoid, k, 0.0)]
+
+
+def quarter_tangent(radius: float, clothoid: float) -> float:
+    """Tangent length [m] of a CC quarter turn: from its start to the crossing of its
+    entry and exit lines (the flat U-turn needs a row gap >= twice this)."""
+    return _advance((0.0, 0.0, 0.0), cc_turn(math.pi / 2, radius, clothoid))[0]
+
+
+def turn_pieces(gap: float, radius: float, clothoid: float, pattern: str) -> tuple[str, list[Piece]]:
+    """The pieces of a headland turn landing ``gap`` [m] > 0 to the left, heading back.
+
+    ``pattern`` ``"u"`` (flat U-turn; ``ValueError`` if the gap is narrower than two
+    quarter-turn tangents) or ``"omega"`` (three CC turns, alpha by bisection). Returns
+    the name of the turn made (``"u"`` or ``"omega"``; a three-part turn with alpha < 0
+    is reported as ``"u"``) and its pieces.
+    """
+    tangent = quarter_tangent(radius, clothoid)
+    if pattern == "u":
+        if gap < 2.0 * tangent - 1e-12:
+            raise ValueError(f"a U-turn of radius {radius:.4g} m needs a row gap >= "
+                             f"{2 * tangent:.4g} m, got {gap:.4g} m; use a smaller "
+                             f"turn_radius or turn='omega'")
+        quarter = cc_turn(math.pi / 2, radius, clothoid)
+        straight = gap - 2.0 * tangent
+        return "u", quarter + ([(straight, 0.0, 0.0)] if straight > 1e-12 else []) + quarter
+
+    def pieces(alpha: float) -> list[Piece]:
+        side = cc_turn(-alpha, radius, clothoid)
+        return side + cc_turn(math.pi + 2.0 * alpha, radius, clothoid) + side
+
+    lo, hi = -math.pi / 2, math.pi / 2  # lateral offset 2 * tangent at lo, < 0 at hi
+    if gap > 2.0 * tangent:
+        raise ValueError(f"an Omega turn of radius {radius:.4g} m lands at most "
+                         f"{2 * tangent:.4g} m aside, the row gap is {gap:.4g} m; use turn='u'")
+    for _ in range(80):
+        mid = (lo + hi) / 2.0
+        lo, hi = (mid, hi) if _advance((0.0, 0.0, 0.0), pieces(mid))[1] > gap else (lo, mid)
+    alpha = (lo + hi) / 2.0
+    return ("omega" if alpha > 0.0 else "u"), pieces(alpha)
+
+
+def _ramp_length(v0: float, v1: float, accel: float) -> float:
+    """Distance [m] of a cosine speed ramp v0 -> v1 with peak |s_ddot| = ``accel``:
+    duration tau = pi |dv| / (2 accel), distance (v0 + v1) tau / 2."""
+    return (v0 + v1) / 2.0 * math.pi * abs(v1 - v0) / (2.0 * accel)
+
+
+# --------------------------------------------------------------------- route
+class RowRoute(Trajectory):
+    """The route over a :class:`~rowbot_env.field.CropField`: rows 0, 1, ... in order,
+    row 0 from start to end, then alternating, with a headland turn between rows.
+
+    Arguments:
+        field: the field (default: :class:`CropField`'s defaults, 4 rows of 10 m).
+        working_speed: speed [m/s] along the rows, <= margin * limits.speed.
+        limits: :class:`DriveLimits` (default: command limits (1.0 m/s, 3.0 rad/s) and the
+            "slow" preset's accelerations, margin 0.8, a = 0.10 m).
+        turn: ``"auto"`` (U-turn, or Omega turn when the U-turn would be tighter than
+            ``min_turn_radius``), ``"u"`` or ``"omega"``.
+        turn_radius: arc radius [m] of the turns; ``None`` fits the U-turn to each gap
+            (capped at ``max_turn_radius``) and uses ``min_turn_radius`` for Omega turns.
+        min_turn_radius: tightest radius [m] the robot may be asked to turn, > a.
+        max_turn_radius: cap [m] of the fitted radius.
+        clothoid_ratio: clothoid length / radius, > 0.
+        body_clearance: room [m] kept between the route and the headland's outer edge.
+
+    Raises ``ValueError`` (naming the argument) for a speed above the limits, a turn
+    tighter than ``min_turn_radius``, or a turn that does not fit the headland.
+    """
+
+    period_s = None
+
+    def __init__(
+        self,
+        field: CropField | None = None,
+        *,
+        working_speed: float = DEFAULT_WORKING_SPEED,
+        limits: DriveLimits | None = None,
+        turn: str = "auto",
+        turn_radius: float | None = None,
+        min_turn_radius: float = DEFAULT_MIN_TURN_RADIUS,
+        max_turn_radius: float = 1.0,
+        clothoid_ratio: float = DEFAULT_CLOTHOID_RATIO,
+        body_clearance: float = DEFAULT_BODY_CLEARANCE,
+    ) -> None:
+        self.field = CropField() if field is None else field
+        if not isinstance(self.field, CropField):
+            raise TypeError(f"field must be a CropField, got {field!r}")
+        self.limits = DriveLimits() if limits is None else limits
+        lim, m = self.limits, self.limits.margin
+        self.working_speed = positive_float("working_speed", working_speed)
+        if self.working_speed > m * lim.speed:
+            raise ValueError(f"working_speed must be <= margin * limits.speed = "
+                             f"{m * lim.speed:.4g} m/s, got {working_speed!r}")
+        self.turn = choice("turn", turn, TURN_PATTERNS)
+        self.min_turn_radius = positive_float("min_turn_radius", min_turn_radius)
+        if self.min_turn_radius <= lim.a:
+            raise ValueError(f"min_turn_radius must be > a = {lim.a} m (h cannot be steered "
+                             f"on tighter circles), got {min_turn_radius!r}")
+        self.max_turn_radius = positive_float("max_turn_radius", max_turn_radius)
+        if turn_radius is not None:
+            turn_radius = positive_float("turn_radius", turn_radius)
+            if turn_radius < self.min_turn_radius:
+                raise ValueError(f"turn_radius {turn_radius!r} m is tighter than the robot can "
+                                 f"make (min_turn_radius = {self.min_turn_radius} m)")
+        self.turn_radius = turn_radius
+        self.clothoid_ratio = positive_float("clothoid_ratio", clothoid_ratio)
+        self.body_clearance = positive_float("body_clearance", body_clearance, allow_zero=True)
+        self.turn_patterns: tuple[str, ...] = ()
+        self.turn_radii: tuple[float, ...] = ()
+        self.turn_speeds: tuple[float, ...] = ()
+        self._build()
+
+    # ----------------------------------------------------------- planning
+    def _turn_plan(self, gap: float) -> tuple[str, float, list[Piece]]:
+        """Pattern, radius and pieces of the turn over a gap [m] > 0 (to the left)."""
+        c = self.clothoid_ratio
+        if self.turn_radius is not None:
+            r = self.turn_radius
+            pattern = self.turn
+            if pattern == "auto":
+                pattern = "u" if gap >= 2.0 * quarter_tangent(r, c * r) else "omega"
+        else:
+            fitted = min(gap / (2.0 * quarter_tangent(1.0, c)), self.max_turn_radius)
+            if self.turn == "u" and fitted < self.min_turn_radius:
+                raise ValueError(f"a U-turn over the {gap:.4g} m row gap needs radius "
+                                 f"{fitted:.4g} m, tighter than the robot can make "
+                                 f"(min_turn_radius = {self.min_turn_radius} m); use "
+                                 f"turn='omega' or 'auto'")
+            use_u = self.turn == "u" or (self.turn == "auto" and fitted >= self.min_turn_radius)
+            r = fitted if use_u else self.min_turn_radius
+            pattern = "u" if use_u else "omega"
+        name, pieces = turn_pieces(gap, r, c * r, pattern)
+        return name, r, pieces
+
+    def _turn_speed(self, radius: float) -> float:
+        """Highest constant speed [m/s] with kappa v and kappa' v^2 within the margins."""
+        lim, m = self.limits, self.limits.margin
+        return min(self.working_speed, m * lim.yaw_rate * radius,
+                   radius * math.sqrt(m * lim.yaw_accel * self.clothoid_ratio))
+
+    def _build(self) -> None:
+        f, lim = self.field, self.limits
+        acc = lim.margin * lim.accel
+        v_w = self.working_speed
+        # Pieces in the field frame: (length, k0, k1, v0, v1, row, direction).
+        plan: list[tuple[float, float, float, float, float, int, int]] = []
+        ramp = _ramp_length(0.0, v_w, acc)
+        plan.append((ramp, 0.0, 0.0, 0.0, v_w, -1, 1))
+        depth = [ramp]
+        patterns, radii, speeds = [], [], []
+        for i in range(f.n_rows):
+            direction = 1 if i % 2 == 0 else -1
+            plan.append((f.length, 0.0, 0.0, v_w, v_w, i, direction))
+            if i == f.n_rows - 1:
+                break
+            gap = f.offsets[i + 1] - f.offsets[i]
+            side = direction  # next row is to the left when driving +along
+            name, r, pieces = self._turn_plan(gap)
+            v_t = self._turn_speed(r)
+            run = _ramp_length(v_w, v_t, acc)
+            plan.append((run, 0.0, 0.0, v_w, v_t, -1, 0))
+            plan.extend((ln, side * k0, side * k1, v_t, v_t, -1, 0) for ln, k0, k1 in pieces)
+            plan.append((run, 0.0, 0.0, v_t, v_w, -1, 0))
+            depth.append(run + self._max_along(pieces))
+            patterns.append(name)
+            radii.append(r)
+            speeds.append(v_t)
+        plan.append((ramp, 0.0, 0.0, v_w, 0.0, -1, 0))
+        need = max(depth) + self.body_clearance
+        if need > f.headland + 1e-9:
+            raise ValueError(f"the route needs a headland of {need:.4g} m (speed ramps and "
+                             f"turns {max(depth):.4g} m + body_clearance "
+                             f"{self.body_clearance} m), the field's headland is "
+                             f"{f.headland} m; lower working_speed or enlarge headland")
+        self.turn_patterns, self.turn_radii = tuple(patterns), tuple(radii)
+        self.turn_speeds = tuple(speeds)
+        self._store(plan)
+
+    @staticmethod
+    def _max_along(pieces: list[Piece]) -> float:
+        """Farthest excursion [m] along the entry direction over the pieces."""
+        state, far = (0.0, 0.0, 0.0), 0.0
+        for p in pieces:
+            for frac in np.linspace(0.1, 1.0, 10):
+                x = _advance(state, [(p[0] * frac, p[1], p[1] + (p[2] - p[1]) * frac)])[0]
+                far = max(far, x)
+            state = _advance(state, [p])
+        return far
+
+    def _store(self, plan: list[tuple[float, float, float, float, float, int, int]]) -> None:
+        """Segment tables (world frame) and timing from the field-frame plan."""
+        f = self.field
+        arr = np.array(plan, dtype=np.float64)
+        length, k0, k1, v0, v1 = arr[:, :5].T
+        self._row = arr[:, 5].astype(int)
+        self._dir = arr[:, 6].astype(int)
+        n = len(plan)
+        x0, y0, th0 = np.empty(n), np.empty(n), np.empty(n)
+        state = (-plan[0][0], 0.0, 0.0)  # field frame: the start ramp ends at row 0's start
+        for j, p in enumerate(plan):
+            x0[j], y0[j], th0[j] = state
+            state = _advance(state, [p[:3]])
+            if self._row[j] >= 0:  # snap the row onto its centre line (turn error ~1e-12 m)
+                start = 0.0 if self._dir[j] > 0 else f.length
+                err = math.hypot(x0[j] - start, y0[j] - f.offsets[self._row[j]])
+                assert err < 1e-6, f"route misses row {self._row[j]} by {err} m"
+                x0[j], y0[j] = start, f.offsets[self._row[j]]
+                th0[j] = 0.0 if self._dir[j] > 0 else math.pi
+                state = (start + self._dir[j] * f.length, y0[j], th0[j])
+        world = f.to_world(np.stack([x0, y0], -1))
+        self._x0, self._y0 = world[:, 0], world[:, 1]
+        self._th0 = th0 + f.heading
+        self._k0, self._dk, self._len = k0, (k1 - k0) / length, length
+        self._s0 = np.concatenate([[0.0], np.cumsum(length)[:-1]])
+        self._v0, self._dv = v0, v1 - v0
+        self._tau = 2.0 * length / (v0 + v1)
+        self._t0 = np.concatenate([[0.0], np.cumsum(self._tau)[:-1]])
+        self.length_m = float(np.sum(length))
+        self.duration_s = float(np.sum(self._tau))
+
+    # ----------------------------------------------------------- evaluation
+    def progress(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Arc length s [m], s_dot [m/s] and s_ddot [m/s^2] at times ``t`` [s]; at rest
+        at the start before t = 0 and at the end after :attr:`duration_s`."""
+        t = np.asarray(t, dtype=np.float64)
+        tc = np.clip(t, 0.0, self.duration_s)
+        j = np.clip(np.searchsorted(self._t0, tc, side="right") - 1, 0, len(self._t0) - 1)
+        tp, tau, v0, dv = tc - self._t0[j], self._tau[j], self._v0[j], self._dv[j]
+        ph = math.pi * tp / tau
+        s = self._s0[j] + v0 * tp + dv / 2.0 * (tp - tau / math.pi * np.sin(ph))
+        sd = v0 + dv / 2.0 * (1.0 - np.cos(ph))
+        sdd = dv * math.pi / (2.0 * tau) * np.sin(ph)
+        moving = (t > 0.0) & (t < self.duration_s)
+        return s, np.where(moving, sd, 0.0), np.where(moving, sdd, 0.0)
+
+    def segment_at(self, s: np.ndarray) -> np.ndarray:
+        """Index of the segment holding arc length ``s`` [m]."""
+        j = np.searchsorted(self._s0, np.asarray(s, dtype=np.float64), side="right") - 1
+        return np.clip(j, 0, len(self._s0) - 1)
+
+    def geometry(self, s: np.ndarray) -> tuple[np.ndarray, ...]:
+        """World position ``x, y`` [m], heading [rad] and curvature [1/m] at arc length
+        ``s`` [m] (clipped to the route)."""
+        s = np.clip(np.asarray(s, dtype=np.float64), 0.0, self.length_m)
+        j = self.segment_at(s)
+        sig = s - self._s0[j]
+        k0, dk = self._k0[j], self._dk[j]
+        x, y = _integrate(self._x0[j], self._y0[j], self._th0[j], k0, dk, sig)
+        return x, y, self._th0[j] + sig * (k0 + dk * sig / 2.0), k0 + dk * sig
+
+    def evaluate(self, t: np.ndarray) -> Components:
+        s, sd, sdd = self.progress(t)
+        x, y, th, k = self.geometry(s)
+        c, sn = np.cos(th), np.sin(th)
+        return (x, y, c * sd, sn * sd, c * sdd - sn * k * sd * sd, sn * sdd + c * k * sd * sd)
+
+    def start_heading(self) -> float:
+        """Heading [rad] of the route at its start (it starts at rest), world frame."""
+        return float(self._th0[0])
+
+    def drive(self, t: np.ndarray) -> dict[str, np.ndarray]:
+        """The route's own speed, yaw rate and their derivatives at ``t`` for h moving
+        along it: ``u ~ s_dot``, ``omega ~ kappa s_dot``, ``u_dot ~ s_ddot``,
+        ``omega_dot ~ kappa' s_dot^2 + kappa s_ddot`` (exact for a = 0; the axle's lag
+        behind h changes them slightly, which the limits' margin absorbs)."""
+        s, sd, sdd = self.progress(t)
+        j = self.segment_at(s)
+        k = self.geometry(s)[3]
+        return {"u": sd, "omega": k * sd, "u_dot": sdd,
+                "omega_dot": self._dk[j] * sd * sd + k * sdd, "kappa": k}
+
+    # ----------------------------------------------------------- rows
+    def row_at(self, s: np.ndarray) -> np.ndarray:
+        """Row index at arc length ``s`` [m], -1 in the headland."""
+        return self._row[self.segment_at(np.clip(s, 0.0, self.length_m))]
+
+    def row_of(self, t: np.ndarray) -> np.ndarray:
+        """Row index driven at time ``t`` [s], -1 in the headland."""
+        return self.row_at(self.progress(t)[0])
+
+    def in_row(self, t: np.ndarray) -> np.ndarray:
+        """Whether the route is inside a row (spraying) at ``t`` [s]."""
+        return self.row_of(t) >= 0
+
+    def spray_row(self, t0: np.ndarray, t1: np.ndarray) -> np.ndarray:
+        """Row sprayed over the step ``[t0, t1]``: the row at ``t0``, else at ``t1`` (so
+        that neither row end is lost to a step straddling it), -1 if neither."""
+        r0 = self.row_of(t0)
+        return np.where(r0 >= 0, r0, self.row_of(t1))
+
+    @property
+    def row_times(self) -> np.ndarray:
+        """Entry and exit times [s] of each row, shape ``(n_rows, 2)``, in row order."""
+        rows = self._row >= 0
+        times = np.stack([self._t0[rows], self._t0[rows] + self._tau[rows]], -1)
+        return times[np.argsort(self._row[rows])]
+
+    def row_direction(self, row: np.ndarray) -> np.ndarray:
+        """+1 if ``row`` is driven from its start to its end, -1 if back."""
+        return np.where(np.asarray(row) % 2 == 0, 1, -1)
+
+    def row_line(self, row: int) -> tuple[np.ndarray, np.ndarray]:
+        """World entry and exit points [m] of ``row``'s centre line, in driving order."""
+        start, end = self.field.row_line(row)
+        return (start, end) if int(row) % 2 == 0 else (end, start)
+
+    def lateral_error(self, t: np.ndarray, xy: np.ndarray) -> np.ndarray:
+        """Signed distance [m] of world points ``xy`` ``(..., 2)`` to the centre line of
+        the row driven at ``t`` (broadcast to ``xy.shape[:-1]``), positive to the left of
+        the driving direction; NaN in the headland."""
+        xy = np.asarray(xy, dtype=np.float64)
+        row = np.broadcast_to(self.row_of(t), xy.shape[:-1])
+        safe = np.maximum(row, 0)
+        err = self.field.lateral_offset(safe, xy) * self.row_direction(safe)
+        return np.where(row >= 0, err, np.nan)
+
+    def polyline(self, step: float = 0.05) -> np.ndarray:
+        """World points ``(n, 2)`` [m] along the route every ``step`` m (for drawing)."""
+        step = positive_float("step", step)
+        s = np.linspace(0.0, self.length_m, max(2, math.ceil(self.length_m / step) + 1))
+        x, y, _, _ = self.geometry(s)
+        return np.stack([x, y], -1)
+
+    def __repr__(self) -> str:
+        return (f"RowRoute(field={self.field!r}, working_speed={self.working_speed}, "
+                f"turn={self.turn!r}, turn_patterns={self.turn_patterns}, "
+                f"duration_s={self.duration_s:.4g})")
