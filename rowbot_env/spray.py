@@ -1,0 +1,256 @@
+"""Weeds along the crop rows, the nozzle array that treats them, and crop damage by the
+wheels; pure NumPy, for a batch of N robots, world frame unless said otherwise.
+
+The paper's robot sprays individual weeds with a drop-on-demand nozzle array only
+slightly wider than the crop row (the paper, sec. I; Utstumo et al. 2018, "Robotic
+in-row weed control in vegetables", Computers and Electronics in Agriculture, whose
+nozzles sit on a 6 mm x 6 mm grid), so a few centimetres of lateral error leave weeds
+untreated. A weed on the row line is hit under a Gaussian lateral error of standard
+deviation sigma with probability ``erf(w / (2 sigma sqrt 2))`` for an array of width w
+(derived, see :func:`hit_probability`).
+
+Spraying is on only inside a row and off in the headland, as the Asterix robot does
+(it stops spraying at the row end, turns, and resumes once aligned on the next row).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from rowbot_env.field import CropField
+from rowbot_env.validation import positive_float
+
+DEFAULT_WEED_DENSITY = 50.0
+"""[weeds/m^2] in the weed band; published in-row densities in vegetables are about 30
+to 100 weeds/m^2 (Swedish organic carrots; a Danish estimate of 100 weeds/m^2)."""
+DEFAULT_BAND_WIDTH = 0.10
+"""[m] width of the band around each row line where weeds grow (project choice)."""
+DEFAULT_ARRAY_WIDTH = 0.15
+"""[m] nozzle array width: the band plus 2.5 cm each side, "only slightly wider than the
+crop row" (the paper, sec. I); with the 1.4 cm lateral standard deviation of RTK-guided
+field machines (Carballido et al. 2014) a 2.5 cm margin hits about 92 % (issue 10)."""
+DEFAULT_TRACK_WIDTH = 1.0
+"""[m] distance between the drive wheels: the robot's width d = 1.0 m (the paper, sec. IV)."""
+DEFAULT_A = 0.10
+"""[m] wheel axle to the point h (the paper, sec. IV)."""
+DEFAULT_ROW_HALF_WIDTH = 0.05
+"""[m] half-width of the crop strip a wheel must not touch (project choice: half the weed
+band)."""
+
+
+def hit_probability(width: float, sigma: float) -> float:
+    """Probability that an array of width ``width`` [m] centred with a Gaussian lateral
+    error of standard deviation ``sigma`` [m] covers a weed on the row line:
+    ``erf(width / (2 sigma sqrt 2))`` (erf(R / (sigma sqrt 2)) for a half-width R)."""
+    return math.erf(positive_float("width", width) / (2.0 * positive_float("sigma", sigma)
+                                                      * math.sqrt(2.0)))
+
+
+@dataclass(frozen=True)
+class Weeds:
+    """Weeds of one field: world positions ``xy`` ``(M, 2)`` [m], the ``row`` ``(M,)`` each
+    grows along, and field-frame ``along`` (from the row start) and ``lateral`` (from the
+    row line, left positive) ``(M,)`` [m]."""
+
+    xy: np.ndarray
+    row: np.ndarray
+    along: np.ndarray
+    lateral: np.ndarray
+
+    @classmethod
+    def at(cls, field: CropField, row: Sequence[int], along: Sequence[float],
+           lateral: Sequence[float]) -> Weeds:
+        """Hand-placed weeds: ``row`` index, ``along`` and ``lateral`` [m] in the field frame."""
+        row_a = np.asarray(row, dtype=int).reshape(-1)
+        along_a = np.asarray(along, dtype=np.float64).reshape(-1)
+        lat_a = np.asarray(lateral, dtype=np.float64).reshape(-1)
+        if not row_a.shape == along_a.shape == lat_a.shape:
+            raise ValueError(f"row, along and lateral must have equal lengths, got "
+                             f"{row_a.shape}, {along_a.shape}, {lat_a.shape}")
+        if np.any((row_a < 0) | (row_a >= field.n_rows)):
+            raise ValueError(f"row indices must be in [0, {field.n_rows - 1}], got {row_a}")
+        offsets = np.asarray(field.offsets)[row_a]
+        xy = field.to_world(np.stack([along_a, offsets + lat_a], -1)).reshape(-1, 2)
+        return cls(xy, row_a, along_a, lat_a)
+
+    def __len__(self) -> int:
+        return len(self.row)
+
+
+def scatter_weeds(
+    field: CropField,
+    rng: np.random.Generator,
+    density: float = DEFAULT_WEED_DENSITY,
+    band_width: float = DEFAULT_BAND_WIDTH,
+    lateral_sd: float | None = None,
+) -> Weeds:
+    """Weeds along every row of ``field``, drawn from ``rng``.
+
+    Per row, a Poisson number with mean ``density`` [weeds/m^2] times the band area
+    (row length x ``band_width`` [m]); ``along`` uniform over the row; ``lateral``
+    uniform across the band, or N(0, ``lateral_sd``) if given (the band then sets only the
+    count). ``band_width`` must be below the row spacing.
+    """
+    if not isinstance(rng, np.random.Generator):
+        raise TypeError(f"rng must be a numpy.random.Generator, got {rng!r}")
+    density = positive_float("density", density, allow_zero=True)
+    band_width = positive_float("band_width", band_width)
+    if band_width >= field.min_spacing:
+        raise ValueError(f"band_width must be below the row spacing {field.min_spacing:.4g} "
+                         f"m, got {band_width!r}")
+    counts = rng.poisson(density * field.length * band_width, field.n_rows)
+    row = np.repeat(np.arange(field.n_rows), counts)
+    along = rng.uniform(0.0, field.length, row.size)
+    if lateral_sd is None:
+        lateral = rng.uniform(-band_width / 2.0, band_width / 2.0, row.size)
+    else:
+        lateral = rng.normal(0.0, positive_float("lateral_sd", lateral_sd), row.size)
+    return Weeds.at(field, row, along, lateral)
+
+
+def _batch(weeds: Weeds | Sequence[Weeds]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Padded ``xy`` ``(N, M, 2)``, ``row`` ``(N, M)`` (-1 = padding) and ``valid``."""
+    sets = [weeds] if isinstance(weeds, Weeds) else list(weeds)
+    if not sets or not all(isinstance(w, Weeds) for w in sets):
+        raise TypeError("weeds must be a Weeds or a non-empty sequence of Weeds (one per robot)")
+    m = max(len(w) for w in sets)
+    xy = np.zeros((len(sets), m, 2))
+    row = np.full((len(sets), m), -1)
+    for i, w in enumerate(sets):
+        xy[i, :len(w)], row[i, :len(w)] = w.xy, w.row
+    return xy, row, row >= 0
+
+
+class NozzleArray:
+    """Treated/missed accounting for a nozzle array of ``width`` [m] across the robot at
+    h, perpendicular to the heading, for N robots each with its own weeds.
+
+    Call :meth:`update` once per control step with h and the heading psi before and after
+    the step and the row sprayed over the step (-1: spraying off). A weed of row r is
+    *passed* when the array's line (through h, across the heading) crosses it while the
+    robot sprays row r; it is *treated* if at that crossing (linear interpolation between
+    the two steps) it lies within ``width / 2`` of h along the array. Missed = passed -
+    treated. Flags are sticky: a weed is treated at most once.
+
+    Arguments:
+        weeds: one :class:`Weeds` (N = 1) or one per robot.
+        width: array width [m], below the field's row spacing if ``field`` is given.
+        field: optional, to check the width against the row spacing.
+    """
+
+    def __init__(self, weeds: Weeds | Sequence[Weeds], width: float = DEFAULT_ARRAY_WIDTH,
+                 field: CropField | None = None) -> None:
+        self.width = positive_float("width", width)
+        if field is not None and self.width >= field.min_spacing:
+            raise ValueError(f"width (the nozzle array, {self.width!r} m) must be below the row "
+                             f"spacing {field.min_spacing:.4g} m")
+        self.xy, self.row, self.valid = _batch(weeds)
+        self.passed = np.zeros(self.row.shape, dtype=bool)
+        self.treated = np.zeros(self.row.shape, dtype=bool)
+
+    @property
+    def n_robots(self) -> int:
+        return self.row.shape[0]
+
+    def reset(self) -> None:
+        """Forget what was passed and treated."""
+        self.passed[:] = False
+        self.treated[:] = False
+
+    def _frame(self, h: np.ndarray, psi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Body-frame (ahead, left) coordinates ``(N, M)`` of every weed relative to h."""
+        h = np.asarray(h, dtype=np.float64).reshape(self.n_robots, 1, 2)
+        psi = np.asarray(psi, dtype=np.float64).reshape(self.n_robots, 1)
+        d = self.xy - h
+        c, s = np.cos(psi), np.sin(psi)
+        return d[..., 0] * c + d[..., 1] * s, -d[..., 0] * s + d[..., 1] * c
+
+    def update(self, h_prev: np.ndarray, psi_prev: np.ndarray, h: np.ndarray,
+               psi: np.ndarray, row: np.ndarray) -> np.ndarray:
+        """Account for one step; ``h_*`` ``(N, 2)`` [m], ``psi_*`` ``(N,)`` [rad], ``row``
+        ``(N,)`` int. Returns the number of weeds treated in this step ``(N,)``."""
+        ahead0, left0 = self._frame(h_prev, psi_prev)
+        ahead1, left1 = self._frame(h, psi)
+        crossed = (ahead0 > 0.0) != (ahead1 > 0.0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            frac = np.where(crossed, ahead0 / (ahead0 - ahead1), 0.0)
+        lateral = left0 + frac * (left1 - left0)
+        row = np.asarray(row, dtype=int).reshape(self.n_robots, 1)
+        passing = crossed & self.valid & (row >= 0) & (self.row == row)
+        hit = passing & (np.abs(lateral) <= self.width / 2.0) & ~self.treated
+        self.passed |= passing
+        self.treated |= hit
+        return hit.sum(axis=1)
+
+    def counts(self) -> dict[str, np.ndarray]:
+        """``total``, ``passed``, ``treated`` and ``missed`` weeds per robot ``(N,)``."""
+        passed = self.passed.sum(axis=1)
+        treated = self.treated.sum(axis=1)
+        return {"total": self.valid.sum(axis=1), "passed": passed, "treated": treated,
+                "missed": passed - treated}
+
+
+class CropDamage:
+    """Counts wheels running onto crop rows, for N robots.
+
+    The drive wheels sit on the axle, ``a`` [m] behind h, at +- ``track_width / 2`` [m]
+    across the heading. An event is a wheel entering the strip of half-width
+    ``row_half_width`` [m] around a row line (with the row's along-row extent), or jumping
+    across it within one step.
+    """
+
+    def __init__(self, field: CropField, n_robots: int = 1, track_width: float = DEFAULT_TRACK_WIDTH,
+                 a: float = DEFAULT_A, row_half_width: float = DEFAULT_ROW_HALF_WIDTH) -> None:
+        self.field = field
+        self.n_robots = int(n_robots)
+        if self.n_robots < 1:
+            raise ValueError(f"n_robots must be >= 1, got {n_robots!r}")
+        self.track_width = positive_float("track_width", track_width)
+        self.a = positive_float("a", a, allow_zero=True)
+        self.row_half_width = positive_float("row_half_width", row_half_width)
+        if 2.0 * self.row_half_width >= field.min_spacing:
+            raise ValueError(f"row_half_width must be below half the row spacing "
+                             f"{field.min_spacing / 2:.4g} m, got {row_half_width!r}")
+        self.events = np.zeros(self.n_robots, dtype=int)
+        self._prev: np.ndarray | None = None
+        self._inside: np.ndarray | None = None
+
+    def wheels(self, h: np.ndarray, psi: np.ndarray) -> np.ndarray:
+        """World positions ``(N, 2, 2)`` [m] of the (left, right) wheels."""
+        h = np.asarray(h, dtype=np.float64).reshape(self.n_robots, 2)
+        psi = np.asarray(psi, dtype=np.float64).reshape(self.n_robots)
+        fwd = np.stack([np.cos(psi), np.sin(psi)], -1)
+        left = np.stack([-fwd[:, 1], fwd[:, 0]], -1)
+        axle = h - self.a * fwd
+        half = self.track_width / 2.0
+        return np.stack([axle + half * left, axle - half * left], axis=1)
+
+    def _lateral(self, h: np.ndarray, psi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Per wheel and row: offset from the row line ``(N, 2, R)`` and along-row
+        position inside the rows' extent ``(N, 2, 1)``."""
+        fl = self.field.to_field(self.wheels(h, psi))
+        within = (fl[..., :1] >= 0.0) & (fl[..., :1] <= self.field.length)
+        return fl[..., 1:2] - np.asarray(self.field.offsets), within
+
+    def reset(self, h: np.ndarray, psi: np.ndarray) -> None:
+        """Start counting from pose (h, psi): no event for a wheel already on a row."""
+        self.events[:] = 0
+        lat, within = self._lateral(h, psi)
+        self._prev, self._inside = lat, within & (np.abs(lat) <= self.row_half_width)
+
+    def update(self, h: np.ndarray, psi: np.ndarray) -> np.ndarray:
+        """Account for the step to pose (h, psi); returns the events of this step ``(N,)``."""
+        if self._prev is None or self._inside is None:
+            self.reset(h, psi)
+            return np.zeros(self.n_robots, dtype=int)
+        lat, within = self._lateral(h, psi)
+        lo, hi = np.minimum(lat, self._prev), np.maximum(lat, self._prev)
+        touched = within & (lo <= self.row_half_width) & (hi >= -self.row_half_width)
+        new = (touched & ~self._inside).sum(axis=(1, 2))
+        self._prev, self._inside = lat, within & (np.abs(lat) <= self.row_half_width)
+        self.events += new
+        return new
