@@ -7,6 +7,7 @@ name                controller                              paper
 ``dynamic``         dynamic controller, fixed theta_hat     eqs. 12-14, 19, sec. III-B
 ``adaptive_dynamic``dynamic controller + on-line estimator  eq. 36 (25-34), sec. III-D
 ``mrac``            direct MRAC with leakage                Table I, eq. 56, sec. III-E
+``pure_pursuit``    pure pursuit on the preview points      (a practitioner's baseline)
 =================== ======================================= ==========================
 
 Each follows Stable-Baselines3's ``predict`` protocol, so
@@ -34,11 +35,12 @@ from baselines.dynamic import PAPER_THETA_HAT0, DynamicController
 from baselines.estimator import ParameterEstimator
 from baselines.kinematic import KinematicController
 from baselines.mrac import MRACController
+from baselines.pure_pursuit import PurePursuitController
 
 CONTROLLERS: dict[str, type[BaselineController]] = {
     cls.name: cls
     for cls in (KinematicController, DynamicController, AdaptiveDynamicController,
-                MRACController)
+                MRACController, PurePursuitController)
 }
 """The baselines by name."""
 
@@ -61,5 +63,5 @@ def make(name: str, env: Any, **gains: Any) -> BaselineController:
 __all__ = [
     "CONTROLLERS", "PAPER_THETA_HAT0", "AdaptiveDynamicController", "BaselineController",
     "ControllerContext", "DynamicController", "KinematicController", "MRACController",
-    "ParameterEstimator", "controller_context", "make",
+    "ParameterEstimator", "PurePursuitController", "controller_context", "make",
 ]
