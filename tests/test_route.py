@@ -126,3 +126,33 @@ def test_generated_and_rotated_fields_give_valid_routes():
 def test_bad_routes_are_clear_errors(kwargs, word):
     with pytest.raises(ValueError, match=word):
         RowRoute(**kwargs)
+
+
+def test_the_true_theta_dynamic_controller_follows_the_route_inside_the_limits(route):
+    """On the figure eight's core with the route as its trajectory, dynamics "slow": the
+    command never saturates (max |u_ref| 0.69 m/s, |omega_ref| 0.84 rad/s) and the
+    accelerations stay below the motor's caps (measured 0.24 m/s^2, 1.09 rad/s^2)."""
+    import gymnasium as gym
+
+    import baselines
+    import rowbot_env
+
+    steps = math.ceil(route.duration_s / 0.05)
+    env = gym.make(rowbot_env.FIGURE_EIGHT_ID, trajectory=route, dynamics="slow",
+                   max_episode_steps=steps, start_position_std=0.0, start_heading_std=0.0)
+    controller = baselines.make("dynamic", env, theta_hat=env.unwrapped.config["theta"])
+    obs, _ = env.reset(seed=0)
+    errors, velocity, first, done = [], [], True, False
+    while not done:
+        raw = controller.act(env.unwrapped.observation_layout.split(obs[None].astype(float)),
+                             np.array([first]))[0]
+        assert np.all(np.abs(raw) < np.array(env.unwrapped.command_limit))  # no saturation
+        action, _ = controller.predict(obs, episode_start=first)
+        obs, _, terminated, truncated, info = env.step(action)
+        first, done = False, terminated or truncated
+        errors.append(info["tracking_error"])
+        velocity.append(info["state"][3:5])
+    assert not terminated and len(errors) == steps
+    assert max(errors) < 0.005  # measured 0.43 mm
+    rates = np.abs(np.diff(np.array(velocity), axis=0)) / 0.05
+    assert rates[:, 0].max() < DriveLimits().accel and rates[:, 1].max() < DriveLimits().yaw_accel
