@@ -45,6 +45,7 @@ route starts and ends at rest in the headland and holds its last point afterward
 from __future__ import annotations
 
 import math
+from bisect import bisect_right
 from dataclasses import dataclass
 from typing import Any
 
@@ -78,6 +79,7 @@ DEFAULT_CLOTHOID_RATIO = 0.5
 TURN_PATTERNS = ("auto", "u", "omega")
 
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(24)
+_GL_NODES = tuple(zip(((_GL_X + 1.0) / 2.0).tolist(), (_GL_W / 2.0).tolist()))
 
 
 @dataclass(frozen=True)
@@ -364,6 +366,8 @@ class RowRoute(Trajectory):
         self._t0 = np.concatenate([[0.0], np.cumsum(self._tau)[:-1]])
         self.length_m = float(np.sum(length))
         self.duration_s = float(np.sum(self._tau))
+        self._lists = {k: getattr(self, k).tolist() for k in (
+            "_t0", "_tau", "_v0", "_dv", "_s0", "_x0", "_y0", "_th0", "_k0", "_dk")}
 
     # ----------------------------------------------------------- evaluation
     def progress(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -399,6 +403,33 @@ class RowRoute(Trajectory):
         s, sd, sdd = self.progress(t)
         x, y, th, k = self.geometry(s)
         c, sn = np.cos(th), np.sin(th)
+        return (x, y, c * sd, sn * sd, c * sdd - sn * k * sd * sd, sn * sdd + c * k * sd * sd)
+
+    def evaluate_scalar(self, t: float) -> Components:
+        """:meth:`evaluate` at one time, as Python floats (the same formulas in ``math``)."""
+        L, t = self._lists, float(t)
+        tc = min(max(t, 0.0), self.duration_s)
+        j = max(bisect_right(L["_t0"], tc) - 1, 0)
+        tp, tau, v0, dv = tc - L["_t0"][j], L["_tau"][j], L["_v0"][j], L["_dv"][j]
+        ph = math.pi * tp / tau
+        s = L["_s0"][j] + v0 * tp + dv / 2.0 * (tp - tau / math.pi * math.sin(ph))
+        moving = 0.0 < t < self.duration_s
+        sd = v0 + dv / 2.0 * (1.0 - math.cos(ph)) if moving else 0.0
+        sdd = dv * math.pi / (2.0 * tau) * math.sin(ph) if moving else 0.0
+        s = min(max(s, 0.0), self.length_m)
+        i = max(bisect_right(L["_s0"], s) - 1, 0)
+        sig, th0, k0, dk = s - L["_s0"][i], L["_th0"][i], L["_k0"][i], L["_dk"][i]
+        x, y = L["_x0"][i], L["_y0"][i]
+        if k0 == 0.0 and dk == 0.0:
+            x, y = x + sig * math.cos(th0), y + sig * math.sin(th0)
+        else:
+            for node, weight in _GL_NODES:
+                tau_n = sig * node
+                th_n = th0 + tau_n * (k0 + dk * tau_n / 2.0)
+                x += sig * weight * math.cos(th_n)
+                y += sig * weight * math.sin(th_n)
+        th, k = th0 + sig * (k0 + dk * sig / 2.0), k0 + dk * sig
+        c, sn = math.cos(th), math.sin(th)
         return (x, y, c * sd, sn * sd, c * sdd - sn * k * sd * sd, sn * sdd + c * k * sd * sd)
 
     def start_heading(self) -> float:

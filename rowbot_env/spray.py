@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rowbot_env.field import CropField
+from rowbot_env.route import DEFAULT_A
 from rowbot_env.validation import positive_float
 
 DEFAULT_WEED_DENSITY = 50.0
@@ -35,8 +36,6 @@ crop row" (the paper, sec. I); with the 1.4 cm lateral standard deviation of RTK
 field machines (Carballido et al. 2014) a 2.5 cm margin hits about 92 % (issue 10)."""
 DEFAULT_TRACK_WIDTH = 1.0
 """[m] distance between the drive wheels: the robot's width d = 1.0 m (the paper, sec. IV)."""
-DEFAULT_A = 0.10
-"""[m] wheel axle to the point h (the paper, sec. IV)."""
 DEFAULT_ROW_HALF_WIDTH = 0.05
 """[m] half-width of the crop strip a wheel must not touch (project choice: half the weed
 band)."""

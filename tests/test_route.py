@@ -41,8 +41,10 @@ def test_route_is_continuous_and_starts_and_ends_at_rest(route, samples):
     assert step.max() < 0.6 * (t[1] - t[0]) * 1.0001  # never faster than the working speed
     for v in (vx, vy, ax, ay):
         assert abs(v[0]) < 1e-12 and abs(v[-1]) < 1e-12
-    np.testing.assert_allclose(route.evaluate_scalar(0.5), [c[0] for c in
-                                                             route.evaluate(np.array([0.5]))])
+    every = slice(None, None, 97)  # about 1200 times, every kind of segment
+    scalar = np.array([route.evaluate_scalar(float(x)) for x in t[every]]).T
+    np.testing.assert_allclose(scalar, np.array(route.evaluate(t[every])), rtol=0, atol=1e-12)
+    assert all(isinstance(v, float) for v in route.evaluate_scalar(3.0))
 
 
 def test_curvature_is_continuous_and_bounded(route):
