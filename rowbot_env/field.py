@@ -223,6 +223,19 @@ class CropField:
             raise ValueError(f"row indices must be in [0, {self.n_rows - 1}], got {row!r}")
         return self.to_field(xy)[..., 1] - np.asarray(self.offsets)[row]
 
+    def row_at(self, xy: np.ndarray) -> np.ndarray:
+        """Row whose strip holds world points ``xy`` ``(..., 2)`` [m]: along-row position in
+        ``[0, length]`` and nearest row line, within half the gap to each neighbour (the
+        outer rows: half the smallest gap outward); -1 elsewhere (the headland)."""
+        fl = self.to_field(xy)
+        off = np.asarray(self.offsets)
+        half = self.min_spacing / 2.0 if self.n_rows > 1 else self.headland
+        edges = np.concatenate([[off[0] - half], (off[:-1] + off[1:]) / 2.0, [off[-1] + half]])
+        row = np.searchsorted(edges, fl[..., 1], side="right") - 1
+        inside = ((fl[..., 0] >= 0.0) & (fl[..., 0] <= self.length)
+                  & (row >= 0) & (row < self.n_rows))
+        return np.where(inside, row, -1)
+
     def contains(self, xy: np.ndarray, side_margin: float | None = None) -> np.ndarray:
         """Whether world points ``(..., 2)`` lie on the field: the rows' rectangle grown
         by the headland at both ends and by ``side_margin`` [m] (default: the headland)

@@ -129,7 +129,8 @@ class NozzleArray:
     h, perpendicular to the heading, for N robots each with its own weeds.
 
     Call :meth:`update` once per control step with h and the heading psi before and after
-    the step and the row sprayed over the step (-1: spraying off). A weed of row r is
+    the step and the row sprayed over the step (-1: spraying off): the row the robot is
+    in, ``CropField.row_at(h)``, or the route's, ``RowRoute.spray_row(t0, t1)``. A weed of row r is
     *passed* when the array's line (through h, across the heading) crosses it while the
     robot sprays row r; it is *treated* if at that crossing (linear interpolation between
     the two steps) it lies within ``width / 2`` of h along the array. Missed = passed -

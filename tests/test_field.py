@@ -68,3 +68,22 @@ def test_generate_is_seeded_and_small():
     assert np.all(np.abs(np.diff(a.offsets) - 0.75) <= 0.03)
     with pytest.raises(TypeError, match="Generator"):
         CropField.generate(3)
+
+
+def test_row_at_finds_the_strip_of_each_row_and_the_headland():
+    f = CropField.regular(n_rows=3, spacing=0.5, origin=(1.0, 2.0), heading=2.0)
+    fl = np.array([[5.0, 0.0], [5.0, 0.24], [5.0, 0.26], [5.0, 1.2], [5.0, 1.26],
+                   [-0.1, 0.5], [10.1, 0.5], [0.01, -0.2]])
+    np.testing.assert_array_equal(f.row_at(f.to_world(fl)), [0, 0, 1, 2, -1, -1, -1, 0])
+
+
+def test_core_modules_do_not_import_the_environments():
+    import ast
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1] / "rowbot_env"
+    for name in ("field.py", "route.py", "spray.py"):
+        tree = ast.parse((root / name).read_text())
+        imported = [n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)]
+        imported += [a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names]
+        assert not [m for m in imported if m and m.startswith("rowbot_env.envs")], name
