@@ -105,6 +105,7 @@ def test_exact_tracking_of_the_route_treats_all_weeds_without_crop_damage():
     route = RowRoute(FIELD)
     weeds = scatter_weeds(FIELD, np.random.default_rng(2))
     array, damage = NozzleArray(weeds, W, FIELD), CropDamage(FIELD)
+    by_position = NozzleArray(weeds, W, FIELD)  # spraying where h is, not where the route is
     t = np.arange(0.0, route.duration_s + 0.05, 0.05)
     x, y, vx, vy, _, _ = route.evaluate(t)
     h = np.stack([x, y], -1)
@@ -113,9 +114,13 @@ def test_exact_tracking_of_the_route_treats_all_weeds_without_crop_damage():
     damage.reset(h[0], psi[:1])
     for k in range(1, len(t)):
         array.update(h[k - 1], psi[k - 1:k], h[k], psi[k:k + 1], route.spray_row(t[k - 1], t[k]))
+        row = FIELD.row_at(h[k - 1])
+        by_position.update(h[k - 1], psi[k - 1:k], h[k], psi[k:k + 1],
+                           np.where(row >= 0, row, FIELD.row_at(h[k]))[None])
         damage.update(h[k], psi[k:k + 1])
     c = array.counts()
     assert c["treated"][0] == c["passed"][0] == len(weeds) and damage.events[0] == 0
+    assert by_position.counts()["treated"][0] == len(weeds)
 
 
 def test_wheels_on_a_row_count_once_and_jumps_count():
