@@ -26,7 +26,10 @@ straight across the headland and a CC quarter turn.
   to the gap (the gentlest turn that lands on the next row).
 * ``"omega"``: the three-part turn, alpha found by bisection so that it lands on the
   next row; alpha > 0 is the Omega (bulb) turn, turning away from the next row first,
-  which field machines use when the gap is narrower than their turning circle.
+  which field machines use when the gap is narrower than their turning circle (alpha < 0
+  is a U-turn whose curvature dips between its parts, and is reported as ``"u"``).
+
+The turn geometry is in :mod:`rowbot_env.turns`.
 
 **Default pattern**: U-turns into the neighbouring row. The default gap of 0.75 m fits a
 flat U-turn of radius 0.30 m (clothoid length 0.5 R), above the default minimum radius
@@ -47,12 +50,12 @@ from __future__ import annotations
 import math
 from bisect import bisect_right
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
 from rowbot_env.field import CropField
 from rowbot_env.trajectories import Components, Trajectory
+from rowbot_env.turns import GL_NODES, Piece, advance, integrate, quarter_tangent, turn_pieces
 from rowbot_env.validation import choice, positive_float
 
 # Command limits: the environments' default command_limit (|u_ref|, |omega_ref|).
@@ -78,8 +81,6 @@ DEFAULT_CLOTHOID_RATIO = 0.5
 """Clothoid length / turn radius (project choice: each clothoid turns 0.25 rad)."""
 TURN_PATTERNS = ("auto", "u", "omega")
 
-_GL_X, _GL_W = np.polynomial.legendre.leggauss(24)
-_GL_NODES = tuple(zip(((_GL_X + 1.0) / 2.0).tolist(), (_GL_W / 2.0).tolist()))
 
 
 @dataclass(frozen=True)
@@ -107,84 +108,6 @@ class DriveLimits:
         if self.margin > 1.0:
             raise ValueError(f"margin must be in (0, 1], got {self.margin!r}")
         object.__setattr__(self, "a", positive_float("a", self.a, allow_zero=True))
-
-
-# ------------------------------------------------------------------ geometry
-Piece = tuple[float, float, float]
-"""``(length [m], kappa_0 [1/m], kappa_1 [1/m])``: curvature linear in arc length."""
-
-
-def _integrate(x0: Any, y0: Any, th0: Any, k0: Any, dk: Any, sigma: Any) -> tuple[Any, Any]:
-    """Position after arc length ``sigma`` from ``(x0, y0)`` with heading ``th0`` and
-    curvature ``k0 + dk s`` (arrays broadcast), by Gauss-Legendre quadrature."""
-    tau = (np.asarray(sigma)[..., None] * (_GL_X + 1.0) / 2.0)
-    th = np.asarray(th0)[..., None] + tau * (np.asarray(k0)[..., None]
-                                             + np.asarray(dk)[..., None] * tau / 2.0)
-    w = np.asarray(sigma)[..., None] * _GL_W / 2.0
-    return x0 + np.sum(w * np.cos(th), -1), y0 + np.sum(w * np.sin(th), -1)
-
-
-def _advance(state: tuple[float, float, float], pieces: list[Piece]) -> tuple[float, float, float]:
-    """State ``(x, y, heading)`` after driving ``pieces`` from ``state``."""
-    x, y, th = state
-    for length, k0, k1 in pieces:
-        dk = (k1 - k0) / length
-        x, y = (float(v) for v in _integrate(x, y, th, k0, dk, length))
-        th += length * (k0 + k1) / 2.0
-    return x, y, th
-
-
-def cc_turn(deflection: float, radius: float, clothoid: float) -> list[Piece]:
-    """A continuous-curvature turn by ``deflection`` [rad] (> 0 left): clothoid 0 -> 1/R,
-    arc, clothoid 1/R -> 0; below ``clothoid / R`` rad, two clothoids of lower peak."""
-    if deflection == 0.0:
-        return []
-    sign, mag = math.copysign(1.0, deflection), abs(deflection)
-    if mag < clothoid / radius:
-        kp = sign * mag / clothoid
-        return [(clothoid, 0.0, kp), (clothoid, kp, 0.0)]
-    arc = (mag - clothoid / radius) * radius
-    k = sign / radius
-    return [(clothoid, 0.0, k)] + ([(arc, k, k)] if arc > 0.0 else []) + [(clothoid, k, 0.0)]
-
-
-def quarter_tangent(radius: float, clothoid: float) -> float:
-    """Tangent length [m] of a CC quarter turn: from its start to the crossing of its
-    entry and exit lines (the flat U-turn needs a row gap >= twice this)."""
-    return _advance((0.0, 0.0, 0.0), cc_turn(math.pi / 2, radius, clothoid))[0]
-
-
-def turn_pieces(gap: float, radius: float, clothoid: float, pattern: str) -> tuple[str, list[Piece]]:
-    """The pieces of a headland turn landing ``gap`` [m] > 0 to the left, heading back.
-
-    ``pattern`` ``"u"`` (flat U-turn; ``ValueError`` if the gap is narrower than two
-    quarter-turn tangents) or ``"omega"`` (three CC turns, alpha by bisection). Returns
-    the name of the turn made (``"u"`` or ``"omega"``; a three-part turn with alpha < 0
-    is reported as ``"u"``) and its pieces.
-    """
-    tangent = quarter_tangent(radius, clothoid)
-    if pattern == "u":
-        if gap < 2.0 * tangent - 1e-12:
-            raise ValueError(f"a U-turn of radius {radius:.4g} m needs a row gap >= "
-                             f"{2 * tangent:.4g} m, got {gap:.4g} m; use a smaller "
-                             f"turn_radius or turn='omega'")
-        quarter = cc_turn(math.pi / 2, radius, clothoid)
-        straight = gap - 2.0 * tangent
-        return "u", quarter + ([(straight, 0.0, 0.0)] if straight > 1e-12 else []) + quarter
-
-    def pieces(alpha: float) -> list[Piece]:
-        side = cc_turn(-alpha, radius, clothoid)
-        return side + cc_turn(math.pi + 2.0 * alpha, radius, clothoid) + side
-
-    lo, hi = -math.pi / 2, math.pi / 2  # lateral offset 2 * tangent at lo, < 0 at hi
-    if gap > 2.0 * tangent:
-        raise ValueError(f"an Omega turn of radius {radius:.4g} m lands at most "
-                         f"{2 * tangent:.4g} m aside, the row gap is {gap:.4g} m; use turn='u'")
-    for _ in range(80):
-        mid = (lo + hi) / 2.0
-        lo, hi = (mid, hi) if _advance((0.0, 0.0, 0.0), pieces(mid))[1] > gap else (lo, mid)
-    alpha = (lo + hi) / 2.0
-    return ("omega" if alpha > 0.0 else "u"), pieces(alpha)
 
 
 def _ramp_length(v0: float, v1: float, accel: float) -> float:
@@ -331,9 +254,9 @@ class RowRoute(Trajectory):
         state, far = (0.0, 0.0, 0.0), 0.0
         for p in pieces:
             for frac in np.linspace(0.1, 1.0, 10):
-                x = _advance(state, [(p[0] * frac, p[1], p[1] + (p[2] - p[1]) * frac)])[0]
+                x = advance(state, [(p[0] * frac, p[1], p[1] + (p[2] - p[1]) * frac)])[0]
                 far = max(far, x)
-            state = _advance(state, [p])
+            state = advance(state, [p])
         return far
 
     def _store(self, plan: list[tuple[float, float, float, float, float, int, int]]) -> None:
@@ -348,7 +271,7 @@ class RowRoute(Trajectory):
         state = (-plan[0][0], 0.0, 0.0)  # field frame: the start ramp ends at row 0's start
         for j, p in enumerate(plan):
             x0[j], y0[j], th0[j] = state
-            state = _advance(state, [p[:3]])
+            state = advance(state, [p[:3]])
             if self._row[j] >= 0:  # snap the row onto its centre line (turn error ~1e-12 m)
                 start = 0.0 if self._dir[j] > 0 else f.length
                 err = math.hypot(x0[j] - start, y0[j] - f.offsets[self._row[j]])
@@ -396,7 +319,7 @@ class RowRoute(Trajectory):
         j = self.segment_at(s)
         sig = s - self._s0[j]
         k0, dk = self._k0[j], self._dk[j]
-        x, y = _integrate(self._x0[j], self._y0[j], self._th0[j], k0, dk, sig)
+        x, y = integrate(self._x0[j], self._y0[j], self._th0[j], k0, dk, sig)
         return x, y, self._th0[j] + sig * (k0 + dk * sig / 2.0), k0 + dk * sig
 
     def evaluate(self, t: np.ndarray) -> Components:
@@ -423,7 +346,7 @@ class RowRoute(Trajectory):
         if k0 == 0.0 and dk == 0.0:
             x, y = x + sig * math.cos(th0), y + sig * math.sin(th0)
         else:
-            for node, weight in _GL_NODES:
+            for node, weight in GL_NODES:
                 tau_n = sig * node
                 th_n = th0 + tau_n * (k0 + dk * tau_n / 2.0)
                 x += sig * weight * math.cos(th_n)

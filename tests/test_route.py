@@ -158,3 +158,26 @@ def test_the_true_theta_dynamic_controller_follows_the_route_inside_the_limits(r
     assert max(errors) < 0.005  # measured 0.43 mm
     rates = np.abs(np.diff(np.array(velocity), axis=0)) / 0.05
     assert rates[:, 0].max() < DriveLimits().accel and rates[:, 1].max() < DriveLimits().yaw_accel
+
+
+@pytest.mark.parametrize("gap, pattern", [(0.75, "u"), (0.3, "omega"), (0.55, "omega")])
+def test_turns_land_on_the_next_row_heading_back(gap, pattern):
+    from rowbot_env.turns import advance, quarter_tangent, turn_pieces
+
+    r, c = 0.25, 0.125
+    pieces = turn_pieces(gap, r, c, pattern)[1]
+    x, y, th = advance((0.0, 0.0, 0.0), pieces)
+    assert abs(y - gap) < 1e-9 and abs(x) < 1e-9 and abs(th - math.pi) < 1e-12
+    assert all(abs(k) <= 1 / r + 1e-12 for _, k0, k1 in pieces for k in (k0, k1))
+    # The quarter turn is symmetric about its bisector: equal tangents on both lines.
+    qx, qy, qth = advance((0.0, 0.0, 0.0), turn_pieces(2 * quarter_tangent(r, c), r, c,
+                                                        "u")[1][:3])
+    assert math.isclose(qx, qy) and math.isclose(qth, math.pi / 2)
+
+
+def test_default_route_figures():
+    r = RowRoute()
+    assert r.duration_s == pytest.approx(111.3, abs=0.05)
+    assert r.length_m == pytest.approx(49.03, abs=0.01)
+    assert r.turn_radii[0] == pytest.approx(0.2976, abs=1e-4)
+    assert r.turn_speeds[0] == pytest.approx(0.2487, abs=1e-4)
