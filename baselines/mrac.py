@@ -29,7 +29,50 @@ Discretisation at the control period dt: the reference models are integrated exa
 ``nu_ref^c`` held over the period (zero-order hold), ``x_m <- e^{-a_m dt} x_m + b_m (1 -
 e^{-a_m dt}) / a_m nu_ref^c``; the gains by forward Euler. At an episode start the
 reference models start at the measured velocities (``e = 0``) and the gains at their
-initial values (0.5 each, as in the paper's Fig. 5).
+initial values.
+
+Ideal gains (eq. 42). For eq. 1 linearised at a speed ``u0`` (dropping ``theta_3 omega^2``),
+``a = -theta_4/theta_1``, ``b = 1/theta_1``, ``c = -(theta_6 + theta_5 u0)/theta_2``,
+``d = 1/theta_2``, so ``k_u* = (a + a_m)/b = a_m theta_1 - theta_4``, ``l_u* = b_m/b = b_m
+theta_1``, ``k_omega* = c_m theta_2 - theta_6 - theta_5 u0``, ``l_omega* = d_m theta_2``
+(:func:`ideal_gains`).
+
+Why the defaults are what they are (the designer's choice for this plant; measured with
+``scripts/tune_baselines.py`` and ``tests/test_baselines.py``):
+
+* Reference models ``a_m = b_m = c_m = d_m = 8 1/s`` (time constant 0.125 s, unit DC
+  gain). MRAC has no feed-forward of ``d nu_ref^c / dt`` (unlike eq. 14), so the
+  reference model's lag *is* its tracking error: with the gains held at eq. 42's values
+  the settled error is 3.3 cm at a_m = 2-4 1/s and 1.0-1.2 cm at 8-10 1/s. The upper
+  bound is the sampling: the loop is closed every dt = 0.05 s, and ``a_m dt = 0.4`` keeps
+  the sampling rate about 16 times the model bandwidth (the rule of thumb asks 10-30).
+  Both channels get the same bandwidth: the yaw plant (pole theta_6/theta_2 = 2.25 1/s)
+  can be made that fast with a gain ``d k_omega`` of a few.
+* Initial gains: eq. 42 for the designer's prior model, the paper's theta_hat_0 =
+  [1, 1, 0, 1, 0, 1] (the same prior the adaptive dynamic controller starts from), i.e.
+  ``(7, 8, 7, 8)``. Adaptation then only corrects the prior. The paper's gains start at
+  0.5 (Fig. 5); with reference models of 20 and 12 1/s (the first study's setting,
+  :data:`PAPER_START_GAINS`) eq. 42 asks for gains of 19-20 and 4-5, forty times the
+  start, and the gains adapt toward them far too slowly: the setting leaves a 6 cm
+  settled error, set by the low gains, not by the plant's nonlinear terms (it is the same
+  on a plant with theta_3 = theta_5 = 0, where eq. 37 is exact) nor by the acceleration
+  caps (the same on every preset).
+* Adaptation gains ``gamma = 5`` (all four): on the figure eight the error signals are
+  of order 0.01 m/s and 0.05 rad/s, so the gains move by about 0.1-1 per lap; 20 makes
+  the loop lose the reference from some starts, 1 adapts the DC gain more slowly for no
+  gain in error.
+* Leakage ``alpha = beta = 0.01 1/s`` (eq. 56, "<< 1"): a 100 s pull toward the prior,
+  which bounds the drift of the weakly excited gain directions (see below) without
+  fighting the adaptation of the excited ones.
+* Kinematic gains ``k = 1, l = 0.2`` (eq. 8): the best with these reference models on the
+  tuning grid; no failure from seeds 0-39 of the study's starts on slow or fast.
+
+Excitation (eq. 35 for the gains): on the figure eight the references vary at 0.3-0.6
+rad/s, far below the model bandwidth, so the error ``e`` depends almost only on the
+closed-loop DC gain ``b l / (b k - a)``, which adapts; the pole ``b k - a`` is hardly
+excited, and the gains move along it very slowly. Under a reference with content near
+the model bandwidth (a square wave) both converge to eq. 42's values
+(``tests/test_baselines.py``).
 """
 
 from __future__ import annotations
@@ -46,8 +89,37 @@ from baselines.base import (
     Fields,
     positive_gain,
 )
+from baselines.dynamic import PAPER_THETA_HAT0
 from baselines.kinematic import KinematicController
+from rowbot_env.model import resolve_theta
 from rowbot_env.validation import float_vector
+
+PAPER_START_GAINS: dict[str, Any] = {
+    "a_m": 20.0, "b_m": 20.0, "c_m": 12.0, "d_m": 12.0,
+    "gamma_1": 10.0, "gamma_2": 10.0, "gamma_3": 10.0, "gamma_4": 10.0,
+    "alpha": 0.01, "beta": 0.01, "initial_gains": (0.5, 0.5, 0.5, 0.5),
+    "k_x": 0.5, "k_y": 0.5, "l_x": 0.1, "l_y": 0.1,
+}
+"""The first study's setting (the defaults before the designer-tuned ones): gains from
+0.5 as in the paper's Fig. 5, reference models of 20 and 12 1/s. Reachable as
+``baselines.make("mrac", env, **PAPER_START_GAINS)``. It settles at about 6 cm on the
+figure eight because the gains stay far below eq. 42's values (module docstring)."""
+
+
+def ideal_gains(theta: Sequence[float], a_m: float, b_m: float, c_m: float, d_m: float,
+                u0: float = 0.0) -> np.ndarray:
+    """Eq. 42, ``(k_u*, l_u*, k_omega*, l_omega*)``, for eq. 1 with parameters ``theta``
+    linearised at the forward speed ``u0`` [m/s] (the ``theta_3 omega^2`` term dropped):
+    ``a = -theta_4/theta_1``, ``b = 1/theta_1``, ``c = -(theta_6 + theta_5 u0)/theta_2``,
+    ``d = 1/theta_2``."""
+    th = float_vector("theta", theta, 6)
+    for name, value in (("theta[0]", th[0]), ("theta[1]", th[1])):
+        if not value > 0.0:
+            raise ValueError(f"{name} (an inertia, eq. 1) must be > 0 for eq. 42, got {value!r}")
+    g = {k: positive_gain(k, v) for k, v in {"a_m": a_m, "b_m": b_m, "c_m": c_m,
+                                              "d_m": d_m}.items()}
+    return np.array([g["a_m"] * th[0] - th[3], g["b_m"] * th[0],
+                     g["c_m"] * th[1] - th[5] - th[4] * float(u0), g["d_m"] * th[1]])
 
 
 def _gain_property(key: str, column: int, doc: str) -> property:
@@ -64,40 +136,43 @@ class MRACController(BaselineController):
         c_m, d_m: reference model of omega [1/s], > 0.
         gamma_1, gamma_2, gamma_3, gamma_4: adaptation gains of k_u, l_u, k_omega,
             l_omega, > 0.
-        alpha, beta: leakage on the k and l gains (eq. 56), ``0 < alpha, beta << 1``.
-        initial_gains: ``(k_u, l_u, k_omega, l_omega)`` at an episode start.
+        alpha, beta: leakage on the k and l gains (eq. 56) [1/s], ``0 < alpha, beta << 1``.
+        initial_gains: ``(k_u, l_u, k_omega, l_omega)`` at an episode start; ``None``
+            (default): eq. 42 for the prior model ``theta_prior`` (:func:`ideal_gains`).
+        theta_prior: the designer's prior θ (6 numbers or a preset name) that sets the
+            initial gains when ``initial_gains`` is ``None``; default the paper's
+            theta_hat_0 = [1, 1, 0, 1, 0, 1].
         **kinematic_gains: ``k_x, k_y, l_x, l_y`` of eq. 8.
+
+    The first study's setting (gains from 0.5): ``**PAPER_START_GAINS``.
     """
 
     name = "mrac"
     parts = (KinematicController,)
     part_defaults: ClassVar[Mapping[str, Any]] = {  # eq. 8 gains, scripts/tune_baselines.py
-        "k_x": 0.5,  # scripts/tune_baselines.py: slow, episode RMS 0.0782 m (lap 2 0.0625)
-        "k_y": 0.5,  # scripts/tune_baselines.py: 0.0782 m (k_x = k_y on the grid)
-        "l_x": 0.1,  # scripts/tune_baselines.py: 0.0782 m
-        "l_y": 0.1,  # scripts/tune_baselines.py: 0.0782 m (l_x = l_y on the grid)
+        "k_x": 1.0,  # scripts/tune_baselines.py: slow, settled median 0.0119 m (seeds 0-39)
+        "k_y": 1.0,  # k_x = k_y on the grid
+        "l_x": 0.2,  # scripts/tune_baselines.py (l_x = l_y on the grid)
+        "l_y": 0.2,
     }
 
     def __init__(
         self,
         context: ControllerContext,
         *,
-        # scripts/tune_baselines.py, slow: episode RMS 0.0782 m, lap 2 0.0625 m, the 7th
-        # grid point. The six better ones (best: l = 0.3, gamma_3 = gamma_4 = 5, 0.0757 m,
-        # lap 2 0.0608 m) lose the reference from some starts of the default study on
-        # slow (seeds 3 and 8 for the best); this one fails from none of seeds 0-9 (but
-        # from 2 of seeds 10-39: under the slow cap no grid point is fully robust).
-        a_m: float = 20.0,  # scripts/tune_baselines.py: slow, episode RMS 0.0782 m
-        b_m: float = 20.0,  # = a_m (unit DC gain), scripts/tune_baselines.py: 0.0782 m
-        c_m: float = 12.0,  # scripts/tune_baselines.py: 0.0782 m (lap 2 0.0625 m)
-        d_m: float = 12.0,  # = c_m (unit DC gain), scripts/tune_baselines.py: 0.0782 m
-        gamma_1: float = 10.0,  # scripts/tune_baselines.py: 0.0782 m (gamma_2 = gamma_1)
-        gamma_2: float = 10.0,  # scripts/tune_baselines.py: 0.0782 m
-        gamma_3: float = 10.0,  # scripts/tune_baselines.py: 0.0782 m (gamma_4 = gamma_3)
-        gamma_4: float = 10.0,  # scripts/tune_baselines.py: 0.0782 m
-        alpha: float = 0.01,  # "0 < alpha << 1" (eq. 56)
-        beta: float = 0.01,  # "0 < beta << 1" (eq. 56)
-        initial_gains: Sequence[float] = (0.5, 0.5, 0.5, 0.5),  # the paper's Fig. 5
+        # Designer's choice, reasons in the module docstring; scripts/tune_baselines.py.
+        a_m: float = 8.0,  # [1/s] a_m dt = 0.4: sampling ~16x the model bandwidth
+        b_m: float = 8.0,  # = a_m (unit DC gain)
+        c_m: float = 8.0,  # [1/s] same bandwidth for omega
+        d_m: float = 8.0,  # = c_m (unit DC gain)
+        gamma_1: float = 5.0,  # 20 loses the reference from some starts (module docstring)
+        gamma_2: float = 5.0,
+        gamma_3: float = 5.0,
+        gamma_4: float = 5.0,
+        alpha: float = 0.01,  # [1/s] "0 < alpha << 1" (eq. 56): a 100 s pull to the prior
+        beta: float = 0.01,  # [1/s] "0 < beta << 1" (eq. 56)
+        initial_gains: Sequence[float] | None = None,  # eq. 42 for theta_prior
+        theta_prior: str | Sequence[float] = PAPER_THETA_HAT0,
         **kinematic_gains: Any,
     ) -> None:
         super().__init__(context)
@@ -112,6 +187,9 @@ class MRACController(BaselineController):
         self.gamma_k = np.array([g["gamma_1"], g["gamma_3"]])
         self.gamma_l = np.array([g["gamma_2"], g["gamma_4"]])
         self.alpha, self.beta = g["alpha"], g["beta"]
+        if initial_gains is None:
+            prior = resolve_theta(theta_prior, name="theta_prior")
+            initial_gains = tuple(ideal_gains(prior, a_m, b_m, c_m, d_m))
         k_u0, l_u0, k_omega0, l_omega0 = float_vector("initial_gains", initial_gains, 4)
         self.k0, self.l0 = np.array([k_u0, k_omega0]), np.array([l_u0, l_omega0])
         decay = np.exp(-self.model_pole * context.dt)
@@ -133,9 +211,14 @@ class MRACController(BaselineController):
         return self.memory["model"].copy()
 
     def act(self, fields: Fields, fresh: np.ndarray) -> np.ndarray:
+        return self.adapt(fields["velocity"], self.kinematic.reference(fields), fresh)
+
+    def adapt(self, nu: np.ndarray, nu_c: np.ndarray, fresh: np.ndarray) -> np.ndarray:
+        """One control period of Table I + eq. 56 given the measured ``nu = [u, omega]``
+        and the reference ``nu_ref^c`` (shapes ``(n_envs, 2)``; ``fresh`` marks envs whose
+        memory was just reset): adapt the gains, return ``nu_ref`` (eq. 43), advance the
+        reference models. Usable on any plant (e.g. a linear one, in the tests)."""
         mem = self.memory
-        nu = fields["velocity"]
-        nu_c = self.kinematic.reference(fields)
         mem["model"][fresh] = nu[fresh]
         error = nu - mem["model"]  # e_u, e_omega (Table I); sgn(b) = sgn(d) = +1
         dt = self.context.dt

@@ -321,7 +321,7 @@ def test_projection_keeps_theta_hat_1_and_2_above_theta_min():
 
 def test_mrac_plant_follows_the_reference_model_with_bounded_gains():
     """Table I, eqs. 54-56, on the paper's robot (dynamics None), reference models
-    a_m = b_m = c_m = d_m = 3 and gamma = 10, over 6 laps.
+    a_m = b_m = c_m = d_m = 3, gamma = 10 and gains from 0.5 (Fig. 5), over 6 laps.
 
     omega: e_omega falls from 0.033 rad/s RMS on lap 1 to 0.002 on lap 6 (0.3% of
     omega) and k_omega, l_omega settle near the matching gains of eq. 42 for the
@@ -334,7 +334,7 @@ def test_mrac_plant_follows_the_reference_model_with_bounded_gains():
     The gains stay bounded (below 3; measured 2.6) and stop drifting: from the end of
     lap 5 to the end of lap 6 they move by less than 0.05 (0.02)."""
     gains = {"a_m": 3.0, "b_m": 3.0, "c_m": 3.0, "d_m": 3.0, "gamma_1": 10.0, "gamma_2": 10.0,
-             "gamma_3": 10.0, "gamma_4": 10.0}
+             "gamma_3": 10.0, "gamma_4": 10.0, "initial_gains": (0.5, 0.5, 0.5, 0.5)}
 
     def model_errors(theta, **leakage):
         out = run("mrac", laps=6, env_config={"theta": theta}, **gains, **leakage,
@@ -366,19 +366,150 @@ def test_slow_dynamics_kinematic_alone_tracks_worst(slow_runs):
     """Sec. IV, Fig. 8 a and e: under slow dynamics (acceleration saturation) the
     kinematic controller alone is far worse than the dynamic controllers. Episode RMS
     with the tuned defaults: kinematic 0.146 m, dynamic 0.031, adaptive dynamic 0.031,
-    MRAC 0.078.
+    MRAC 0.034 (designer-tuned defaults; 0.078 with the first study's setting).
 
-    Does not reproduce: the paper finds the MRAC best on its (real) slow system. Here it
-    sits between the kinematic and the dynamic controllers: its reference models assume
-    the linear plant of eq. 37, while the simulated robot is eq. 1 (the theta_3 omega^2
-    term, a u-dependent yaw damping), which the Table I gains follow only on average.
-    The saturation is not the cause: with no acceleration limit its episode RMS is about
-    the same (0.079 m). We assert the order that holds."""
+    The paper finds the MRAC best on its (real) slow system; in simulation the dynamic
+    controllers are better (finding 6 of ``scripts/findings.py``): MRAC has no feed-forward
+    of the reference's derivative, so its reference model's lag stays in the tracking
+    error. We assert the order that holds."""
     episode = {name: rms(out.error[1:]) for name, out in slow_runs.items()}
     assert not any(out.terminated for out in slow_runs.values())
     assert episode["kinematic"] > 2.5 * max(episode["dynamic"], episode["adaptive_dynamic"])
-    assert episode["dynamic"] < episode["mrac"] < episode["kinematic"]
-    assert episode["adaptive_dynamic"] < episode["mrac"]
+    assert max(episode["dynamic"], episode["adaptive_dynamic"]) < episode["mrac"]
+    assert episode["mrac"] < 0.5 * episode["kinematic"]
+
+
+# ------------------------------------------- the MRAC's error: gains, not plant or caps
+LINEAR = (1.0, 0.4, 0.0, 1.1, 0.0, 0.9)
+"""A plant with theta_3 = theta_5 = 0: eq. 1 is then exactly the linear eq. 37 with
+a = -theta_4/theta_1, b = 1/theta_1, c = -theta_6/theta_2, d = 1/theta_2."""
+MRAC_GAINS = ("k_u", "l_u", "k_omega", "l_omega")
+
+
+def mrac_run(dynamics, theta=LINEAR, seconds=120.0, **gains) -> EpisodeRecord:
+    """MRAC through the harness from the study's start of seed 0, gains recorded."""
+    return run_episode(lambda env: baselines.make("mrac", env, **gains), seed=0,
+                       dynamics=dynamics, duration=seconds, env_kwargs={"theta": theta},
+                       recorders={g: (lambda c, g=g: getattr(c, g)) for g in MRAC_GAINS})
+
+
+def gain_track(out: EpisodeRecord) -> np.ndarray:
+    return np.stack([np.ravel(out.internals[g]) for g in MRAC_GAINS], axis=1)
+
+
+@pytest.fixture(scope="module")
+def paper_start_runs() -> dict:
+    """The first study's MRAC setting (gains from 0.5, reference models 20 and 12 1/s),
+    120 s, on the linear plant and the paper's."""
+    from baselines.mrac import PAPER_START_GAINS
+
+    runs = {(d, "linear"): mrac_run(d, **PAPER_START_GAINS) for d in ("paper", "slow", "fast")}
+    runs["slow", "paper_theta"] = mrac_run("slow", theta="paper", **PAPER_START_GAINS)
+    return runs
+
+
+def test_mrac_6cm_error_is_not_the_plant_nonlinearity_nor_the_caps(paper_start_runs):
+    """Finding 4's MRAC number (about 6 cm settled with the first study's setting) is not
+    caused by eq. 37 missing eq. 1's theta_3 omega^2 and theta_5 u omega terms: on the
+    linear plant, where eq. 37 is exact, the error is the same or larger (measured 6.33,
+    6.36, 6.33 cm on no cap, slow, fast; 5.36 cm on the paper's plant). Nor by the
+    acceleration caps: it is the same with and without them, although on slow the yaw
+    cap binds 8% of the second half (measured) and not at all on fast."""
+    settled = {k: r.metrics["settled_rms"] for k, r in paper_start_runs.items()}
+    linear = [settled[d, "linear"] for d in ("paper", "slow", "fast")]
+    assert min(linear) > 0.05 and np.ptp(linear) < 0.002  # 6.33-6.36 cm
+    assert settled["slow", "linear"] >= settled["slow", "paper_theta"]  # 6.36 vs 5.36 cm
+    slow = paper_start_runs["slow", "linear"]
+    half = len(slow.state) // 2
+    yaw_acc = np.abs(np.diff(slow.state[half:, 4])) / DT
+    assert 0.02 < np.mean(yaw_acc > 0.99 * 1.745) < 0.2  # the cap binds: 8%
+
+
+def test_mrac_error_is_the_gains_far_below_eq_42(paper_start_runs):
+    """The mechanism: eq. 42 asks, for these reference models and the linear plant, for
+    k_u* = a_m theta_1 - theta_4 = 18.9, l_u* = b_m theta_1 = 20, k_omega* = c_m theta_2 -
+    theta_6 = 3.9, l_omega* = d_m theta_2 = 4.8, but from 0.5 the gains reach only 1.2,
+    2.6, 1.6-2.4, 2.0-2.6 in 120 s: the closed-loop u pole b k_u - a is 2.3 1/s instead of
+    a_m = 20 1/s, a lag of 0.43 s that the kinematic controller (eq. 8) does not expect.
+    Adaptation is slow because on the figure eight the error depends almost only on the
+    closed-loop DC gain, which is nearly right early, and the leakage of eq. 56 pulls the
+    gains back toward 0.5: with it negligible (1e-6) they climb further (k_u 2.05) and the
+    error falls (5.1 cm); with the gains started at eq. 42's values the error is 1.1 cm on
+    slow and on fast, and the gains stay there."""
+    from baselines.mrac import PAPER_START_GAINS, ideal_gains
+
+    ideal = ideal_gains(LINEAR, 20.0, 20.0, 12.0, 12.0)
+    np.testing.assert_allclose(ideal, [18.9, 20.0, 3.9, 4.8])
+    slow = paper_start_runs["slow", "linear"]
+    final = gain_track(slow)[-1]
+    assert np.all(final < 0.7 * ideal)  # measured 1.2, 2.6, 2.4, 2.6
+    assert final[0] < 0.1 * ideal[0] and final[1] < 0.15 * ideal[1]  # u gains: 6%, 13%
+    no_leak = mrac_run("slow", **{**PAPER_START_GAINS, "alpha": 1e-6, "beta": 1e-6})
+    assert np.all(gain_track(no_leak)[-1] > final)  # leakage held them back
+    assert no_leak.metrics["settled_rms"] < slow.metrics["settled_rms"] - 0.005  # 5.1 vs 6.4
+    for dynamics in ("slow", "fast"):
+        started = mrac_run(dynamics, **{**PAPER_START_GAINS, "initial_gains": tuple(ideal)})
+        assert started.metrics["settled_rms"] < 0.25 * slow.metrics["settled_rms"]  # 1.1 cm
+        np.testing.assert_allclose(gain_track(started)[-1], ideal, rtol=0.1)
+
+
+def _linear_plant_square_wave(seconds: float = 120.0, **gains) -> tuple[np.ndarray, np.ndarray]:
+    """The MRAC law (:meth:`MRACController.adapt`) on the linear plant of eq. 37 (exact
+    zero-order-hold discretisation, LINEAR's a, b, c, d) driven by square waves of period
+    4 s in u and omega (content near the model bandwidth); the gain track and eq. 42."""
+    from baselines.mrac import ideal_gains
+
+    controller = baselines.make("mrac", make_env(), **gains)
+    th = np.array(LINEAR)
+    pole = np.array([-th[3] / th[0], -th[5] / th[1]])
+    gain = np.array([1.0 / th[0], 1.0 / th[1]])
+    decay = np.exp(pole * DT)
+    held = gain * (decay - 1.0) / pole
+    nu = np.zeros((1, 2))
+    controller.memory.sync(np.array([True]))
+    track = []
+    for k in range(round(seconds / DT)):
+        square = np.sign(np.sin(2.0 * np.pi * k * DT / 4.0))
+        command = controller.adapt(nu, np.array([[0.3 + 0.2 * square, square]]),
+                                   np.array([k == 0]))
+        nu = decay * nu + held * command
+        track.append([controller.k_u[0], controller.l_u[0], controller.k_omega[0],
+                      controller.l_omega[0]])
+    m = controller.model_pole, controller.model_gain
+    return np.array(track), ideal_gains(LINEAR, m[1][0], m[0][0], m[0][1], m[1][1])
+
+
+def test_mrac_designer_gains_converge_toward_eq_42_where_excitation_allows():
+    """The designer defaults (reference models 8 1/s, gains from eq. 42 for theta_hat_0 =
+    (7, 8, 7, 8), gamma = 5, leakage 0.01) on the linear plant, where eq. 42 gives
+    (6.9, 8, 2.3, 3.2). Under square waves the gains move toward eq. 42's values all the
+    way: the u gains end within 0.05 (measured 0.006, 0.035) and the omega gains, which
+    the prior has 2.5 times too high (theta_hat_2 = 1 against 0.4), close the distance
+    steadily but slowly (4.7, 4.8 -> 4.6, 4.4 at 40 s, 4.2, 4.0 at 80 s, 3.8, 3.6 at
+    120 s). On the figure eight (excitation at 0.3-0.6 rad/s) the same gains barely move
+    (k_omega 7 -> 6.4 in 120 s): the error there depends on the closed-loop DC gain,
+    which the prior already has right, and the tracking error is set by the reference
+    model's lag, 1.2-1.3 cm settled on both plants (next test and the study)."""
+    track, ideal = _linear_plant_square_wave()
+    np.testing.assert_allclose(ideal, [6.9, 8.0, 2.3, 3.2])
+    distance = np.abs(track - ideal)
+    assert np.all(distance[-1, :2] < 0.05)
+    omega = distance[:, 2:].sum(axis=1)
+    checkpoints = omega[[0, 800, 1600, -1]]
+    assert np.all(np.diff(checkpoints) < 0)  # steadily closer
+    assert checkpoints[-1] < 0.85 * checkpoints[0]
+    figure_eight = gain_track(mrac_run("slow"))
+    assert np.all(np.abs(figure_eight[-1] - figure_eight[0]) < 1.0)  # barely moves
+
+
+def test_mrac_designer_defaults_track_within_the_nozzle_margin():
+    """The designer defaults settle at 1.3 cm on the linear plant and 1.2 cm on the
+    paper's (seed 0, slow and fast alike, no acceleration cap reached in the second half),
+    against 6.4 and 5.4 cm for the first study's setting."""
+    for theta in (LINEAR, "paper"):
+        for dynamics in ("slow", "fast"):
+            out = mrac_run(dynamics, theta=theta)
+            assert not out.terminated and out.metrics["settled_rms"] < 0.015
 
 
 # ------------------------------------------------------------ policy protocol
