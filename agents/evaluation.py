@@ -79,11 +79,13 @@ def make_env(
     dynamics: str | None = None,
     duration: float | None = None,
     env_kwargs: Mapping[str, Any] | None = None,
+    wrappers: Sequence[Callable[[gym.Env], gym.Env]] = (),
 ) -> gym.Env:
     """The environment of a run: ``gym.make`` of the task with ``dynamics`` (a preset
     name or ``None`` for the task's default) and ``env_kwargs``, limited to
     ``ceil(duration / dt)`` steps when ``duration`` [s] is given (else the registered
-    episode length: two laps of the figure eight)."""
+    episode length: two laps of the figure eight), then wrapped by each of ``wrappers``
+    in turn (e.g. :class:`agents.wrappers.ActionDelay`)."""
     _, env_id = resolve_task(task)
     kwargs = dict(env_kwargs or {})
     if dynamics is not None:
@@ -96,6 +98,10 @@ def make_env(
         steps = max(1, math.ceil(duration / env.unwrapped.dt - 1e-9))
         env.close()
         env = gym.make(env_id, max_episode_steps=steps, **kwargs)
+    for wrap in wrappers:
+        if not callable(wrap):
+            raise TypeError(f"wrappers must be callables env -> env, got {wrap!r}")
+        env = wrap(env)
     return env
 
 
@@ -202,6 +208,7 @@ def run_episode(
     name: str | None = None,
     tolerance: float = M.DEFAULT_TOLERANCE_M,
     observations: bool = False,
+    wrappers: Sequence[Callable[[gym.Env], gym.Env]] = (),
 ) -> EpisodeRecord:
     """Run ``policy`` (a policy or a factory ``env -> policy``, see the module docstring)
     for one episode of ``task`` from ``reset(seed=seed)`` and return its record.
@@ -210,12 +217,13 @@ def run_episode(
     failure) or truncates it (after ``duration`` seconds, default the registered length).
     Actions are always ``predict(obs[None], state, episode_start, deterministic=True)``.
     ``observations=True`` also keeps every observation (``EpisodeRecord.observation``).
+    ``wrappers`` wrap the environment (see :func:`make_env`).
     """
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
         raise TypeError(f"seed must be an integer, got {seed!r}")
     recorders = dict(recorders or {})
     task_name, env_id = resolve_task(task)
-    env = make_env(task_name, dynamics, duration, env_kwargs)
+    env = make_env(task_name, dynamics, duration, env_kwargs, wrappers)
     try:
         pol = build_policy(policy, env)
         obs, info = env.reset(seed=int(seed))
@@ -275,12 +283,14 @@ def evaluate(
     env_kwargs: Mapping[str, Any] | None = None,
     tolerance: float = M.DEFAULT_TOLERANCE_M,
     progress: Callable[[EpisodeRecord], None] | None = None,
+    wrappers: Sequence[Callable[[gym.Env], gym.Env]] = (),
 ) -> list[EpisodeRecord]:
     """Run every policy on every task, dynamics preset and seed with :func:`run_episode`.
 
     ``policies`` maps a name to a policy, a policy factory or a :class:`PolicySpec` (for
     recorders). Every policy gets the same environments (``env_kwargs``) and the same
-    seeds, hence the same starts. Names are checked before anything runs. ``progress``
+    seeds, hence the same starts (and the same ``wrappers``). Names are checked before
+    anything runs. ``progress``
     is called with each record as it finishes. Records come back ordered by task,
     dynamics, policy, seed.
     """
@@ -300,7 +310,7 @@ def evaluate(
                     record = run_episode(spec.policy, task, seed=seed, dynamics=d,
                                          duration=duration, env_kwargs=env_kwargs,
                                          recorders=spec.recorders, name=spec.name,
-                                         tolerance=tolerance)
+                                         tolerance=tolerance, wrappers=wrappers)
                     records.append(record)
                     if progress is not None:
                         progress(record)

@@ -175,6 +175,12 @@ def build_parser(controllers: Sequence[str], tasks: Sequence[str]) -> argparse.A
                         metavar="METRES",
                         help="half-width of the tolerance band (default: 0.025 m, the nozzle "
                              "margin of the row-crop task)")
+    parser.add_argument("--disturbance", nargs=5, type=float, metavar=("DX", "DY", "0", "DU", "DW"),
+                        help="constant disturbance δ of eq. 3 for every run: δx, δy [m/s], 0, "
+                             "δu [m/s²], δω [rad/s²] (default: none, as the paper's simulation)")
+    parser.add_argument("--delay", type=int, default=0, metavar="PERIODS",
+                        help="actuator delay in control periods (agents.wrappers.ActionDelay; "
+                             "default 0)")
     parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     return parser
@@ -202,6 +208,16 @@ class Settings:
     out: str
     figures: bool
     quick: bool
+    disturbance: tuple[float, ...] | None = None
+    delay: int = 0
+
+    def env_kwargs(self) -> dict[str, Any]:
+        return {} if self.disturbance is None else {"disturbance": self.disturbance}
+
+    def wrappers(self) -> list[Callable[[Any], Any]]:
+        from agents.wrappers import ActionDelay
+
+        return [lambda env: ActionDelay(env, self.delay)] if self.delay else []
 
 
 def parse_settings(argv: Sequence[str] | None, controllers: Mapping[str, Controller]
@@ -228,6 +244,14 @@ def parse_settings(argv: Sequence[str] | None, controllers: Mapping[str, Control
     if not (math.isfinite(args.tolerance) and args.tolerance >= 0):
         parser.error(f"--tolerance must be a distance >= 0 in metres, got {args.tolerance!r}")
     seeds = args.seeds if args.seeds else list(QUICK_SEEDS if args.quick else DEFAULT_SEEDS)
+    if args.delay < 0:
+        parser.error(f"--delay must be an integer >= 0 (control periods), got {args.delay!r}")
+    disturbance = None
+    if args.disturbance is not None:
+        if not all(map(math.isfinite, args.disturbance)) or args.disturbance[2] != 0.0:
+            parser.error(f"--disturbance must be 5 finite numbers DX DY 0 DU DW (the third, "
+                         f"δ on ψ̇, is 0 in eq. 3), got {args.disturbance!r}")
+        disturbance = tuple(args.disturbance)
     settings = Settings(
         tasks=list(dict.fromkeys(task_names)),
         controllers=_pick(parser, "controllers", args.controllers, list(controllers)),
@@ -238,6 +262,8 @@ def parse_settings(argv: Sequence[str] | None, controllers: Mapping[str, Control
         out=args.out,
         figures=not args.no_figures,
         quick=bool(args.quick),
+        disturbance=disturbance,
+        delay=int(args.delay),
     )
     return settings, args
 
@@ -378,7 +404,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             bar.update(1)
 
         records = evaluate(policies, settings.tasks, settings.dynamics, settings.seeds,
-                           settings.duration, tolerance=settings.tolerance, progress=progress)
+                           settings.duration, env_kwargs=settings.env_kwargs(),
+                           tolerance=settings.tolerance, progress=progress,
+                           wrappers=settings.wrappers())
     for r in records:
         add_theta_metrics(r)
     rows = aggregate(records)
@@ -388,7 +416,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     sections = [f"# Comparison study ({'quick' if settings.quick else 'default'} setting)", "",
                 f"Seeds {settings.seeds}; dynamics {settings.dynamics}; run length "
                 + (f"{settings.duration:g} s" if settings.duration else "two laps (41.9 s)")
-                + f"; tolerance band ±{100 * settings.tolerance:g} cm. Mean ± std over seeds "
+                + f"; tolerance band ±{100 * settings.tolerance:g} cm"
+                + (f"; disturbance δ = {list(settings.disturbance)}" if settings.disturbance
+                   else "")
+                + (f"; actuator delay {settings.delay} period(s)" if settings.delay else "")
+                + ". Mean ± std over seeds "
                 "(settled median: the median over seeds; the findings compare it).",
                 "", agents_note, "", markdown_table(rows, labels)]
     thetas = theta_table(records, labels)

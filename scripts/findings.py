@@ -1,4 +1,4 @@
-"""The paper's findings (sec. IV), each checked against the study's table.
+"""The paper's findings (sec. IV) and its conclusion (sec. V, finding 6), each checked against the study's table.
 
 Each check reads the aggregated rows of :func:`agents.evaluation.aggregate` for one task
 and returns a :class:`Finding`: ``reproduced``, ``partly reproduced``, ``not
@@ -39,6 +39,16 @@ SAME_TOLERANCE = 0.2
 """Finding 4: 'about the same' = settled errors on slow and fast within this relative change."""
 THETA_CONVERGED = 0.1
 """Finding 5: 'converges' = final ||θ̂ - θ|| / ||θ|| below this, down from the start."""
+FAILED_MAJORITY = 0.5
+"""Finding 6: a preset on which a compared controller fails from more than this fraction
+of the starts says nothing about typical runs (the median run is a failure): the claim is
+not checked there."""
+VERY_SLOW = "very_slow"
+"""Finding 6: the preset for the paper's 'very slow system'. The default study does not
+run it: with the default gains (tuned on ``slow``) MRAC and the adaptive dynamic
+controller fail there from every start (its yaw cap, 0.87 rad/s², is below the 1.31 rad/s²
+the figure eight needs). The claim's second half is then checked on ``slow``, the slowest
+preset of the study, and the evidence says so."""
 
 
 @dataclass(frozen=True)
@@ -148,6 +158,48 @@ def finding_5(*rows: Mapping) -> tuple[bool, str]:
                                    f"the run; per parameter: within {THETA_CONVERGED:.0%})")
 
 
+def finding_6(table: _Table, roles: Mapping[str, str]) -> Finding:
+    """The paper's conclusion: (a) MRAC best of the paper's four controllers on the fairly
+    slow system (``slow``), (b) the adaptive dynamic controller equal or better than MRAC on the very
+    slow one (``very_slow`` when the study ran it and the two controllers hold there, else
+    ``slow``, said in the evidence)."""
+    mrac, ada = roles["mrac"], roles["adaptive"]
+    missing = table.missing([("slow", mrac), ("slow", ada)])
+    if missing:
+        return Finding(6, CLAIMS[6], NOT_CHECKED, missing)
+    paper = {roles[k] for k in ("kinematic", "dynamic", "adaptive", "mrac")}
+    # the paper's four controllers (not the known-model reference nor learned agents)
+    slow = {p: r for (d, p), r in table.rows.items() if d == "slow" and p in paper}
+    fails = {p: r["failed"] for p, r in slow.items()}
+    best = min(slow, key=lambda p: (fails[p] > FAILED_MAJORITY, _err(slow[p])))
+    m = slow[mrac]
+    a_ok = best == mrac or (_err(m) <= _err(slow[best]) and m["failed"] <= slow[best]["failed"])
+    others = ", ".join(f"{p} {_cm(_err(r))}" for p, r in slow.items() if p != mrac)
+    part_a = (f"(a) slow: MRAC {_cm(_err(m))}, {_fails(m)}; best is {best} "
+              f"({'yes' if a_ok else 'no'}: MRAC must be lowest, no more failures; others: "
+              f"{others})")
+    vs_m, vs_a = table.get(VERY_SLOW, mrac), table.get(VERY_SLOW, ada)
+    where, note = VERY_SLOW, ""
+    if vs_m is None or vs_a is None:
+        where, note = "slow", (f"{VERY_SLOW} not in the study (the defaults fail there: "
+                               f"see scripts/findings.py VERY_SLOW), checked on slow")
+    elif max(vs_m["failed"], vs_a["failed"]) > FAILED_MAJORITY:
+        where, note = "slow", (f"not checked on {VERY_SLOW}: MRAC {_fails(vs_m)}, adaptive "
+                               f"dynamic {_fails(vs_a)} there (more than "
+                               f"{FAILED_MAJORITY:.0%} of the starts), checked on slow")
+    rm, ra = (table.get(where, mrac), table.get(where, ada))
+    b_ok = _err(ra) <= _err(rm) and ra["failed"] <= rm["failed"]
+    part_b = (f"(b) {where}: adaptive dynamic {_cm(_err(ra))}, {_fails(ra)} vs MRAC "
+              f"{_cm(_err(rm))}, {_fails(rm)} ({'yes' if b_ok else 'no'}: equal or better, "
+              f"no more failures)" + (f"; {note}" if note else ""))
+    fast_m, fast_a = table.get("fast", mrac), table.get("fast", ada)
+    extra = "" if fast_m is None or fast_a is None else (
+        f"; the other reading (the paper's two settings, Fig. 8 i-j = fast as 'fairly "
+        f"slow'): fast MRAC {_cm(_err(fast_m))} vs adaptive dynamic {_cm(_err(fast_a))}")
+    status = {2: REPRODUCED, 1: PARTLY, 0: NOT_REPRODUCED}[int(a_ok) + int(b_ok)]
+    return Finding(6, CLAIMS[6], status, f"settled RMS (median): {part_a}; {part_b}{extra}")
+
+
 CLAIMS = {
     1: "The kinematic controller alone is not enough with slow dynamics (Fig. 8 a, e).",
     2: "The dynamic controller is good given a fairly accurate θ̂ (the paper's θ̂0, slow "
@@ -157,11 +209,13 @@ CLAIMS = {
     4: "MRAC improves greatly when the dynamics are faster, while the adaptive dynamic "
        "controller stays about the same (Fig. 8 i, j).",
     5: "θ̂ converges to the true θ in simulation on the figure eight (sec. IV).",
+    6: "MRAC performs best of all controllers on a system with fairly slow dynamics, while "
+       "the adaptive dynamic controller is equal or better on a very slow system (sec. V).",
 }
 
 
 def check_findings(rows: Sequence[Mapping[str, Any]], names: Mapping[str, str]) -> list[Finding]:
-    """The five findings for the rows of one task. ``names`` maps the roles ``kinematic``,
+    """The six findings for the rows of one task. ``names`` maps the roles ``kinematic``,
     ``dynamic``, ``dynamic_true``, ``adaptive``, ``mrac`` to the study's policy names."""
     t = _Table(rows)
     kin, dyn, true, ada, mrac = (names[k] for k in
@@ -175,6 +229,7 @@ def check_findings(rows: Sequence[Mapping[str, Any]], names: Mapping[str, str]) 
         _check(4, CLAIMS[4], t, [("slow", mrac), ("fast", mrac), ("slow", ada), ("fast", ada)],
                finding_4),
         _check(5, CLAIMS[5], t, theta_rows, finding_5),
+        finding_6(t, names),
     ]
 
 

@@ -170,24 +170,36 @@ def _row(dynamics, policy, settled, **extra):
             "failed": 0.0, **extra}
 
 
-def _rows(mrac_fast=0.01, ada_fast=0.011, theta_final=0.05):
+def _rows(mrac_fast=0.005, ada_fast=0.011, theta_final=0.05, mrac_slow=0.01,
+          very_slow=(0.03, 0.04), very_slow_failed=0.0):
+    """A table like the paper's: MRAC best on slow, better on fast; on very_slow the
+    adaptive dynamic controller ``very_slow[0]`` and MRAC ``very_slow[1]``."""
     theta = {"theta_err_start": 0.4, "theta_err_final": theta_final}
-    return [_row("slow", "kinematic", 0.2), _row("slow", "dynamic", 0.02),
-            _row("slow", "dynamic_true_theta", 0.01), _row("slow", "adaptive_dynamic", 0.012,
-                                                           **theta),
-            _row("slow", "mrac", 0.03), _row("fast", "mrac", mrac_fast),
+    rows = [_row("slow", "kinematic", 0.2), _row("slow", "dynamic", 0.02),
+            _row("slow", "dynamic_true_theta", 0.001),
+            _row("slow", "adaptive_dynamic", 0.012, **theta),
+            _row("slow", "mrac", mrac_slow), _row("fast", "mrac", mrac_fast),
             _row("fast", "adaptive_dynamic", ada_fast, **theta)]
+    if very_slow is not None:
+        rows += [{**_row("very_slow", "adaptive_dynamic", very_slow[0], **theta),
+                  "failed": very_slow_failed},
+                 {**_row("very_slow", "mrac", very_slow[1]), "failed": very_slow_failed}]
+    return rows
 
 
 def test_findings_all_reproduced_on_a_paper_like_table():
     found = findings.check_findings(_rows(), compare.ROLES)
-    assert [f.status for f in found] == [findings.REPRODUCED] * 5
+    assert [f.number for f in found] == [1, 2, 3, 4, 5, 6]
+    assert [f.status for f in found] == [findings.REPRODUCED] * 6
+    assert "(b) very_slow" in found[5].evidence
 
 
 def test_findings_not_reproduced_and_not_checked():
-    found = findings.check_findings(_rows(mrac_fast=0.029, theta_final=0.3), compare.ROLES)
+    found = findings.check_findings(_rows(mrac_fast=0.029, mrac_slow=0.03, theta_final=0.3),
+                                    compare.ROLES)
     assert found[3].status == findings.PARTLY and "x0.97" in found[3].evidence
-    both_off = findings.check_findings(_rows(mrac_fast=0.029, ada_fast=0.002), compare.ROLES)
+    both_off = findings.check_findings(_rows(mrac_fast=0.029, mrac_slow=0.03, ada_fast=0.002),
+                                       compare.ROLES)
     assert both_off[3].status == findings.NOT_REPRODUCED
     assert found[4].status == findings.NOT_REPRODUCED
     one_failure = _rows()
@@ -196,7 +208,27 @@ def test_findings_not_reproduced_and_not_checked():
     partial = findings.check_findings([r for r in _rows() if r["policy"] != "mrac"],
                                       compare.ROLES)
     assert partial[3].status == findings.NOT_CHECKED and "mrac" in partial[3].evidence
+    assert partial[5].status == findings.NOT_CHECKED
     assert partial[0].status == findings.REPRODUCED
+
+
+def test_finding_6_the_conclusion():
+    """MRAC behind the dynamic controllers on slow: half (a) fails (this is the study's
+    case); the known-model reference does not count among the paper's controllers; a
+    very_slow preset where the controllers fail from most starts is not used, nor a
+    missing one: half (b) falls back to slow and says so."""
+    behind = findings.check_findings(_rows(mrac_slow=0.03), compare.ROLES)[5]
+    assert behind.status == findings.PARTLY and "best is adaptive_dynamic" in behind.evidence
+    reference_best = findings.check_findings(_rows(mrac_slow=0.002), compare.ROLES)[5]
+    assert reference_best.status == findings.REPRODUCED  # 0.001 m is the known model
+    failing = findings.check_findings(_rows(very_slow_failed=1.0), compare.ROLES)[5]
+    assert "not checked on very_slow: MRAC 2/2 failed" in failing.evidence
+    assert "(b) slow: adaptive dynamic 1.20 cm" in failing.evidence
+    missing = findings.check_findings(_rows(very_slow=None), compare.ROLES)[5]
+    assert "very_slow not in the study" in missing.evidence
+    worse = findings.check_findings(_rows(very_slow=(0.05, 0.04), mrac_slow=0.03),
+                                    compare.ROLES)[5]
+    assert worse.status == findings.NOT_REPRODUCED
 
 
 # ------------------------------------------------------------------------- command
@@ -227,12 +259,12 @@ def test_quick_writes_tables_and_findings(quick, capsys):
     table = (quick / "table.md").read_text()
     for label in ("kinematic", "dynamic (θ̂0)", "dynamic (true θ)", "adaptive dynamic", "MRAC"):
         assert f"| {label} |" in table
-    assert "## Findings" in table and table.count("**") >= 10
+    assert "## Findings" in table and table.count("**") >= 12
     assert "Learned agents: none" in table
     data = json.loads((quick / "results.json").read_text())
     assert len(data["rows"]) == 10 and len(data["runs"]) == 20
     assert data["settings"]["seeds"] == [0, 1] and data["settings"]["duration"] == 10.0
-    assert len(data["findings"]["figure_eight"]) == 5
+    assert len(data["findings"]["figure_eight"]) == 6
     csv_lines = (quick / "table.csv").read_text().splitlines()
     assert len(csv_lines) == 11 and "rms_error_std" in csv_lines[0]
 
