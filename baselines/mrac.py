@@ -57,15 +57,16 @@ Why the defaults are what they are (the designer's choice for this plant; measur
   settled error, set by the low gains, not by the plant's nonlinear terms (it is the same
   on a plant with theta_3 = theta_5 = 0, where eq. 37 is exact) nor by the acceleration
   caps (the same on every preset).
-* Adaptation gains ``gamma = 5`` (all four): on the figure eight the error signals are
-  of order 0.01 m/s and 0.05 rad/s, so the gains move by about 0.1-1 per lap; 20 makes
-  the loop lose the reference from some starts, 1 adapts the DC gain more slowly for no
-  gain in error.
+* Adaptation gains ``gamma = 5`` (all four): on the figure eight k_omega then moves by
+  about 0.1 per lap (7 -> 6.4 in 120 s); with 20 the loop lost the reference within
+  120 s on the linear plant of the tests (seed 0); 1 scores the same on the tuning grid
+  (within 0.1 mm) but adapts five times more slowly where excitation allows.
 * Leakage ``alpha = beta = 0.01 1/s`` (eq. 56, "<< 1"): a 100 s pull toward the prior,
   which bounds the drift of the weakly excited gain directions (see below) without
   fighting the adaptation of the excited ones.
 * Kinematic gains ``k = 1, l = 0.2`` (eq. 8): the best with these reference models on the
-  tuning grid; no failure from seeds 0-39 of the study's starts on slow or fast.
+  tuning grid; no failure from seeds 0-39 of the study's starts on slow or fast (the
+  first study's setting failed from 2 of them on slow).
 
 Excitation (eq. 35 for the gains): on the figure eight the references vary at 0.3-0.6
 rad/s, far below the model bandwidth, so the error ``e`` depends almost only on the
@@ -150,17 +151,20 @@ class MRACController(BaselineController):
     name = "mrac"
     parts = (KinematicController,)
     part_defaults: ClassVar[Mapping[str, Any]] = {  # eq. 8 gains, scripts/tune_baselines.py
-        "k_x": 1.0,  # scripts/tune_baselines.py: slow, settled median 0.0119 m (seeds 0-39)
-        "k_y": 1.0,  # k_x = k_y on the grid
-        "l_x": 0.2,  # scripts/tune_baselines.py (l_x = l_y on the grid)
-        "l_y": 0.2,
+        "k_x": 1.0,  # scripts/tune_baselines.py: slow, episode RMS 0.0338 m (lap 2 0.0119)
+        "k_y": 1.0,  # k_x = k_y on the grid; every k = 0.5 point is worse (>= 0.0386 m)
+        "l_x": 0.2,  # scripts/tune_baselines.py: 0.0338 m (l = 0.1: >= 0.0345 m)
+        "l_y": 0.2,  # l_x = l_y on the grid
     }
 
     def __init__(
         self,
         context: ControllerContext,
         *,
-        # Designer's choice, reasons in the module docstring; scripts/tune_baselines.py.
+        # Designer's choice, reasons in the module docstring. scripts/tune_baselines.py,
+        # slow: episode RMS 0.0338 m, lap 2 0.0119 m, the 6th of 96 points; the 5 better
+        # ones (best 0.0331 m) have a_m = 10 1/s (a_m dt = 0.5, less sampling margin) or
+        # gamma_u = 1 (within 0.0001 m). No failure from seeds 0-39 on slow or fast.
         a_m: float = 8.0,  # [1/s] a_m dt = 0.4: sampling ~16x the model bandwidth
         b_m: float = 8.0,  # = a_m (unit DC gain)
         c_m: float = 8.0,  # [1/s] same bandwidth for omega

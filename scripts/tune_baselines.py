@@ -12,12 +12,15 @@ at the start.
 
 Gains are tied where the paper's structure is symmetric: ``k_x = k_y``, ``l_x = l_y``
 (eq. 8), ``k_1 = k_2`` (eq. 19), unit-DC-gain reference models ``b_m = a_m``,
-``d_m = c_m`` (eq. 38) and ``gamma_2 = gamma_1``, ``gamma_4 = gamma_3`` (Table I).
-The adaptive controllers start from the paper's theta_hat_0 and MRAC gains from 0.5.
+``d_m = c_m`` (eq. 38), ``gamma_2 = gamma_1``, ``gamma_4 = gamma_3`` (Table I) and
+``beta = alpha`` (eq. 56). The adaptive dynamic controller starts from the paper's
+theta_hat_0; the MRAC's gains start at eq. 42's values for that same prior (its default
+``initial_gains=None``; the paper's start at 0.5 is ``baselines.mrac.PAPER_START_GAINS``,
+which the MRAC grid does not search: see ``baselines/mrac.py`` for why).
 
 Usage::
 
-    python scripts/tune_baselines.py            # the full grid (about 45 s)
+    python scripts/tune_baselines.py            # the full grid (about 50 s)
     python scripts/tune_baselines.py --quick    # a coarse grid (a few seconds)
     python scripts/tune_baselines.py --controllers mrac --top 10 --dynamics fast
 
@@ -40,9 +43,14 @@ from __future__ import annotations
 import argparse
 import itertools
 import math
+import sys
 import time
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
+
+if __package__ in (None, ""):  # run as a file: this checkout's packages first
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import baselines
 from agents.evaluation import run_episode
@@ -56,6 +64,7 @@ TIES: dict[str, tuple[str, ...]] = {
     "ref_omega": ("c_m", "d_m"),
     "gamma_u": ("gamma_1", "gamma_2"),
     "gamma_omega": ("gamma_3", "gamma_4"),
+    "leak": ("alpha", "beta"),
 }
 """Grid axes that set several gains at once."""
 
@@ -64,16 +73,18 @@ FULL_GRIDS: dict[str, dict[str, Sequence[float]]] = {
     "dynamic": {"k": [0.5, 1.0, 2.0, 3.0], "l": [0.1, 0.2, 0.5], "k_12": [2.0, 4.0, 8.0, 16.0]},
     "adaptive_dynamic": {"k": [0.5, 1.0, 2.0, 3.0], "l": [0.2, 0.5],
                          "k_12": [4.0, 8.0, 16.0], "gamma": [1.0, 2.0, 5.0, 10.0, 20.0]},
-    "mrac": {"k": [0.2, 0.3, 0.5], "l": [0.1, 0.3], "ref_u": [5.0, 8.0, 12.0, 20.0],
-             "ref_omega": [8.0, 12.0], "gamma_u": [2.0, 5.0, 10.0],
-             "gamma_omega": [2.0, 5.0, 10.0]},
+    # the designer's MRAC: gains start at eq. 42 for theta_hat_0 (the default
+    # initial_gains=None), so each reference model comes with its own initial gains
+    "mrac": {"k": [0.5, 1.0], "l": [0.1, 0.2], "ref_u": [4.0, 8.0, 10.0],
+             "ref_omega": [4.0, 8.0], "gamma_u": [1.0, 5.0], "gamma_omega": [5.0],
+             "leak": [0.001, 0.01]},
 }
 QUICK_GRIDS: dict[str, dict[str, Sequence[float]]] = {
     "kinematic": {"k": [0.1, 0.2, 0.5], "l": [0.05, 0.1]},
     "dynamic": {"k": [0.5, 1.0, 2.0], "l": [0.5], "k_12": [4.0, 8.0]},
     "adaptive_dynamic": {"k": [1.0], "l": [0.5], "k_12": [4.0, 8.0], "gamma": [1.0, 5.0, 20.0]},
-    "mrac": {"k": [0.3, 0.5], "l": [0.1, 0.3], "ref_u": [8.0, 20.0], "ref_omega": [12.0],
-             "gamma_u": [10.0], "gamma_omega": [10.0]},
+    "mrac": {"k": [0.5, 1.0], "l": [0.2], "ref_u": [4.0, 8.0], "ref_omega": [8.0],
+             "gamma_u": [5.0], "gamma_omega": [5.0], "leak": [0.01]},
 }
 
 
