@@ -311,3 +311,25 @@ def test_help_from_both_launchers(launcher):
                    "--duration"):
         assert option in out
     assert "dynamic_true_theta" in out and "figure_eight" in out
+
+
+def test_very_slow_is_left_out_of_the_findings_because_the_defaults_fail_there():
+    """scripts/findings.py VERY_SLOW: the figure eight needs up to 1.31 rad/s² of yaw
+    acceleration (true-θ dynamic controller, no cap, second half of seed 0), above
+    very_slow's 0.8725 rad/s², and with the default gains (tuned on slow) MRAC and the
+    adaptive dynamic controller lose the reference from every start there (10/10 of seeds
+    0-9, measured; here seeds 0-1)."""
+    import baselines
+
+    known = E.run_episode(lambda env: baselines.make("dynamic", env,
+                                                     theta_hat=env.unwrapped.config["theta"]),
+                          seed=0, dynamics="paper")
+    half = len(known.state) // 2
+    yaw_acc = np.abs(np.diff(known.state[half:, 4])) / known.dt
+    assert yaw_acc.max() > 1.2 > 0.8725  # measured 1.31 rad/s²
+    records = E.evaluate({n: (lambda env, n=n: baselines.make(n, env))
+                          for n in ("mrac", "adaptive_dynamic")}, dynamics=["very_slow"],
+                         seeds=[0, 1])
+    assert all(r.terminated for r in records)
+    found = findings.check_findings(E.aggregate(records), compare.ROLES)[5]
+    assert found.status == findings.NOT_CHECKED  # no slow rows: nothing to fall back on
