@@ -363,18 +363,50 @@ def write_figures(records: Sequence[EpisodeRecord], settings: Settings,
     for task in settings.tasks:
         recs = [r for r in records if r.task == task]
         made = [
-            figures.fig8_comparison(recs, labels, out / f"fig8_{task}.png"),
+            figures.fig8_comparison(recs, labels, out / f"fig8_{task}.png", PAPER_PANELS),
             figures.fig6_theta_hat(recs, ROLES["adaptive"], out / f"fig6_{task}.png",
                                    labels.get(ROLES["adaptive"])),
             figures.fig5_mrac_gains(recs, ROLES["mrac"], out / f"fig5_{task}.png",
-                                    labels.get(ROLES["mrac"])),
+                                    labels.get(ROLES["mrac"]), mrac_ideal_gains(recs)),
             figures.fig7_commands(recs, [ROLES["mrac"], ROLES["adaptive"]], labels,
                                   out / f"fig7_{task}.png",
                                   dynamics="slow" if "slow" in settings.dynamics
-                                  else settings.dynamics[0]),
+                                  else settings.dynamics[0], notes=FIG7_NOTES),
         ]
         written += [p for p in made if p is not None]
     return written
+
+
+PAPER_PANELS = {ROLES["kinematic"]: ("a", "e"), ROLES["dynamic"]: ("b", "f"),
+                ROLES["adaptive"]: ("c", "g"), ROLES["mrac"]: ("d", "h")}
+"""Our reading of the paper's Fig. 8: paths (a-d) and errors (e-h) of the kinematic,
+dynamic, adaptive dynamic and MRAC controllers on the slow system (its text: 'Fig. 8 (a)
+and (e)' for the kinematic controller); (i), (j) are the faster system."""
+FIG7_NOTES = ("Start: ω_ref alternates for about 1 s because θ̂0 has θ̂2 = 1 against θ2 = 0.4 "
+              "(the sampled yaw loop of eq. 14 is 2.5 times too stiff; the dynamic controller "
+              "with θ̂0 does the same, with the true θ it does not);\nu_ref swings to about "
+              "-0.9 m/s at 2.5 s because the start is saturated (the robot gains speed at "
+              "0.3 m/s² only; with no cap the swing is absent, with the true θ it is there too).")
+"""What causes the adaptive dynamic controller's start transient in Fig. 7
+(``tests/test_baselines.py`` checks both causes)."""
+
+
+def mrac_ideal_gains(records: Sequence[EpisodeRecord]) -> dict[str, float] | None:
+    """Eq. 42's gains for the MRAC's default reference models and the true θ of the
+    records, eq. 1 linearised at the mean forward speed of the MRAC's slow run (or of its
+    first run), for Fig. 5."""
+    import inspect
+
+    from baselines.mrac import MRACController, ideal_gains
+
+    runs = [r for r in records if r.policy == ROLES["mrac"]]
+    if not runs:
+        return None
+    run = next((r for r in runs if r.dynamics == "slow"), runs[0])
+    defaults = inspect.signature(MRACController.__init__).parameters
+    models = [defaults[k].default for k in ("a_m", "b_m", "c_m", "d_m")]
+    values = ideal_gains(run.theta, *models, u0=float(np.mean(run.state[:, 3])))
+    return dict(zip(MRAC_GAINS, map(float, values)))
 
 
 def machine() -> str:

@@ -610,3 +610,27 @@ def test_context_is_checked():
         ControllerContext(dt=0.05, a=0.1, command_limit=(1.0, -3.0), layout=layout)
     with pytest.raises(TypeError, match="ObservationLayout"):
         ControllerContext(dt=0.05, a=0.1, command_limit=(1.0, 3.0), layout=None)
+
+
+def test_fig7_start_transient_comes_from_theta_hat_0_and_the_saturated_start():
+    """Fig. 7 (``scripts/compare.py`` FIG7_NOTES), seed 0 of the study's starts: the
+    adaptive dynamic controller's omega_ref alternates in sign for about the first
+    second (total variation 5.8 rad/s over 1 s, measured) because theta_hat_0 has
+    theta_hat_2 = 1 against theta_2 = 0.4, which makes the sampled yaw loop of eq. 14
+    2.5 times too stiff: the dynamic controller with theta_hat_0 does the same (6.2),
+    with the true theta it does not (0.5). u_ref swings to about -0.9 m/s at 2.5 s because
+    the start is saturated: on slow the adaptive controller reaches -0.89 m/s and the
+    true-theta one -0.83, with no cap both stay above -0.15 m/s."""
+    def start(name, dynamics, **gains):
+        out = run_episode(lambda env: baselines.make(name, env, **gains), seed=0,
+                          dynamics=dynamics, duration=4.0)
+        omega = out.command[1:21, 1]
+        return np.abs(np.diff(omega)).sum(), out.command[1:, 0].min()
+
+    adaptive, fixed = start("adaptive_dynamic", "slow"), start("dynamic", "slow")
+    known = start("dynamic", "slow", theta_hat="paper")
+    assert adaptive[0] > 4.0 and fixed[0] > 4.0 and known[0] < 1.0  # 5.8, 6.2 vs 0.5
+    assert adaptive[1] < -0.7 and known[1] < -0.7  # -0.89, -0.83 m/s
+    for gains in ({}, {"theta_hat": "paper"}):
+        name = "dynamic" if gains else "adaptive_dynamic"
+        assert start(name, "paper", **gains)[1] > -0.15  # no cap: no swing
