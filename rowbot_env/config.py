@@ -18,7 +18,7 @@ DYNAMICS_PRESETS: dict[str, tuple[float, float] | None] = {
     # The paper's simulation (sec. IV): no acceleration saturation.
     "paper": None,
     # Slow motor controller: the saturations published with the Pioneer 3-DX model
-    # (Martins' model library, ../shared/robots.md): |u_dot| <= 0.3 m/s^2,
+    # (Martins' model library, MATLAB File Exchange 44850): |u_dot| <= 0.3 m/s^2,
     # |omega_dot| <= 1.745 rad/s^2. Steady tracking of the figure eight by h needs at most
     # about 0.24 m/s^2 and 1.31 rad/s^2 (measured with the true-theta dynamic controller),
     # so the caps bite in the start from rest (the reference starts at 0.36 m/s) and in
