@@ -333,3 +333,51 @@ def test_very_slow_is_left_out_of_the_findings_because_the_defaults_fail_there()
     assert all(r.terminated for r in records)
     found = findings.check_findings(E.aggregate(records), compare.ROLES)[5]
     assert found.status == findings.NOT_CHECKED  # no slow rows: nothing to fall back on
+
+
+def _settled(name, dynamics, theta="paper", duration=None, **gains):
+    """Settled RMS [m] of baseline ``name`` from the study's start of seed 0."""
+    import baselines
+
+    return E.run_episode(lambda env: baselines.make(name, env, **gains), seed=0,
+                         dynamics=dynamics, duration=duration,
+                         env_kwargs={"theta": theta}).metrics["settled_rms"]
+
+
+def test_finding_1_explanation_the_robots_own_lag_not_the_cap():
+    """Finding 1: the kinematic controller's 13.9 cm is not the cap's doing (13.2 cm with
+    no cap) but the robot's lag θ1/θ4, θ2/θ6, which eq. 8 ignores: a robot with ten times
+    smaller θ1, θ2, θ3, θ5 (same damping) settles at 2.9 cm (measured)."""
+    slow, free = _settled("kinematic", "slow"), _settled("kinematic", "paper")
+    assert abs(slow / free - 1.0) < 0.1  # 13.94 vs 13.19 cm
+    quick_robot = _settled("kinematic", "paper", theta=(0.1, 0.04, 0.02, 1.1, 0.02, 0.9))
+    assert quick_robot < 0.3 * free  # 2.93 cm
+
+
+def test_finding_2_explanation_the_wrong_theta_3_not_the_cap():
+    """Finding 2: the dynamic controller's 0.55 cm with θ̂0 is the same with no cap, and
+    it comes from θ̂3 = 0 against θ3 = 0.2 (the θ3 ω² term of eq. 1): with only θ̂3 wrong
+    it is 0.56 cm, with only θ̂2 wrong (1 against 0.4, the largest relative error of θ̂0)
+    0.12 cm (measured, slow)."""
+    theta = [1.0, 0.4, 0.2, 1.1, 0.2, 0.9]
+    slow, free = _settled("dynamic", "slow"), _settled("dynamic", "paper")
+    assert abs(slow / free - 1.0) < 0.05  # 0.55 vs 0.55 cm
+    only_3 = _settled("dynamic", "slow", theta_hat=[*theta[:2], 0.0, *theta[3:]])
+    only_2 = _settled("dynamic", "slow", theta_hat=[theta[0], 1.0, *theta[2:]])
+    assert abs(only_3 / slow - 1.0) < 0.1 and only_2 < 0.3 * slow  # 0.56, 0.12 cm
+
+
+def test_finding_3_explanation_the_saturated_start_biases_theta_hat_on_slow():
+    """Finding 3: the adaptive dynamic controller settles at 0.12 cm on slow but 0.03 cm
+    on fast after two laps because the saturated start biases θ̂ on slow (θ̂1 overshoots
+    to 1.38 against 1.09 on fast); after ten laps it is 0.03 cm on slow too (measured)."""
+    import baselines
+
+    runs = {d: E.run_episode(lambda env: baselines.make("adaptive_dynamic", env), seed=0,
+                             dynamics=d, recorders={"theta_hat": lambda p: p.theta_hat})
+            for d in ("slow", "fast")}
+    slow, fast = (runs[d].metrics["settled_rms"] for d in ("slow", "fast"))
+    assert slow > 2.5 * fast  # 0.119 vs 0.031 cm
+    peak = {d: r.internals["theta_hat"][:, 0].max() for d, r in runs.items()}
+    assert peak["slow"] > 1.3 > 1.1 > peak["fast"]  # 1.38 vs 1.09
+    assert _settled("adaptive_dynamic", "slow", duration=209.4) < 0.5 * slow  # 0.034 cm
