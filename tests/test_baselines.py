@@ -634,3 +634,28 @@ def test_fig7_start_transient_comes_from_theta_hat_0_and_the_saturated_start():
     for gains in ({}, {"theta_hat": "paper"}):
         name = "dynamic" if gains else "adaptive_dynamic"
         assert start(name, "paper", **gains)[1] > -0.15  # no cap: no swing
+
+
+@pytest.mark.parametrize("call, match", [
+    (lambda: __import__("baselines.mrac").mrac.ideal_gains([0.0, 0.4, 0, 1, 0, 1], 8, 8, 8, 8),
+     r"theta\[0\] .* must be > 0 for eq. 42, got 0.0"),
+    (lambda: __import__("baselines.mrac").mrac.ideal_gains([1, 0.4, 0, 1, 0, 1], 8, -1, 8, 8),
+     "b_m"),
+    (lambda: __import__("baselines.mrac").mrac.ideal_gains([1, 0.4, 0], 8, 8, 8, 8), "theta"),
+    (lambda: baselines.make("mrac", make_env(), theta_prior="nope"), "theta_prior"),
+])
+def test_mrac_eq_42_bad_input(call, match):
+    with pytest.raises(ValueError, match=match):
+        call()
+
+
+def test_mrac_default_initial_gains_are_eq_42_for_the_prior_and_paper_start_is_reachable():
+    from baselines.mrac import PAPER_START_GAINS, ideal_gains
+
+    controller = baselines.make("mrac", make_env())
+    np.testing.assert_allclose(np.r_[controller.k0[0], controller.l0[0], controller.k0[1],
+                                     controller.l0[1]],
+                               ideal_gains(THETA_HAT0, 8.0, 8.0, 8.0, 8.0))  # (7, 8, 7, 8)
+    first = baselines.make("mrac", make_env(), **PAPER_START_GAINS)
+    assert np.all(first.k0 == 0.5) and np.all(first.l0 == 0.5)
+    assert list(first.model_pole) == [20.0, 12.0] and first.kinematic.k[0] == 0.5

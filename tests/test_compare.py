@@ -381,3 +381,62 @@ def test_finding_3_explanation_the_saturated_start_biases_theta_hat_on_slow():
     peak = {d: r.internals["theta_hat"][:, 0].max() for d, r in runs.items()}
     assert peak["slow"] > 1.3 > 1.1 > peak["fast"]  # 1.38 vs 1.09
     assert _settled("adaptive_dynamic", "slow", duration=209.4) < 0.5 * slow  # 0.034 cm
+
+
+@pytest.mark.parametrize("argv, match", [
+    (["--delay", "-1"], "--delay must be an integer >= 0"),
+    (["--disturbance", "0", "0", "1", "0", "0"], "the third, δ on ψ̇, is 0 in eq. 3"),
+    (["--disturbance", "0", "0"], "expected 5 arguments"),
+])
+def test_bad_realism_arguments(argv, match, capsys, tmp_path):
+    with pytest.raises(SystemExit) as exc:
+        compare.main(argv + ["--out", str(tmp_path)])
+    assert exc.value.code == 2 and match in capsys.readouterr().err
+
+
+def test_disturbance_and_delay_reach_every_run(tmp_path):
+    assert compare.main(["--controllers", "kinematic", "--dynamics", "fast", "--seeds", "0",
+                         "--duration", "1", "--delay", "2", "--disturbance", "0.01", "0", "0",
+                         "0", "0", "--out", str(tmp_path), "--no-progress",
+                         "--no-figures"]) == 0
+    data = json.loads((tmp_path / "results.json").read_text())
+    assert data["settings"]["delay"] == 2 and data["settings"]["disturbance"][0] == 0.01
+    assert "actuator delay 2 period(s)" in (tmp_path / "table.md").read_text()
+
+
+def test_figures_show_what_the_findings_rest_on(monkeypatch, tmp_path):
+    """Fig. 8: log error axes, panels lettered as the paper's; Fig. 6: units on every θ
+    axis; Fig. 5: eq. 42 lines; Fig. 7: the start transient's note."""
+    import matplotlib.pyplot as plt
+
+    from scripts import figures
+
+    seen = {}
+
+    def keep(fig, path):
+        seen[Path(path).name] = fig
+        return path
+
+    monkeypatch.setattr(figures, "_save", keep)
+    monkeypatch.setattr(plt, "close", lambda *a, **k: None)
+    specs = {n: compare.BASELINES[n].spec() for n in compare.BASELINES}
+    records = E.evaluate(specs, dynamics=["slow", "fast"], seeds=[0], duration=2.0)
+    settings = compare.Settings(tasks=["figure_eight"], controllers=list(specs),
+                                dynamics=["slow", "fast"], seeds=[0], duration=2.0,
+                                tolerance=0.025, out=str(tmp_path), figures=True, quick=True)
+    labels = {n: c.label for n, c in compare.BASELINES.items()}
+    compare.write_figures(records, settings, labels, tmp_path)
+    fig8 = seen["fig8_figure_eight.png"]
+    titles = [ax.get_title() for ax in fig8.axes]
+    for letter, who in zip("abcdefgh", ["kinematic", "dynamic (θ̂0)", "adaptive dynamic",
+                                          "MRAC"] * 2):
+        assert any(t.startswith(f"({letter}) {who}") for t in titles), letter
+    errors = [ax for ax in fig8.axes if "error" in ax.get_title()]
+    assert len(errors) == 5 and all(ax.get_yscale() == "log" for ax in errors)
+    labels6 = [ax.get_ylabel() for ax in seen["fig6_figure_eight.png"].axes]
+    assert labels6 == ["θ1 [s]", "θ2 [s]", "θ3 [s·m/rad²]", "θ4 [-]", "θ5 [s/m]", "θ6 [-]"]
+    fig5 = seen["fig5_figure_eight.png"]
+    assert all("eq. 42" in [line.get_label() for line in ax.lines] for ax in fig5.axes)
+    texts = " ".join(t.get_text() for t in seen["fig7_figure_eight.png"].texts)
+    assert "θ̂2 = 1 against θ2 = 0.4" in texts and "saturated" in texts
+    plt.close("all")
