@@ -24,6 +24,7 @@ if __package__ in (None, ""):  # run as a file: python scripts/train.py
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import rowbot_env
+from scripts.outputs import writable_dir
 
 
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
@@ -41,6 +42,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument("--torch-threads", type=int, default=1)
     p.add_argument("--out", default="results/agents", help="folder for the zip and the json")
     args = p.parse_args(argv)
+    writable_dir(args.out)  # fail now, not after training
     defaults = (512, 2, 2) if args.quick else (100_000, 8, 8)
     for name, default in zip(("timesteps", "n_envs", "eval_episodes"), defaults):
         if getattr(args, name) is None:
@@ -68,7 +70,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     max_steps = 100 if quick else None  # quick: short episodes, so some end
 
     def make_env(seed: int) -> VecMonitor:
-        kwargs = {} if max_steps is None else {"max_episode_steps": max_steps}
+        kwargs = {} if max_steps is None else {"episode_steps": max_steps}
         # PPO reads no info: skip the dicts
         env = make_sb3_vec_env(args.env_id, args.n_envs, keep_info=False, **kwargs)
         env.seed(seed)
