@@ -176,6 +176,12 @@ def build_parser(controllers: Sequence[str], tasks: Sequence[str]) -> argparse.A
                         metavar="METRES",
                         help="half-width of the tolerance band (default: 0.025 m, the nozzle "
                              "margin of the row-crop task)")
+    parser.add_argument("--disturbance", nargs=5, type=float, metavar=("DX", "DY", "0", "DU", "DW"),
+                        help="constant disturbance δ of eq. 3 for every run: δx, δy [m/s], 0, "
+                             "δu [m/s²], δω [rad/s²] (default: none, as the paper's simulation)")
+    parser.add_argument("--delay", type=int, default=0, metavar="PERIODS",
+                        help="actuator delay in control periods (agents.wrappers.ActionDelay; "
+                             "default 0)")
     parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     return parser
@@ -203,6 +209,16 @@ class Settings:
     out: str
     figures: bool
     quick: bool
+    disturbance: tuple[float, ...] | None = None
+    delay: int = 0
+
+    def env_kwargs(self) -> dict[str, Any]:
+        return {} if self.disturbance is None else {"disturbance": self.disturbance}
+
+    def wrappers(self) -> list[Callable[[Any], Any]]:
+        from agents.wrappers import ActionDelay
+
+        return [lambda env: ActionDelay(env, self.delay)] if self.delay else []
 
 
 def parse_settings(argv: Sequence[str] | None, controllers: Mapping[str, Controller]
@@ -232,6 +248,14 @@ def parse_settings(argv: Sequence[str] | None, controllers: Mapping[str, Control
     for seed in seeds:
         if seed < 0:
             parser.error(f"--seeds must be integers >= 0, got {seed}")
+    if args.delay < 0:
+        parser.error(f"--delay must be an integer >= 0 (control periods), got {args.delay!r}")
+    disturbance = None
+    if args.disturbance is not None:
+        if not all(map(math.isfinite, args.disturbance)) or args.disturbance[2] != 0.0:
+            parser.error(f"--disturbance must be 5 finite numbers DX DY 0 DU DW (the third, "
+                         f"δ on ψ̇, is 0 in eq. 3), got {args.disturbance!r}")
+        disturbance = tuple(args.disturbance)
     settings = Settings(
         tasks=list(dict.fromkeys(task_names)),
         controllers=_pick(parser, "controllers", args.controllers, list(controllers)),
@@ -242,6 +266,8 @@ def parse_settings(argv: Sequence[str] | None, controllers: Mapping[str, Control
         out=args.out,
         figures=not args.no_figures,
         quick=bool(args.quick),
+        disturbance=disturbance,
+        delay=int(args.delay),
     )
     return settings, args
 
@@ -341,18 +367,50 @@ def write_figures(records: Sequence[EpisodeRecord], settings: Settings,
     for task in settings.tasks:
         recs = [r for r in records if r.task == task]
         made = [
-            figures.fig8_comparison(recs, labels, out / f"fig8_{task}.png"),
+            figures.fig8_comparison(recs, labels, out / f"fig8_{task}.png", PAPER_PANELS),
             figures.fig6_theta_hat(recs, ROLES["adaptive"], out / f"fig6_{task}.png",
                                    labels.get(ROLES["adaptive"])),
             figures.fig5_mrac_gains(recs, ROLES["mrac"], out / f"fig5_{task}.png",
-                                    labels.get(ROLES["mrac"])),
+                                    labels.get(ROLES["mrac"]), mrac_ideal_gains(recs)),
             figures.fig7_commands(recs, [ROLES["mrac"], ROLES["adaptive"]], labels,
                                   out / f"fig7_{task}.png",
                                   dynamics="slow" if "slow" in settings.dynamics
-                                  else settings.dynamics[0]),
+                                  else settings.dynamics[0], notes=FIG7_NOTES),
         ]
         written += [p for p in made if p is not None]
     return written
+
+
+PAPER_PANELS = {ROLES["kinematic"]: ("a", "e"), ROLES["dynamic"]: ("b", "f"),
+                ROLES["adaptive"]: ("c", "g"), ROLES["mrac"]: ("d", "h")}
+"""Our reading of the paper's Fig. 8: paths (a-d) and errors (e-h) of the kinematic,
+dynamic, adaptive dynamic and MRAC controllers on the slow system (its text: 'Fig. 8 (a)
+and (e)' for the kinematic controller); (i), (j) are the faster system."""
+FIG7_NOTES = ("Start: ω_ref alternates for about 1 s because θ̂0 has θ̂2 = 1 against θ2 = 0.4 "
+              "(the sampled yaw loop of eq. 14 is 2.5 times too stiff; the dynamic controller "
+              "with θ̂0 does the same, with the true θ it does not);\nu_ref swings to about "
+              "-0.9 m/s at 2.5 s because the start is saturated (the robot gains speed at "
+              "0.3 m/s² only; with no cap the swing is absent, with the true θ it is there too).")
+"""What causes the adaptive dynamic controller's start transient in Fig. 7
+(``tests/test_baselines.py`` checks both causes)."""
+
+
+def mrac_ideal_gains(records: Sequence[EpisodeRecord]) -> dict[str, float] | None:
+    """Eq. 42's gains for the MRAC's default reference models and the true θ of the
+    records, eq. 1 linearised at the mean forward speed of the MRAC's slow run (or of its
+    first run), for Fig. 5."""
+    import inspect
+
+    from baselines.mrac import MRACController, ideal_gains
+
+    runs = [r for r in records if r.policy == ROLES["mrac"]]
+    if not runs:
+        return None
+    run = next((r for r in runs if r.dynamics == "slow"), runs[0])
+    defaults = inspect.signature(MRACController.__init__).parameters
+    models = [defaults[k].default for k in ("a_m", "b_m", "c_m", "d_m")]
+    values = ideal_gains(run.theta, *models, u0=float(np.mean(run.state[:, 3])))
+    return dict(zip(MRAC_GAINS, map(float, values)))
 
 
 def machine() -> str:
@@ -382,7 +440,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             bar.update(1)
 
         records = evaluate(policies, settings.tasks, settings.dynamics, settings.seeds,
-                           settings.duration, tolerance=settings.tolerance, progress=progress)
+                           settings.duration, env_kwargs=settings.env_kwargs(),
+                           tolerance=settings.tolerance, progress=progress,
+                           wrappers=settings.wrappers())
     for r in records:
         add_theta_metrics(r)
     rows = aggregate(records)
@@ -392,7 +452,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     sections = [f"# Comparison study ({'quick' if settings.quick else 'default'} setting)", "",
                 f"Seeds {settings.seeds}; dynamics {settings.dynamics}; run length "
                 + (f"{settings.duration:g} s" if settings.duration else "two laps (41.9 s)")
-                + f"; tolerance band ±{100 * settings.tolerance:g} cm. Mean ± std over seeds "
+                + f"; tolerance band ±{100 * settings.tolerance:g} cm"
+                + (f"; disturbance δ = {list(settings.disturbance)}" if settings.disturbance
+                   else "")
+                + (f"; actuator delay {settings.delay} period(s)" if settings.delay else "")
+                + ". Mean ± std over seeds "
                 "(settled median: the median over seeds; the findings compare it).",
                 "", agents_note, "", markdown_table(rows, labels)]
     thetas = theta_table(records, labels)

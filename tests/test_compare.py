@@ -170,24 +170,36 @@ def _row(dynamics, policy, settled, **extra):
             "failed": 0.0, **extra}
 
 
-def _rows(mrac_fast=0.01, ada_fast=0.011, theta_final=0.05):
+def _rows(mrac_fast=0.005, ada_fast=0.011, theta_final=0.05, mrac_slow=0.01,
+          very_slow=(0.03, 0.04), very_slow_failed=0.0):
+    """A table like the paper's: MRAC best on slow, better on fast; on very_slow the
+    adaptive dynamic controller ``very_slow[0]`` and MRAC ``very_slow[1]``."""
     theta = {"theta_err_start": 0.4, "theta_err_final": theta_final}
-    return [_row("slow", "kinematic", 0.2), _row("slow", "dynamic", 0.02),
-            _row("slow", "dynamic_true_theta", 0.01), _row("slow", "adaptive_dynamic", 0.012,
-                                                           **theta),
-            _row("slow", "mrac", 0.03), _row("fast", "mrac", mrac_fast),
+    rows = [_row("slow", "kinematic", 0.2), _row("slow", "dynamic", 0.02),
+            _row("slow", "dynamic_true_theta", 0.001),
+            _row("slow", "adaptive_dynamic", 0.012, **theta),
+            _row("slow", "mrac", mrac_slow), _row("fast", "mrac", mrac_fast),
             _row("fast", "adaptive_dynamic", ada_fast, **theta)]
+    if very_slow is not None:
+        rows += [{**_row("very_slow", "adaptive_dynamic", very_slow[0], **theta),
+                  "failed": very_slow_failed},
+                 {**_row("very_slow", "mrac", very_slow[1]), "failed": very_slow_failed}]
+    return rows
 
 
 def test_findings_all_reproduced_on_a_paper_like_table():
     found = findings.check_findings(_rows(), compare.ROLES)
-    assert [f.status for f in found] == [findings.REPRODUCED] * 5
+    assert [f.number for f in found] == [1, 2, 3, 4, 5, 6]
+    assert [f.status for f in found] == [findings.REPRODUCED] * 6
+    assert "(b) very_slow" in found[5].evidence
 
 
 def test_findings_not_reproduced_and_not_checked():
-    found = findings.check_findings(_rows(mrac_fast=0.029, theta_final=0.3), compare.ROLES)
+    found = findings.check_findings(_rows(mrac_fast=0.029, mrac_slow=0.03, theta_final=0.3),
+                                    compare.ROLES)
     assert found[3].status == findings.PARTLY and "x0.97" in found[3].evidence
-    both_off = findings.check_findings(_rows(mrac_fast=0.029, ada_fast=0.002), compare.ROLES)
+    both_off = findings.check_findings(_rows(mrac_fast=0.029, mrac_slow=0.03, ada_fast=0.002),
+                                       compare.ROLES)
     assert both_off[3].status == findings.NOT_REPRODUCED
     assert found[4].status == findings.NOT_REPRODUCED
     one_failure = _rows()
@@ -196,7 +208,27 @@ def test_findings_not_reproduced_and_not_checked():
     partial = findings.check_findings([r for r in _rows() if r["policy"] != "mrac"],
                                       compare.ROLES)
     assert partial[3].status == findings.NOT_CHECKED and "mrac" in partial[3].evidence
+    assert partial[5].status == findings.NOT_CHECKED
     assert partial[0].status == findings.REPRODUCED
+
+
+def test_finding_6_the_conclusion():
+    """MRAC behind the dynamic controllers on slow: half (a) fails (this is the study's
+    case); the known-model reference does not count among the paper's controllers; a
+    very_slow preset where the controllers fail from most starts is not used, nor a
+    missing one: half (b) falls back to slow and says so."""
+    behind = findings.check_findings(_rows(mrac_slow=0.03), compare.ROLES)[5]
+    assert behind.status == findings.PARTLY and "best is adaptive_dynamic" in behind.evidence
+    reference_best = findings.check_findings(_rows(mrac_slow=0.002), compare.ROLES)[5]
+    assert reference_best.status == findings.REPRODUCED  # 0.001 m is the known model
+    failing = findings.check_findings(_rows(very_slow_failed=1.0), compare.ROLES)[5]
+    assert "not checked on very_slow: MRAC 2/2 failed" in failing.evidence
+    assert "(b) slow: adaptive dynamic 1.20 cm" in failing.evidence
+    missing = findings.check_findings(_rows(very_slow=None), compare.ROLES)[5]
+    assert "very_slow not in the study" in missing.evidence
+    worse = findings.check_findings(_rows(very_slow=(0.05, 0.04), mrac_slow=0.03),
+                                    compare.ROLES)[5]
+    assert worse.status == findings.NOT_REPRODUCED
 
 
 # ------------------------------------------------------------------------- command
@@ -227,12 +259,12 @@ def test_quick_writes_tables_and_findings(quick, capsys):
     table = (quick / "table.md").read_text()
     for label in ("kinematic", "dynamic (θ̂0)", "dynamic (true θ)", "adaptive dynamic", "MRAC"):
         assert f"| {label} |" in table
-    assert "## Findings" in table and table.count("**") >= 10
+    assert "## Findings" in table and table.count("**") >= 12
     assert "Learned agents: none" in table
     data = json.loads((quick / "results.json").read_text())
     assert len(data["rows"]) == 10 and len(data["runs"]) == 20
     assert data["settings"]["seeds"] == [0, 1] and data["settings"]["duration"] == 10.0
-    assert len(data["findings"]["figure_eight"]) == 5
+    assert len(data["findings"]["figure_eight"]) == 6
     csv_lines = (quick / "table.csv").read_text().splitlines()
     assert len(csv_lines) == 11 and "rms_error_std" in csv_lines[0]
 
@@ -279,3 +311,132 @@ def test_help_from_both_launchers(launcher):
                    "--duration"):
         assert option in out
     assert "dynamic_true_theta" in out and "figure_eight" in out
+
+
+def test_very_slow_is_left_out_of_the_findings_because_the_defaults_fail_there():
+    """scripts/findings.py VERY_SLOW: the figure eight needs up to 1.31 rad/s² of yaw
+    acceleration (true-θ dynamic controller, no cap, second half of seed 0), above
+    very_slow's 0.8725 rad/s², and with the default gains (tuned on slow) MRAC and the
+    adaptive dynamic controller lose the reference from every start there (10/10 of seeds
+    0-9, measured; here seeds 0-1)."""
+    import baselines
+
+    known = E.run_episode(lambda env: baselines.make("dynamic", env,
+                                                     theta_hat=env.unwrapped.config["theta"]),
+                          seed=0, dynamics="paper")
+    half = len(known.state) // 2
+    yaw_acc = np.abs(np.diff(known.state[half:, 4])) / known.dt
+    assert yaw_acc.max() > 1.2 > 0.8725  # measured 1.31 rad/s²
+    records = E.evaluate({n: (lambda env, n=n: baselines.make(n, env))
+                          for n in ("mrac", "adaptive_dynamic")}, dynamics=["very_slow"],
+                         seeds=[0, 1])
+    assert all(r.terminated for r in records)
+    found = findings.check_findings(E.aggregate(records), compare.ROLES)[5]
+    assert found.status == findings.NOT_CHECKED  # no slow rows: nothing to fall back on
+
+
+def _settled(name, dynamics, theta="paper", duration=None, **gains):
+    """Settled RMS [m] of baseline ``name`` from the study's start of seed 0."""
+    import baselines
+
+    return E.run_episode(lambda env: baselines.make(name, env, **gains), seed=0,
+                         dynamics=dynamics, duration=duration,
+                         env_kwargs={"theta": theta}).metrics["settled_rms"]
+
+
+def test_finding_1_explanation_the_robots_own_lag_not_the_cap():
+    """Finding 1: the kinematic controller's 13.9 cm is not the cap's doing (13.2 cm with
+    no cap) but the robot's lag θ1/θ4, θ2/θ6, which eq. 8 ignores: a robot with ten times
+    smaller θ1, θ2, θ3, θ5 (same damping) settles at 2.9 cm (measured)."""
+    slow, free = _settled("kinematic", "slow"), _settled("kinematic", "paper")
+    assert abs(slow / free - 1.0) < 0.1  # 13.94 vs 13.19 cm
+    quick_robot = _settled("kinematic", "paper", theta=(0.1, 0.04, 0.02, 1.1, 0.02, 0.9))
+    assert quick_robot < 0.3 * free  # 2.93 cm
+
+
+def test_finding_2_explanation_the_wrong_theta_3_not_the_cap():
+    """Finding 2: the dynamic controller's 0.55 cm with θ̂0 is the same with no cap, and
+    it comes from θ̂3 = 0 against θ3 = 0.2 (the θ3 ω² term of eq. 1): with only θ̂3 wrong
+    it is 0.56 cm, with only θ̂2 wrong (1 against 0.4, the largest relative error of θ̂0)
+    0.12 cm (measured, slow)."""
+    theta = [1.0, 0.4, 0.2, 1.1, 0.2, 0.9]
+    slow, free = _settled("dynamic", "slow"), _settled("dynamic", "paper")
+    assert abs(slow / free - 1.0) < 0.05  # 0.55 vs 0.55 cm
+    only_3 = _settled("dynamic", "slow", theta_hat=[*theta[:2], 0.0, *theta[3:]])
+    only_2 = _settled("dynamic", "slow", theta_hat=[theta[0], 1.0, *theta[2:]])
+    assert abs(only_3 / slow - 1.0) < 0.1 and only_2 < 0.3 * slow  # 0.56, 0.12 cm
+
+
+def test_finding_3_explanation_the_saturated_start_biases_theta_hat_on_slow():
+    """Finding 3: the adaptive dynamic controller settles at 0.12 cm on slow but 0.03 cm
+    on fast after two laps because the saturated start biases θ̂ on slow (θ̂1 overshoots
+    to 1.38 against 1.09 on fast); after ten laps it is 0.03 cm on slow too (measured)."""
+    import baselines
+
+    runs = {d: E.run_episode(lambda env: baselines.make("adaptive_dynamic", env), seed=0,
+                             dynamics=d, recorders={"theta_hat": lambda p: p.theta_hat})
+            for d in ("slow", "fast")}
+    slow, fast = (runs[d].metrics["settled_rms"] for d in ("slow", "fast"))
+    assert slow > 2.5 * fast  # 0.119 vs 0.031 cm
+    peak = {d: r.internals["theta_hat"][:, 0].max() for d, r in runs.items()}
+    assert peak["slow"] > 1.3 > 1.1 > peak["fast"]  # 1.38 vs 1.09
+    assert _settled("adaptive_dynamic", "slow", duration=209.4) < 0.5 * slow  # 0.034 cm
+
+
+@pytest.mark.parametrize("argv, match", [
+    (["--delay", "-1"], "--delay must be an integer >= 0"),
+    (["--disturbance", "0", "0", "1", "0", "0"], "the third, δ on ψ̇, is 0 in eq. 3"),
+    (["--disturbance", "0", "0"], "expected 5 arguments"),
+])
+def test_bad_realism_arguments(argv, match, capsys, tmp_path):
+    with pytest.raises(SystemExit) as exc:
+        compare.main(argv + ["--out", str(tmp_path)])
+    assert exc.value.code == 2 and match in capsys.readouterr().err
+
+
+def test_disturbance_and_delay_reach_every_run(tmp_path):
+    assert compare.main(["--controllers", "kinematic", "--dynamics", "fast", "--seeds", "0",
+                         "--duration", "1", "--delay", "2", "--disturbance", "0.01", "0", "0",
+                         "0", "0", "--out", str(tmp_path), "--no-progress",
+                         "--no-figures"]) == 0
+    data = json.loads((tmp_path / "results.json").read_text())
+    assert data["settings"]["delay"] == 2 and data["settings"]["disturbance"][0] == 0.01
+    assert "actuator delay 2 period(s)" in (tmp_path / "table.md").read_text()
+
+
+def test_figures_show_what_the_findings_rest_on(monkeypatch, tmp_path):
+    """Fig. 8: log error axes, panels lettered as the paper's; Fig. 6: units on every θ
+    axis; Fig. 5: eq. 42 lines; Fig. 7: the start transient's note."""
+    import matplotlib.pyplot as plt
+
+    from scripts import figures
+
+    seen = {}
+
+    def keep(fig, path):
+        seen[Path(path).name] = fig
+        return path
+
+    monkeypatch.setattr(figures, "_save", keep)
+    monkeypatch.setattr(plt, "close", lambda *a, **k: None)
+    specs = {n: compare.BASELINES[n].spec() for n in compare.BASELINES}
+    records = E.evaluate(specs, dynamics=["slow", "fast"], seeds=[0], duration=2.0)
+    settings = compare.Settings(tasks=["figure_eight"], controllers=list(specs),
+                                dynamics=["slow", "fast"], seeds=[0], duration=2.0,
+                                tolerance=0.025, out=str(tmp_path), figures=True, quick=True)
+    labels = {n: c.label for n, c in compare.BASELINES.items()}
+    compare.write_figures(records, settings, labels, tmp_path)
+    fig8 = seen["fig8_figure_eight.png"]
+    titles = [ax.get_title() for ax in fig8.axes]
+    for letter, who in zip("abcdefgh", ["kinematic", "dynamic (θ̂0)", "adaptive dynamic",
+                                          "MRAC"] * 2):
+        assert any(t.startswith(f"({letter}) {who}") for t in titles), letter
+    errors = [ax for ax in fig8.axes if "error" in ax.get_title()]
+    assert len(errors) == 5 and all(ax.get_yscale() == "log" for ax in errors)
+    labels6 = [ax.get_ylabel() for ax in seen["fig6_figure_eight.png"].axes]
+    assert labels6 == ["θ1 [s]", "θ2 [s]", "θ3 [s·m/rad²]", "θ4 [-]", "θ5 [s/m]", "θ6 [-]"]
+    fig5 = seen["fig5_figure_eight.png"]
+    assert all("eq. 42" in [line.get_label() for line in ax.lines] for ax in fig5.axes)
+    texts = " ".join(t.get_text() for t in seen["fig7_figure_eight.png"].texts)
+    assert "θ̂2 = 1 against θ2 = 0.4" in texts and "saturated" in texts
+    plt.close("all")
