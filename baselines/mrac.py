@@ -191,6 +191,12 @@ class MRACController(BaselineController):
         self.gamma_k = np.array([g["gamma_1"], g["gamma_3"]])
         self.gamma_l = np.array([g["gamma_2"], g["gamma_4"]])
         self.alpha, self.beta = g["alpha"], g["beta"]
+        for name in ("alpha", "beta"):  # forward Euler of the leakage: dt * rate < 2
+            if not context.dt * g[name] < 2.0:
+                raise ValueError(
+                    f"{name} must satisfy dt * {name} < 2 for the discretised leakage of eq. "
+                    f"56 to be stable; got {name} = {g[name]!r} with dt = {context.dt!r} s: "
+                    f"valid {name} < {2.0 / context.dt:g} (eq. 56 asks 0 < {name} << 1)")
         if initial_gains is None:
             prior = resolve_theta(theta_prior, name="theta_prior")
             initial_gains = tuple(ideal_gains(prior, a_m, b_m, c_m, d_m))

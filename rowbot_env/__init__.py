@@ -20,7 +20,10 @@ from rowbot_env.model import (
     theta_from_physical,
 )
 from rowbot_env.observation import ObservationLayout
-from rowbot_env.registration import ENV_SPECS, FIGURE_EIGHT_ID, register_envs
+from rowbot_env.envs.rowcrop import RowCropEnv, RowCropVectorEnv
+from rowbot_env.field import CropField
+from rowbot_env.registration import ENV_SPECS, FIGURE_EIGHT_ID, ROW_CROP_ID, register_envs
+from rowbot_env.route import RowRoute
 from rowbot_env.trajectories import (
     TRAJECTORIES,
     Circle,
@@ -49,6 +52,11 @@ __all__ = [
     "FigureEightVectorEnv",
     "Integrator",
     "ObservationLayout",
+    "ROW_CROP_ID",
+    "RowCropEnv",
+    "RowCropVectorEnv",
+    "RowRoute",
+    "CropField",
     "Plant",
     "RobotModel",
     "StraightLine",

@@ -232,6 +232,11 @@ class TrackingCore:
         return self.steps * self.dt
 
     @property
+    def heading(self) -> Any:
+        """``(cos psi, sin psi)`` of every robot (``(2, N)`` batched)."""
+        return self._heading
+
+    @property
     def reference(self) -> Any:
         """``(x, y, vx, vy, ax, ay)`` of the reference at the current time."""
         return self._rows[:6]

@@ -45,15 +45,18 @@ class ObservationLayout:
     Arguments:
         preview_steps: number K of preview points ``h_d(t + k preview_dt) - h``,
             k = 1..K, in the body frame (x forward, y to the left), in metres.
+        extra: a task's own fields after these (the row-crop task adds two), so that a
+            controller reading the tracking fields runs on every task unchanged.
     """
 
-    def __init__(self, preview_steps: int) -> None:
+    def __init__(self, preview_steps: int, extra: tuple[Field, ...] = ()) -> None:
         self.preview_steps = int(preview_steps)
         fields = list(BASE_FIELDS)
         if self.preview_steps:
             fields.append(Field("preview_body", 2 * self.preview_steps, "m",
                                 "h_d(t + k preview_dt) - h for k = 1..K, body frame, "
                                 "interleaved (x_1, y_1, x_2, y_2, ...)"))
+        fields.extend(extra)
         self.fields: tuple[Field, ...] = tuple(fields)
         self.slices: dict[str, slice] = {}
         start = 0

@@ -10,6 +10,7 @@ from __future__ import annotations
 import gymnasium as gym
 
 FIGURE_EIGHT_ID = "RowBot/FigureEight-v0"
+ROW_CROP_ID = "RowBot/RowCrop-v0"
 
 ENV_SPECS: dict[str, dict] = {
     FIGURE_EIGHT_ID: {
@@ -21,6 +22,11 @@ ENV_SPECS: dict[str, dict] = {
         # ``episode_steps``, derived from the trajectory (two laps of eq. 57 at the
         # defaults: 2 * (2 pi / 0.3 s) / 0.05 s = 837.8 -> 838 steps). Gymnasium's
         # ``max_episode_steps=`` (a TimeLimit outside the env) can only shorten that.
+    },
+    ROW_CROP_ID: {
+        "entry_point": "rowbot_env.envs.rowcrop:RowCropEnv",
+        "vector_entry_point": "rowbot_env.envs.rowcrop:RowCropVectorEnv",
+        # Truncation follows the route (its duration plus a margin), as above.
     },
 }
 

@@ -100,3 +100,64 @@ def draw_scene(
     canvas.disc(target, 0.02, TARGET_COLOR)
     canvas.disc((x, y), 0.015, HEADING_COLOR)
     return canvas.image
+
+
+ROW_COLOR = (120, 170, 90)
+SOIL_COLOR = (245, 238, 225)
+WEED_AHEAD_COLOR = (150, 150, 150)
+WEED_TREATED_COLOR = (44, 160, 44)
+WEED_MISSED_COLOR = (214, 39, 40)
+NOZZLE_COLOR = (148, 103, 189)
+
+
+def draw_field_scene(
+    field: object,
+    route: np.ndarray,
+    travelled_path: Sequence[Sequence[float]],
+    state: Sequence[float],
+    a: float,
+    track_width: float,
+    nozzle_width: float,
+    weeds: np.ndarray,
+    treated: np.ndarray,
+    passed: np.ndarray,
+    size: int = 600,
+) -> np.ndarray:
+    """One row-crop frame ``(size, size, 3)`` uint8: the field (soil, headlands), the
+    crop rows, the weeds (grey ahead, green treated, red missed), the route, the
+    travelled path of h, the robot (axle, wheels ``track_width`` apart, heading) with its
+    nozzle array (``nozzle_width`` across at h), and a 1 m scale bar."""
+    lines = field.row_lines()  # type: ignore[attr-defined]  (R, 2, 2)
+    corners = np.concatenate([lines.reshape(-1, 2), np.asarray(route).reshape(-1, 2)])
+    margin = 0.5
+    bounds = (corners[:, 0].min() - margin, corners[:, 0].max() + margin,
+              corners[:, 1].min() - margin, corners[:, 1].max() + margin)
+    canvas = Canvas(bounds, size)
+    canvas.image[:] = SOIL_COLOR
+    for start, end in lines:
+        canvas.polyline(np.stack([start, end]), ROW_COLOR, 2)
+    canvas.polyline(np.asarray(route), REFERENCE_COLOR, 1)
+    weeds = np.asarray(weeds).reshape(-1, 2)
+    for mask, color in ((~passed, WEED_AHEAD_COLOR), (passed & ~treated, WEED_MISSED_COLOR),
+                        (treated, WEED_TREATED_COLOR)):
+        if mask.any():
+            canvas._stamp(canvas.to_pixels(weeds[mask]), color, 1)
+    if len(travelled_path):
+        canvas.polyline(np.asarray(travelled_path), PATH_COLOR, 1)
+    x, y, psi = state[0], state[1], state[2]
+    fwd = np.array([math.cos(psi), math.sin(psi)])
+    left = np.array([-fwd[1], fwd[0]])
+    axle = np.array([x, y]) - a * fwd
+    half = track_width / 2
+    canvas.polyline(np.stack([axle - half * left, axle + half * left]), BODY_COLOR, 2)
+    for wheel in (axle - half * left, axle + half * left):
+        canvas.polyline(np.stack([wheel - 0.15 * fwd, wheel + 0.15 * fwd]), BODY_COLOR, 3)
+    canvas.polyline(np.stack([axle, axle + (a + 0.3) * fwd]), HEADING_COLOR, 2)
+    h = np.array([x, y])
+    canvas.polyline(np.stack([h - nozzle_width / 2 * left, h + nozzle_width / 2 * left]),
+                    NOZZLE_COLOR, 2)
+    x0, y0 = bounds[0] + 0.2, bounds[2] + 0.2  # scale bar: 1 m, bottom left
+    canvas.polyline(np.array([[x0, y0], [x0 + 1.0, y0]]), BODY_COLOR, 2)
+    for tick in (x0, x0 + 1.0):
+        canvas.polyline(np.array([[tick, y0 - 0.08], [tick, y0 + 0.08]]), BODY_COLOR, 1)
+    return canvas.image

@@ -161,6 +161,27 @@ class NozzleArray:
         self.passed[:] = False
         self.treated[:] = False
 
+    def set_weeds(self, index: Sequence[int], weeds: Sequence[Weeds]) -> None:
+        """Give robots ``index`` new ``weeds`` (one :class:`Weeds` each), nothing passed
+        or treated; the other robots keep theirs and their counts."""
+        index = np.asarray(index, dtype=np.intp).reshape(-1)
+        size = max([self.row.shape[1], *(len(w) for w in weeds)])
+        if size > self.row.shape[1]:  # widen the padded (N, M) arrays
+            pad = size - self.row.shape[1]
+            self.xy = np.pad(self.xy, ((0, 0), (0, pad), (0, 0)))
+            self.row = np.pad(self.row, ((0, 0), (0, pad)), constant_values=-1)
+            self.valid = np.pad(self.valid, ((0, 0), (0, pad)))
+            self.passed = np.pad(self.passed, ((0, 0), (0, pad)))
+            self.treated = np.pad(self.treated, ((0, 0), (0, pad)))
+        for i, w in zip(index, weeds):
+            m = len(w)
+            self.xy[i] = 0.0
+            self.row[i] = -1
+            self.xy[i, :m], self.row[i, :m] = w.xy, w.row
+            self.valid[i] = self.row[i] >= 0
+            self.passed[i] = False
+            self.treated[i] = False
+
     def _frame(self, h: np.ndarray, psi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Body-frame (ahead, left) coordinates ``(N, M)`` of every weed relative to h."""
         h = np.asarray(h, dtype=np.float64).reshape(self.n_robots, 1, 2)
@@ -220,9 +241,10 @@ class CropDamage:
         self._inside: np.ndarray | None = None
 
     def wheels(self, h: np.ndarray, psi: np.ndarray) -> np.ndarray:
-        """World positions ``(N, 2, 2)`` [m] of the (left, right) wheels."""
-        h = np.asarray(h, dtype=np.float64).reshape(self.n_robots, 2)
-        psi = np.asarray(psi, dtype=np.float64).reshape(self.n_robots)
+        """World positions ``(n, 2, 2)`` [m] of the (left, right) wheels of the poses
+        ``h`` ``(n, 2)``, ``psi`` ``(n,)``."""
+        h = np.asarray(h, dtype=np.float64).reshape(-1, 2)
+        psi = np.asarray(psi, dtype=np.float64).reshape(-1)
         fwd = np.stack([np.cos(psi), np.sin(psi)], -1)
         left = np.stack([-fwd[:, 1], fwd[:, 0]], -1)
         axle = h - self.a * fwd
@@ -241,6 +263,17 @@ class CropDamage:
         self.events[:] = 0
         lat, within = self._lateral(h, psi)
         self._prev, self._inside = lat, within & (np.abs(lat) <= self.row_half_width)
+
+    def reset_rows(self, index: Sequence[int], h: np.ndarray, psi: np.ndarray) -> None:
+        """:meth:`reset` of robots ``index`` only (poses ``(k, 2)``, ``(k,)``)."""
+        if self._prev is None or self._inside is None:
+            self._prev = np.zeros((self.n_robots, 2, len(self.field.offsets)))
+            self._inside = np.zeros(self._prev.shape, dtype=bool)
+        index = np.asarray(index, dtype=np.intp).reshape(-1)
+        lat, within = self._lateral(h, psi)
+        self.events[index] = 0
+        self._prev[index] = lat
+        self._inside[index] = within & (np.abs(lat) <= self.row_half_width)
 
     def update(self, h: np.ndarray, psi: np.ndarray) -> np.ndarray:
         """Account for the step to pose (h, psi); returns the events of this step ``(N,)``."""

@@ -44,3 +44,10 @@ def test_predict_refuses_to_return_a_non_finite_command(env, name):
         policy.predict(huge)
     action, _ = policy.predict(obs, episode_start=np.array([True]))  # still usable
     assert np.all(np.isfinite(action))
+
+
+def test_mrac_leakage_past_the_euler_bound_is_refused(env):
+    with pytest.raises(ValueError, match=r"alpha must satisfy dt \* alpha < 2.*valid alpha < 40"):
+        baselines.make("mrac", env, alpha=41)
+    with pytest.raises(ValueError, match=r"beta must satisfy"):
+        baselines.make("mrac", env, beta=100)

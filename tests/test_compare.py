@@ -151,7 +151,7 @@ def test_tasks_come_from_the_registry():
 @pytest.mark.parametrize("call, error, match", [
     (lambda: E.run_episode(object()), TypeError, "predict"),
     (lambda: E.run_episode(lambda env: 42), TypeError, "no predict"),
-    (lambda: E.run_episode(Zero(), "row_crop"), ValueError, "figure_eight"),
+    (lambda: E.run_episode(Zero(), "orchard"), ValueError, "row_crop"),
     (lambda: E.run_episode(Zero(), dynamics="medium"), ValueError, "fast"),
     (lambda: E.run_episode(Zero(), duration=-1.0), ValueError, "duration"),
     (lambda: E.run_episode(Zero(), seed=1.5), TypeError, "seed"),
@@ -262,11 +262,13 @@ def test_quick_writes_tables_and_findings(quick, capsys):
     assert "## Findings" in table and table.count("**") >= 12
     assert "Learned agents: none" in table
     data = json.loads((quick / "results.json").read_text())
-    assert len(data["rows"]) == 10 and len(data["runs"]) == 20
+    # two tasks (figure eight, row crop) x two dynamics x the controllers of the study
+    n_rows = 2 * 2 * len(data["settings"]["controllers"])
+    assert len(data["rows"]) == n_rows and len(data["runs"]) == 2 * n_rows
     assert data["settings"]["seeds"] == [0, 1] and data["settings"]["duration"] == 10.0
     assert len(data["findings"]["figure_eight"]) == 6
     csv_lines = (quick / "table.csv").read_text().splitlines()
-    assert len(csv_lines) == 11 and "rms_error_std" in csv_lines[0]
+    assert len(csv_lines) == 1 + n_rows and "rms_error_std" in csv_lines[0]
 
 
 def test_quick_is_deterministic(quick, tmp_path):
@@ -278,7 +280,7 @@ def test_quick_is_deterministic(quick, tmp_path):
 @pytest.mark.parametrize("argv, match", [
     (["--controllers", "kinematic", "pid"], ("unknown controllers 'pid'; valid controllers: "
                                             "kinematic, dynamic, dynamic_true_theta")),
-    (["--tasks", "row_crop"], "unknown task 'row_crop'; valid tasks: ['figure_eight']"),
+    (["--tasks", "orchard"], "unknown task 'orchard'; valid tasks: ['figure_eight', 'row_crop']"),
     (["--dynamics", "medium"], "unknown dynamics 'medium'"),
     (["--duration", "0"], "--duration must be a positive"),
     (["--seeds", "x"], "invalid int value"),

@@ -79,7 +79,7 @@ def test_every_task_has_a_native_vector_env(env_id):
     for name in ("dt", "a", "command_limit"):
         assert getattr(venv.unwrapped, name) == getattr(base, name)
     config, single_config = venv.unwrapped.config, base.config
-    assert repr(config.pop("trajectory")) == repr(single_config.pop("trajectory"))
+    assert repr(config.pop("trajectory", None)) == repr(single_config.pop("trajectory", None))
     assert config == single_config
     assert venv.unwrapped.observation_layout.slices == base.observation_layout.slices
 

@@ -113,7 +113,7 @@ class TrackingVectorEnv(TaskAttributes, VectorEnv):
                  integrator: str = "auto", **config: Any) -> None:
         self.render_mode = check_render_mode(render_mode, self.metadata["render_modes"])
         self.autoreset_mode = check_autoreset_mode(autoreset_mode)
-        self.task = resolve_config(self.single_env_class.default_config(), config)
+        self.task = self._resolve(config)
         self.core = TrackingCore(self.task, num_envs=num_envs, scalar=False,
                                  integrator=integrator)
         n = self.num_envs = self.core.num_envs
@@ -137,6 +137,10 @@ class TrackingVectorEnv(TaskAttributes, VectorEnv):
         self._paths: list[list[tuple[float, float]]] = [[] for _ in range(n)]
         self._needs_reset = True
         self._autoreset = np.zeros(n, dtype=bool)  # NEXT_STEP: reset at the next step
+
+    def _resolve(self, config: dict[str, Any]) -> Any:
+        """The checked task configuration from the keywords (a task may build more)."""
+        return resolve_config(self.single_env_class.default_config(), config)
 
     @property
     def integrator(self) -> str:
@@ -209,10 +213,12 @@ class TrackingVectorEnv(TaskAttributes, VectorEnv):
             starts = _check_starts(options["state"], n)[index]
         self.core.reset(starts, None if mask.all() else index)
         self._draw_plants(index)
+        self._task_reset(index)
         self._needs_reset = False
         self._autoreset[index] = False
         self._record_paths(index, reset=True)
-        return self.core.observation(), masked_info(self.core.info(), mask)
+        return (self._task_observation(self.core.observation()),
+                masked_info(self._task_info(self.core.info()), mask))
 
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
                                           dict[str, Any]]:
@@ -225,16 +231,23 @@ class TrackingVectorEnv(TaskAttributes, VectorEnv):
         commands = check_action(actions, (n, 2), name="actions")
         command = commands.T  # (2, N): u_ref, omega_ref rows
         resets = None
-        if self.autoreset_mode is AutoresetMode.NEXT_STEP and self._autoreset.any():
+        pending = self.autoreset_mode is AutoresetMode.NEXT_STEP and self._autoreset.any()
+        self._task_before_step(self._autoreset if pending else None)
+        if pending:
             # The robots that finished last step start again instead of stepping.
             resets = np.flatnonzero(self._autoreset)
             core.step(command, (resets, core.initial_states([self._rng(i) for i in resets])))
             self._draw_plants(resets)
+            self._task_reset(resets)
         else:
             core.step(command)
-        obs = core.observation()
         rewards = core.reward
         terminated = core.terminated()
+        task_reward, task_end = self._task_account(resets)
+        if task_reward is not None:
+            rewards = rewards + task_reward
+            terminated = terminated | task_end
+        obs = self._task_observation(core.observation())
         truncated = core.steps >= self._episode_steps
         if resets is not None:  # a reset step: reward 0, not ended (as SyncVectorEnv)
             rewards[resets], terminated[resets], truncated[resets] = 0.0, False, False
@@ -248,7 +261,7 @@ class TrackingVectorEnv(TaskAttributes, VectorEnv):
             if resets is not None:
                 self._record_paths(resets, reset=True)
             return obs, rewards, terminated, truncated, masked_info(
-                info_dict(time, error, columns, diverged), all_envs)
+                self._task_info(info_dict(time, error, columns, diverged)), all_envs)
         # SAME_STEP autoreset: keep the last observation and info of the finished robots,
         # reset them, and write their reset info over the step's.
         index = np.flatnonzero(done)
@@ -258,16 +271,42 @@ class TrackingVectorEnv(TaskAttributes, VectorEnv):
         final = (np.zeros(n), np.zeros(n), np.zeros_like(columns), np.zeros(n, dtype=bool))
         final[0][index], final[1][index], final[2][:, index], final[3][index] = (
             time[index], error[index], columns[:, index], diverged[index])
+        final_task = self._task_info(info_dict(*final))
         self._record_paths(None)
         core.reset_unchecked(core.initial_states([self._rng(i) for i in index]), index)
         self._draw_plants(index)
+        self._task_reset(index)
         time[index], error[index], columns[:, index], diverged[index] = core.info_columns(index)
         self._record_paths(index, reset=True)
-        infos = masked_info(info_dict(time, error, columns, diverged), all_envs)
+        infos = masked_info(self._task_info(info_dict(time, error, columns, diverged)), all_envs)
         infos.update(final_obs=final_obs, _final_obs=done.copy(),
-                     final_info=masked_info(info_dict(*final), done, filled=True),
+                     final_info=masked_info(_zero_outside(final_task, index), done,
+                                            filled=True),
                      _final_info=done.copy())
-        return core.observation(), rewards, terminated, truncated, infos
+        return (self._task_observation(core.observation()), rewards, terminated, truncated,
+                infos)
+
+    # ------------------------------------------------------------ task extensions
+    # A task with state beyond the tracking core (the row-crop task) overrides these;
+    # the figure eight uses them as they are (no cost).
+    def _task_reset(self, index: np.ndarray) -> None:
+        """Robots ``index`` start an episode (starts and plants are written)."""
+
+    def _task_before_step(self, pending: np.ndarray | None) -> None:
+        """Before the core steps (``pending``: robots reset at this step, or None)."""
+
+    def _task_account(self, resets: np.ndarray | None) -> tuple[Any, Any]:
+        """After the core stepped: ``(extra rewards (N,), extra terminations (N,))`` or
+        ``(None, None)``; robots ``resets`` were reset, not stepped."""
+        return None, None
+
+    def _task_observation(self, obs: np.ndarray) -> np.ndarray:
+        """The observation handed out, from the core's ``(N, D)`` one."""
+        return obs
+
+    def _task_info(self, info: dict[str, Any]) -> dict[str, Any]:
+        """The info handed out, from the core's (batched) one."""
+        return info
 
     def _draw_plants(self, index: np.ndarray) -> None:
         """Draw the plants of the robots ``index`` starting an episode (after their
@@ -298,6 +337,19 @@ class TrackingVectorEnv(TaskAttributes, VectorEnv):
     def __repr__(self) -> str:
         name = self.spec.id if self.spec is not None else type(self).__name__
         return f"{type(self).__name__}({name}, num_envs={self.num_envs})"
+
+
+def _zero_outside(info: dict[str, Any], index: np.ndarray) -> dict[str, Any]:
+    """``info`` with every array zero outside the robots ``index`` (a final info)."""
+    out: dict[str, Any] = {}
+    for key, value in info.items():
+        if isinstance(value, dict):
+            out[key] = _zero_outside(value, index)
+        else:
+            array = np.zeros_like(value)
+            array[index] = value[index]
+            out[key] = array
+    return out
 
 
 def _check_starts(value: Any, n: int) -> np.ndarray:

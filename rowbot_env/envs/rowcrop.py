@@ -1,0 +1,329 @@
+"""``RowBot/RowCrop-v0``: follow the crop rows, turn at the headland, put the nozzles on
+every weed. The vector environment holds the task for N robots on the one simulation
+core; the single environment is that vector environment with one robot, so the two
+share every line of the task (and the vector env equals N single envs)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.vector import AutoresetMode
+from gymnasium.vector.utils import batch_space
+
+from rowbot_env.config import DYNAMICS_PRESETS, figure_eight_config, resolve_config
+from rowbot_env.envs.tracking import TaskAttributes, check_render_mode, check_reset_options
+from rowbot_env.envs.vector import TrackingVectorEnv
+from rowbot_env.observation import Field, ObservationLayout
+from rowbot_env.render import draw_field_scene
+from rowbot_env.route import DriveLimits
+from rowbot_env.rowcrop import RowCropState, build_spec, rowcrop_config
+
+ROWCROP_FIELDS = (
+    Field("row_lateral_error", 1, "m",
+          "measured lateral offset of h from the current row's centre line, left of the "
+          "driving direction positive (0 in the headland)"),
+    Field("spraying", 1, "-", "1 while the route is inside a row (nozzles on), else 0"),
+)
+"""The fields the row-crop observation adds after the tracking layout."""
+END_MARGIN_STEPS = 20
+"""Truncation this many steps after the route's end (the episode terminates at it)."""
+TRACKING_ONLY = ("trajectory", "trajectory_kwargs")
+
+
+def rowcrop_defaults() -> dict[str, Any]:
+    """Default configuration of ``RowBot/RowCrop-v0``: the tracking keywords (without
+    ``trajectory``: the route is the task's) and the row-crop keywords."""
+    tracking = {k: v for k, v in figure_eight_config().items() if k not in TRACKING_ONLY}
+    tracking.update({
+        "dynamics": "slow",  # the paper's robot with its motor controller's saturation
+        "start_position_std": 0.02,  # [m] the robot is placed at the row start
+        "start_heading_std": 0.03,  # [rad]
+        "max_error": 1.0,  # [m] from h_d(t), as the figure eight
+    })
+    return {**tracking, **rowcrop_config()}
+
+
+class RowCropVectorEnv(TrackingVectorEnv):
+    """``RowBot/RowCrop-v0`` for N robots at once; see :class:`RowCropEnv` for the task
+    and :class:`rowbot_env.envs.vector.TrackingVectorEnv` for the vector API."""
+
+    metadata: dict[str, Any] = {  # noqa: RUF012
+        "render_modes": ["rgb_array"], "render_fps": 20,
+        "autoreset_mode": AutoresetMode.SAME_STEP}
+
+    def __init__(self, num_envs: int = 1, max_episode_steps: int | None = None,
+                 render_mode: str | None = None,
+                 autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+                 integrator: str = "auto", **config: Any) -> None:
+        super().__init__(num_envs, max_episode_steps, render_mode, autoreset_mode,
+                         integrator, **config)
+        self.observation_layout = ObservationLayout(self.task.preview_steps, ROWCROP_FIELDS)
+        self.single_observation_space = self.observation_layout.space()
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.rowcrop = RowCropState(self.spec, self.num_envs, self.task.dt, self.task.a)
+
+    def _resolve(self, config: dict[str, Any]) -> Any:
+        defaults = rowcrop_defaults()
+        unknown = sorted(set(config) - set(defaults))
+        if unknown:
+            hint = " (the route is the task's own)" if set(unknown) & set(TRACKING_ONLY) else ""
+            raise TypeError(f"unknown configuration keyword(s) {unknown}{hint}; valid "
+                            f"keywords: {sorted(defaults)}")
+        cfg = {**defaults, **config}
+        tracking = {k: v for k, v in cfg.items() if k in figure_eight_config()}
+        base = resolve_config(figure_eight_config(), tracking)
+        accel = base.model.accel_limit or DYNAMICS_PRESETS["slow"]
+        u_max, omega_max = base.command_limit
+        limits = DriveLimits(speed=u_max, yaw_rate=omega_max, accel=accel[0],
+                             yaw_accel=accel[1], a=base.a)
+        self.spec = build_spec(cfg, limits)
+        steps = cfg["episode_steps"]
+        if steps is None:
+            steps = math.ceil(self.spec.route.duration_s / base.dt - 1e-9) + END_MARGIN_STEPS
+        extra = {k: cfg[k] for k in rowcrop_config()}
+        return dataclasses.replace(base, trajectory=self.spec.route, episode_steps=steps,
+                                   extra=extra)
+
+    @property
+    def config(self) -> dict[str, Any]:
+        """The whole resolved configuration, accepted back by ``gym.make``."""
+        return {k: v for k, v in self.task.as_dict().items() if k not in TRACKING_ONLY}
+
+    @property
+    def route(self) -> Any:
+        """The route (:class:`rowbot_env.route.RowRoute`)."""
+        return self.spec.route
+
+    # ------------------------------------------------------------ task extensions
+    def _task_reset(self, index: np.ndarray) -> None:
+        core = self.core
+        if not self.task.plants.enabled:  # the tank refilled: the configured plant again
+            nominal = self.task.model.plant(1, self.task.dt).columns
+            core.write_plant(np.repeat(nominal, len(index), axis=1), index)
+        self.rowcrop.reset(index, [self._rng(i) for i in index], core.state_array()[index],
+                           core.plant.theta[index])
+        self.rowcrop.update_info(core.time, core.state_array())
+
+    def _task_before_step(self, pending: np.ndarray | None) -> None:
+        core = self.core
+        active = np.ones(self.num_envs, dtype=bool) if pending is None else ~pending
+        core.write_plant(self.rowcrop.plant_block(core.time, self._rngs_of(active),
+                                                  core.heading, core.plant.columns))
+
+    def _rngs_of(self, mask: np.ndarray) -> list[np.random.Generator | None]:
+        return [self._rng(i) if on else None for i, on in enumerate(mask)]
+
+    def _task_account(self, resets: np.ndarray | None) -> tuple[Any, Any]:
+        core, task = self.core, self.rowcrop
+        stepped = np.ones(self.num_envs, dtype=bool)
+        if resets is not None:
+            stepped[resets] = False
+        state = core.state_array()
+        time = core.time
+        treated, damage = task.account(time, state)
+        task.measure(self._rngs_of(stepped))
+        task.update_info(time, state)
+        spec = self.spec
+        reward = spec.reward_weed_weight * treated - spec.reward_damage_weight * damage
+        done = (time >= task.duration_s) | task.outside(state)
+        return reward, done
+
+    def _task_observation(self, obs: np.ndarray) -> np.ndarray:
+        """The core's observation with the RTK-GNSS errors applied to the measured pose
+        (position error, heading, preview points) and the row-crop fields appended."""
+        task, layout = self.rowcrop, self.observation_layout
+        error = task.gnss  # (N, 3): x, y [m], psi [rad] of the measurement
+        out = np.empty((len(obs), layout.size), dtype=np.float32)
+        base = obs.shape[1]
+        out[:, :base] = obs
+        c, s = obs[:, 2].astype(np.float64), obs[:, 3].astype(np.float64)
+        nx, ny, dpsi = error[:, 0], error[:, 1], error[:, 2]
+        out[:, 0] = obs[:, 0] - nx  # h_d - (h + n)
+        out[:, 1] = obs[:, 1] - ny
+        cd, sd = np.cos(dpsi), np.sin(dpsi)
+        out[:, 2], out[:, 3] = c * cd - s * sd, s * cd + c * sd
+        preview = layout.slices.get("preview_body")
+        if preview is not None:
+            px = obs[:, preview.start:preview.stop:2].astype(np.float64)
+            py = obs[:, preview.start + 1:preview.stop:2].astype(np.float64)
+            bx, by = (c * nx + s * ny)[:, None], (c * ny - s * nx)[:, None]  # n, body frame
+            px, py = px - bx, py - by
+            cdp, sdp = cd[:, None], sd[:, None]
+            out[:, preview.start:preview.stop:2] = cdp * px + sdp * py
+            out[:, preview.start + 1:preview.stop:2] = cdp * py - sdp * px
+        state = self.core.state_array()
+        measured = state[:, :2] + error[:, :2]
+        lateral = self.spec.route.lateral_error(self.core.time, measured)
+        out[:, layout["row_lateral_error"]] = np.nan_to_num(lateral, nan=0.0)[:, None]
+        out[:, layout["spraying"]] = (self.spec.route.row_of(self.core.time) >= 0)[:, None]
+        return out
+
+    def _task_info(self, info: dict[str, Any]) -> dict[str, Any]:
+        return {**info, **{k: v.copy() for k, v in self.rowcrop.info.items()}}
+
+    # ------------------------------------------------------------------- rendering
+    def render(self) -> tuple[np.ndarray, ...] | None:
+        """One ``rgb_array`` frame per robot: field, rows, weeds (treated green, missed
+        red, still ahead grey), the route, the travelled path and the robot with its
+        wheels and nozzle array, with a 1 m scale bar."""
+        if self.render_mode is None:
+            return None
+        state = self.core.state_array()
+        nozzles = self.rowcrop.nozzles
+        return tuple(draw_field_scene(
+            self.spec.field, self.spec.route.polyline(), self._paths[i], state[i], self.task.a,
+            self.spec.track_width, self.spec.nozzle_width, nozzles.xy[i][nozzles.valid[i]],
+            nozzles.treated[i][nozzles.valid[i]], nozzles.passed[i][nozzles.valid[i]])
+            for i in range(self.num_envs))
+
+
+class RowCropEnv(TaskAttributes, gym.Env[np.ndarray, np.ndarray]):
+    """
+    ## Description
+
+    The task the paper's robot exists for (sec. I): a differential-drive field robot
+    (eq. 1, the paper's theta, the "slow" motor controller) drives along the crop rows
+    of a field at a working speed, turns at the headland into the next row, and sprays
+    weeds with a drop-on-demand nozzle array only slightly wider than the row, while it
+    gets lighter as the tank empties (theta changes through eq. 2). The reference
+    h_d(t) is the route (:class:`rowbot_env.route.RowRoute`: row centre lines joined by
+    continuous-curvature U-turns, speed lowered in the turns within the command and
+    acceleration limits), so every tracking controller runs on it unchanged.
+
+    The field's realities are on by default (see :mod:`rowbot_env.rowcrop`): the tank
+    (30 kg of 150 kg used over the route), a slow drift of delta_u, delta_omega and the
+    lateral slip (eq. 3), bumps, and RTK-GNSS errors of about 1 cm and 5 mrad on the
+    observation (never on the true state in ``info``). Set ``tank_kg``,
+    ``drift_u_std``, ``drift_omega_std``, ``slip_std``, ``bump_rate_hz``,
+    ``gnss_position_std``, ``gnss_heading_std`` to 0 for the clean task; ``slope_rad``
+    adds a lateral slope.
+
+    ## Action Space
+
+    As ``RowBot/FigureEight-v0``: ``[u_ref (m/s), omega_ref (rad/s)]`` in the command box.
+
+    ## Observation Space
+
+    The figure eight's layout (its fields measured through the RTK-GNSS errors) followed
+    by ``row_lateral_error`` [m] and ``spraying`` [-]: ``Box(-inf, inf, (14 + 2 K,),
+    float32)``; the slices are in ``env.unwrapped.observation_layout``.
+
+    ## Rewards
+
+    The figure eight's tracking reward ``exp(-e / e_s) - effort`` (e from h_d(t)) plus
+    ``reward_weed_weight`` (1.0) per weed treated in the step minus
+    ``reward_damage_weight`` (5.0) per wheel entering a crop row.
+
+    ## Starting State
+
+    At the start of row 0, h within ``start_position_std`` (0.02 m) and the heading
+    within ``start_heading_std`` (0.03 rad) of the route, at rest; the weeds (Poisson,
+    ``weed_density`` per m^2 in a ``weed_band_width`` band along each row) drawn from
+    the same seeded generator, as the drift, the bumps and the GNSS errors.
+
+    ## Episode End
+
+    Terminated when the last row is done (the route's end), or early when h leaves the
+    field (``field_margin`` beyond its edges), the tracking error passes ``max_error``
+    (1.0 m) or the state diverges. Truncated ``END_MARGIN_STEPS`` after the route's end
+    (``episode_steps``, derived from the route: nothing to compute when the field
+    changes).
+
+    ## Info
+
+    The tracking info of the figure eight (true state, reference, command, plant, ...)
+    and ``weeds_total``, ``weeds_passed``, ``weeds_treated``, ``weeds_missed``,
+    ``crop_damage`` (events so far), ``row`` (-1 in the headland), ``lateral_error``
+    (true signed offset from the row centre in a row, 0 in the headland), ``spraying``,
+    ``mass_kg``.
+
+    ## Arguments
+
+    The tracking keywords of ``RowBot/FigureEight-v0`` except ``trajectory`` (the route
+    is the task's) and :func:`rowbot_env.rowcrop.rowcrop_config`'s: ``field`` (None: 4
+    rows of 10 m, 0.75 m apart, 2 m headland; a :class:`rowbot_env.CropField`; or a dict
+    of ``CropField.regular`` keywords), ``field_seed``, ``working_speed``, ``turn``,
+    the weeds, nozzle, wheels and realities, and the reward weights.
+
+    ## Version History
+
+    * v0: initial version.
+    """
+
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 20}  # noqa: RUF012
+
+    @staticmethod
+    def default_config() -> dict[str, Any]:
+        return rowcrop_defaults()
+
+    def __init__(self, render_mode: str | None = None, **config: Any) -> None:
+        self.render_mode = check_render_mode(render_mode, self.metadata["render_modes"])
+        self._vector = RowCropVectorEnv(num_envs=1, render_mode=render_mode,
+                                        autoreset_mode=AutoresetMode.DISABLED, **config)
+        self.task = self._vector.task
+        self.core = self._vector.core
+        self.metadata = {**self.metadata, "render_fps": max(1, round(1.0 / self.task.dt))}
+        self.action_space = self._vector.single_action_space
+        self.observation_layout = self._vector.observation_layout
+        self.observation_space = self._vector.single_observation_space
+
+    @property
+    def np_random(self) -> np.random.Generator:  # type: ignore[override]
+        """The robot's generator (the inner one-robot vector env's)."""
+        return self._vector._rng(0)
+
+    @np_random.setter
+    def np_random(self, value: np.random.Generator) -> None:
+        self._vector._rngs[0] = self._np_random = value
+
+    @property
+    def config(self) -> dict[str, Any]:
+        return self._vector.config
+
+    @property
+    def route(self) -> Any:
+        return self._vector.route
+
+    @property
+    def rowcrop(self) -> RowCropState:
+        return self._vector.rowcrop
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[np.ndarray, dict[str, Any]]:
+        options = check_reset_options(options, ("state",))
+        if "state" in options:
+            options = {"state": np.asarray(options["state"], dtype=np.float64)[None]}
+        obs, info = self._vector.reset(seed=None if seed is None else [seed], options=options)
+        self._np_random = self._vector._rng(0)  # the generator of this episode (gym.Env)
+        self._np_random_seed = self._vector._seeds[0]
+        return obs[0], _first(info)
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self._vector.step(
+            np.asarray(action)[None] if isinstance(action, np.ndarray) else [action])
+        return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), _first(info)
+
+    def render(self) -> np.ndarray | None:
+        frames = self._vector.render()
+        return None if frames is None else frames[0]
+
+
+def _first(info: dict[str, Any]) -> dict[str, Any]:
+    """Robot 0's entries of a batched info, without the ``_key`` masks."""
+    out: dict[str, Any] = {}
+    for key, value in info.items():
+        if key.startswith("_"):
+            continue
+        if isinstance(value, dict):
+            out[key] = _first(value)
+        else:
+            item = value[0]
+            out[key] = item.item() if isinstance(item, np.generic) else item
+    return out
+
+
+RowCropVectorEnv.single_env_class = RowCropEnv  # type: ignore[assignment]

@@ -1,0 +1,338 @@
+"""The row-crop task's state for N robots: weeds, the nozzle array, crop damage, and the
+field's realities (the tank emptying, wheel slip and caster forces, RTK-GNSS noise, a
+lateral slope). Core-level: it imports no environment; the single and the vector
+row-crop environments (``rowbot_env.envs.rowcrop``) drive it around the one simulation
+core (:class:`rowbot_env.core.TrackingCore`).
+
+Every random number comes from the robot's own generator (seeded by ``reset(seed=...)``):
+at reset the weeds, then per step the disturbance and the measurement noise.
+
+**The tank (eq. 2).** The robot's mass falls from ``mass_full_kg`` by ``tank_kg`` over
+the route (herbicide and fuel, the paper's sec. I). Theta follows eq. 2
+(:func:`rowbot_env.theta_from_physical`) through :data:`PHYSICAL_FULL_TANK`, a
+physical parameter set chosen so that eq. 2 gives the paper's simulated theta = [1.0,
+0.4, 0.2, 1.1, 0.2, ...] at full tank:
+
+* geometry: wheel radius r = R_t = 0.2 m, track d = 1.0 m (the paper's robot is about
+  1.1 m x 1.0 m, sec. IV), centre of mass b = 0.25 m ahead of the axle, mass 150 kg full,
+  I_z = m (1.1^2 + 1.0^2) / 12 (a uniform box), scaling with the mass;
+* motors: R_a / k_a = 1, I_e = 0;
+* then theta3 = 0.2 fixes k_PT = 18.75, theta5 = 0.2 fixes k_PR = 37.5, theta1 = 1.0
+  fixes k_DT = 3.75, theta2 = 0.4 fixes k_DR, theta4 = 1.1 fixes k_a k_b / R_a + B_e =
+  0.375 (k_b = 0.3, B_e = 0.075).
+
+Eq. 2 then gives theta6 = 1.025, not the paper's 0.9: theta6 = 1 + (a positive term)
+for positive physical constants, so the paper's simulated 0.9 is not reachable by eq.
+2. The task therefore scales each robot's episode theta (the paper's, or a randomised
+one) by ``theta_eq2(m) / theta_eq2(m_full)``: at full tank the robot is exactly the
+configured plant, and theta1, theta2, theta3, theta5 fall with the mass as eq. 2 says
+(theta4, theta6 do not depend on the mass). With the defaults (30 kg of 150 kg used),
+theta1 falls from 1.0 to 0.84 and theta3, theta5 by 20 %.
+
+**Slip and caster forces (eq. 1, eq. 3).** delta_u, delta_omega follow a slow random
+drift (Ornstein-Uhlenbeck, standard deviation ``drift_u_std``, ``drift_omega_std``,
+time constant ``drift_time_s``) plus occasional bumps (Poisson, rate ``bump_rate_hz``,
+each a one-period pulse of standard deviation ``bump_u_std``, ``bump_omega_std``);
+delta_x, delta_y are a lateral slip velocity of the same drift kind (``slip_std``) in the
+body frame, turned into the world frame, plus the downhill slip of a lateral slope
+(``slope_rad``, off by default: a slip of ``slope_slip_m_s_per_rad`` m/s per radian
+along the field's lateral axis).
+
+**RTK-GNSS.** The observation's position (h) carries a Gauss-Markov error of standard
+deviation ``gnss_position_std`` per axis (about 1 cm: u-blox ZED-F9P, 0.01 m + 1 ppm
+CEP) and correlation time ``gnss_time_s``; the heading one of ``gnss_heading_std``. The
+true state in ``info`` never carries noise.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from rowbot_env.field import CropField
+from rowbot_env.model import theta_from_physical
+from rowbot_env.route import RowRoute
+from rowbot_env.spray import CropDamage, NozzleArray, scatter_weeds
+from rowbot_env.validation import positive_float
+
+MASS_FULL_KG = 150.0
+"""[kg] the robot with a full tank (project choice for a ~1.1 m x 1.0 m field robot)."""
+
+
+def box_inertia(mass_kg: float) -> float:
+    """I_z [kg m^2] of a uniform 1.1 m x 1.0 m box (the paper's robot, sec. IV)."""
+    return mass_kg * (1.1**2 + 1.0**2) / 12.0
+
+
+PHYSICAL_FULL_TANK: dict[str, float] = {
+    "R_a": 1.0, "k_a": 1.0, "k_b": 0.3, "r": 0.2, "R_t": 0.2, "I_e": 0.0, "B_e": 0.075,
+    "m": MASS_FULL_KG, "I_z": box_inertia(MASS_FULL_KG), "b": 0.25, "d": 1.0,
+    "k_PT": 18.75, "k_DT": 3.75, "k_PR": 37.5,
+    # theta2 = 0.4: k_DR = k_PR (0.4 - 2 R_t r (I_z + m b^2) / (2 r d k_PR)) (R_a / k_a = 1)
+    "k_DR": 37.5 * (0.4 - 0.2 * (box_inertia(MASS_FULL_KG) + MASS_FULL_KG * 0.25**2) / 37.5),
+}
+"""Physical parameters of eq. 2 (SI units) that give theta1..theta5 of the paper's
+simulated robot at full tank (see the module docstring)."""
+
+
+def theta_at_mass(mass_kg: Any) -> np.ndarray:
+    """Theta of eq. 2 (:func:`rowbot_env.theta_from_physical`) for the robot of
+    :data:`PHYSICAL_FULL_TANK` at ``mass_kg`` (I_z scaled with the mass): ``(..., 6)``."""
+    mass = np.asarray(mass_kg, dtype=np.float64)
+    out = np.empty((*mass.shape, 6))
+    for index, m in np.ndenumerate(mass):
+        params = {**PHYSICAL_FULL_TANK, "m": float(m), "I_z": box_inertia(float(m))}
+        out[index] = theta_from_physical(**params)
+    return out
+
+
+def theta_scale(mass_kg: np.ndarray, mass_full_kg: float) -> np.ndarray:
+    """``theta_eq2(m) / theta_eq2(m_full)`` per component ``(n, 6)``: eq. 2 is affine in
+    the mass for theta1, theta2 and proportional for theta3, theta5, so two evaluations
+    give it for every mass."""
+    full, empty = theta_at_mass([mass_full_kg, 0.0])
+    slope = (full - empty) / mass_full_kg
+    return (empty + slope * np.asarray(mass_kg)[:, None]) / full
+
+
+def rowcrop_config() -> dict[str, Any]:
+    """The row-crop task's own keywords (beside the tracking keywords) and defaults."""
+    return {
+        # --- field and route ---
+        "field": None,  # None (4 rows x 10 m, 0.75 m apart, 2 m headland), a CropField,
+        # or a dict of CropField.regular keywords (n_rows, length, spacing, headland)
+        "field_seed": None,  # int: the field drawn by CropField.generate from this seed
+        "working_speed": 0.5,  # [m/s] along the rows
+        "turn": "auto",  # headland turns: "auto" (U-turn, Omega if tighter), "u", "omega"
+        # --- weeds and spraying ---
+        "weed_density": 50.0,  # [weeds/m^2] in the weed band (published 30-100 /m^2)
+        "weed_band_width": 0.10,  # [m] band around each row line where weeds grow
+        "nozzle_width": 0.15,  # [m] nozzle array width across the robot at h
+        "track_width": 1.0,  # [m] between the drive wheels (the paper's robot, d)
+        "crop_half_width": 0.05,  # [m] crop strip a wheel must not touch
+        "field_margin": 1.0,  # [m] beyond the field's edges the episode terminates
+        # --- realities ---
+        "mass_full_kg": MASS_FULL_KG,  # [kg]
+        "tank_kg": 30.0,  # [kg] used over the route (0: no tank drift)
+        "drift_u_std": 0.02,  # [m/s^2] slow drift of delta_u (caster drag)
+        "drift_omega_std": 0.05,  # [rad/s^2] slow drift of delta_omega
+        "drift_time_s": 5.0,  # [s] correlation time of the drifts
+        "slip_std": 0.005,  # [m/s] lateral wheel slip (body frame)
+        "bump_rate_hz": 0.2,  # [1/s] bumps (clods, ruts)
+        "bump_u_std": 0.3,  # [m/s^2] bump pulse on delta_u, one period
+        "bump_omega_std": 1.0,  # [rad/s^2] bump pulse on delta_omega
+        "slope_rad": 0.0,  # lateral slope of the field (0: flat)
+        "slope_slip_m_s_per_rad": 0.2,  # [m/s per rad] downhill slip on a slope
+        "gnss_position_std": 0.01,  # [m] RTK-GNSS position error per axis
+        "gnss_heading_std": 0.005,  # [rad] heading error
+        "gnss_time_s": 2.0,  # [s] correlation time of the GNSS errors
+        # --- reward ---
+        "reward_weed_weight": 1.0,  # per treated weed
+        "reward_damage_weight": 5.0,  # per wheel entering a crop row
+    }
+
+
+REALITY_KEYS = ("tank_kg", "drift_u_std", "drift_omega_std", "slip_std", "bump_rate_hz",
+                "gnss_position_std", "gnss_heading_std", "slope_rad")
+"""Keywords that switch a reality off when set to 0 (the clean task)."""
+
+
+@dataclass(frozen=True)
+class RowCropSpec:
+    """The checked row-crop keywords, the field and the route."""
+
+    field: CropField
+    route: RowRoute
+    values: dict[str, Any]
+
+    def __getattr__(self, name: str) -> Any:
+        try:
+            return self.__dict__["values"][name]
+        except KeyError:
+            raise AttributeError(name) from None
+
+
+def build_spec(cfg: dict[str, Any], limits: Any) -> RowCropSpec:
+    """Check the row-crop keywords of ``cfg`` and build the field and the route
+    (``limits``: :class:`rowbot_env.route.DriveLimits`). ``ValueError`` naming the
+    keyword for a bad value."""
+    values: dict[str, Any] = {}
+    defaults = rowcrop_config()
+    for key in defaults:
+        if key in ("field", "field_seed", "turn"):
+            continue
+        values[key] = positive_float(key, cfg[key], allow_zero=key in REALITY_KEYS or key in (
+            "reward_weed_weight", "reward_damage_weight", "bump_u_std", "bump_omega_std",
+            "weed_density"))
+    if values["tank_kg"] >= values["mass_full_kg"]:
+        raise ValueError(f"tank_kg must be below mass_full_kg = {values['mass_full_kg']} kg, "
+                         f"got {values['tank_kg']!r}")
+    field = cfg["field"]
+    seed = cfg["field_seed"]
+    if seed is not None:
+        if field is not None and not isinstance(field, dict):
+            raise ValueError("pass field_seed with field=None or a dict of generate keywords, "
+                             f"got field={field!r}")
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+            raise ValueError(f"field_seed must be None or an integer >= 0, got {seed!r}")
+        field = CropField.generate(np.random.default_rng(int(seed)), **(field or {}))
+    elif field is None:
+        field = CropField.regular()
+    elif isinstance(field, dict):
+        try:
+            field = CropField.regular(**field)
+        except TypeError as why:
+            raise ValueError(f"field keywords are invalid: {why}") from None
+    elif not isinstance(field, CropField):
+        raise ValueError(f"field must be None, a CropField or a dict of CropField.regular "
+                         f"keywords, got {field!r}")
+    route = RowRoute(field, working_speed=values["working_speed"], limits=limits,
+                     turn=cfg["turn"])
+    if values["nozzle_width"] >= field.min_spacing:
+        raise ValueError(f"nozzle_width (the nozzle array, {values['nozzle_width']!r} m) must "
+                         f"be below the row spacing {field.min_spacing:.4g} m")
+    return RowCropSpec(field, route, {**values, "field_seed": seed, "turn": cfg["turn"]})
+
+
+INFO_KEYS = ("weeds_total", "weeds_passed", "weeds_treated", "weeds_missed",
+             "crop_damage", "row", "lateral_error", "spraying", "mass_kg")
+
+
+class RowCropState:
+    """The task's state of N robots; see the module docstring.
+
+    Arguments:
+        spec: the checked keywords, field and route.
+        num_robots: N.
+        dt: control period [s].
+        a: wheel axle to h [m].
+    """
+
+    def __init__(self, spec: RowCropSpec, num_robots: int, dt: float, a: float) -> None:
+        self.spec, self.n, self.dt = spec, int(num_robots), float(dt)
+        n = self.n
+        self.nozzles = NozzleArray([_no_weeds()] * n, spec.nozzle_width, spec.field)
+        self.damage = CropDamage(spec.field, n, spec.track_width, a, spec.crop_half_width)
+        self.base_theta = np.tile([1.0, 0.4, 0.2, 1.1, 0.2, 0.9], (n, 1))
+        self.drift = np.zeros((n, 3))  # OU states: delta_u, delta_omega, lateral slip
+        self.gnss = np.zeros((n, 3))  # Gauss-Markov errors: x, y [m], psi [rad]
+        self.prev_pose = np.zeros((n, 3))  # h, psi at the last step
+        self.info = {k: np.zeros(n) for k in INFO_KEYS}
+        self.duration_s = spec.route.duration_s
+
+    # ------------------------------------------------------------------ episodes
+    def reset(self, index: np.ndarray, rngs: list[np.random.Generator], state: np.ndarray,
+              theta: np.ndarray) -> None:
+        """Start robots ``index`` (true states ``(k, 5)``, episode theta ``(k, 6)``): new
+        weeds from their generators, nothing treated or damaged, realities at rest."""
+        spec = self.spec
+        weeds = [scatter_weeds(spec.field, rng, spec.weed_density, spec.weed_band_width)
+                 for rng in rngs]
+        self.nozzles.set_weeds(index, weeds)
+        self.base_theta[index] = theta
+        self.drift[index] = 0.0
+        for i, rng in zip(index, rngs):
+            self.gnss[i] = self._gnss_stationary(rng)
+        self.prev_pose[index] = state[:, :3]
+        self.damage.reset_rows(index, state[:, :2], state[:, 2])
+
+    def _gnss_stationary(self, rng: np.random.Generator) -> np.ndarray:
+        spec = self.spec
+        return rng.standard_normal(3) * [spec.gnss_position_std, spec.gnss_position_std,
+                                         spec.gnss_heading_std]
+
+    # --------------------------------------------------------------------- steps
+    def plant_block(self, time_s: np.ndarray, rngs: list[np.random.Generator | None],
+                    heading: np.ndarray, current: np.ndarray) -> np.ndarray:
+        """The ``(13, N)`` plant of the next period (:meth:`rowbot_env.dynamics.Plant.write`):
+        theta at the current mass, and delta of eq. 3 with one draw of the drift, the
+        slip and the bumps per robot whose generator is given (``heading`` ``(2, N)`` cos,
+        sin psi); robots without a generator (reset at this step) keep ``current``."""
+        spec, dt = self.spec, self.dt
+        active = np.array([rng is not None for rng in rngs], dtype=bool)
+        block = current.copy()
+        if not active.any():
+            return block
+        idx = np.flatnonzero(active)
+        mass = self.mass_kg(time_s[idx])
+        block[0:6, idx] = (self.base_theta[idx] * theta_scale(mass, spec.mass_full_kg)).T
+        decay = math.exp(-dt / spec.drift_time_s)
+        spread = math.sqrt(1.0 - decay * decay)
+        # per robot: 3 normals (drift u, drift omega, slip), 1 uniform (bump?), 1 normal
+        noise = np.array([rngs[i].standard_normal(4) for i in idx])
+        bump_p = 1.0 - math.exp(-spec.bump_rate_hz * dt)
+        bumped = np.array([rngs[i].random() < bump_p for i in idx])
+        drift = decay * self.drift[idx] + spread * noise[:, :3] * [
+            spec.drift_u_std, spec.drift_omega_std, spec.slip_std]
+        self.drift[idx] = drift
+        c, s = heading[0, idx], heading[1, idx]
+        slip = drift[:, 2]
+        delta = np.zeros((len(idx), 5))
+        delta[:, 0], delta[:, 1] = -s * slip, c * slip  # lateral slip: body y axis
+        if spec.slope_rad:
+            down = -spec.field.normal * spec.slope_slip_m_s_per_rad * spec.slope_rad
+            delta[:, 0] += down[0]
+            delta[:, 1] += down[1]
+        delta[:, 3] = drift[:, 0] + np.where(bumped, spec.bump_u_std * noise[:, 3], 0.0)
+        delta[:, 4] = drift[:, 1] + np.where(bumped, spec.bump_omega_std * noise[:, 3], 0.0)
+        block[8:13, idx] = delta.T
+        return block
+
+    def mass_kg(self, time_s: np.ndarray) -> np.ndarray:
+        """The mass [kg] of each robot at ``time_s`` (the tank empties over the route)."""
+        spec = self.spec
+        used = np.clip(np.asarray(time_s, dtype=np.float64) / self.duration_s, 0.0, 1.0)
+        return spec.mass_full_kg - spec.tank_kg * used
+
+    def account(self, time_s: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Treated weeds and crop-damage events of the step just made (true states
+        ``(N, 5)``, ``time_s`` after the step): ``(treated (N,), damage (N,))``."""
+        route = self.spec.route
+        pose = state[:, :3]
+        row = route.spray_row(np.maximum(time_s - self.dt, 0.0), time_s)
+        treated = self.nozzles.update(self.prev_pose[:, :2], self.prev_pose[:, 2],
+                                      pose[:, :2], pose[:, 2], row)
+        damage = self.damage.update(pose[:, :2], pose[:, 2])
+        self.prev_pose = pose.copy()
+        return treated, damage
+
+    def measure(self, rngs: list[np.random.Generator | None]) -> np.ndarray:
+        """Advance the GNSS errors one period for the robots whose generator is given
+        (the others were just reset) and return them ``(N, 3)``."""
+        decay = math.exp(-self.dt / self.spec.gnss_time_s)
+        spread = math.sqrt(1.0 - decay * decay)
+        for i, rng in enumerate(rngs):
+            if rng is not None:
+                self.gnss[i] = decay * self.gnss[i] + spread * self._gnss_stationary(rng)
+        return self.gnss
+
+    def update_info(self, time_s: np.ndarray, state: np.ndarray) -> None:
+        """The task's numbers of ``info`` (true state, never the noisy measurement)."""
+        route = self.spec.route
+        counts = self.nozzles.counts()
+        row = route.row_of(time_s)
+        lateral = route.lateral_error(time_s, state[:, :2])
+        info = self.info
+        info["weeds_total"] = counts["total"].astype(np.float64)
+        info["weeds_passed"] = counts["passed"].astype(np.float64)
+        info["weeds_treated"] = counts["treated"].astype(np.float64)
+        info["weeds_missed"] = counts["missed"].astype(np.float64)
+        info["crop_damage"] = self.damage.events.astype(np.float64)
+        info["row"] = row.astype(np.float64)
+        info["lateral_error"] = np.where(row >= 0, lateral, 0.0)
+        info["spraying"] = (row >= 0).astype(np.float64)
+        info["mass_kg"] = self.mass_kg(time_s)
+
+    def outside(self, state: np.ndarray) -> np.ndarray:
+        """True where h has left the field (beyond ``field_margin`` of its headlands and
+        outer rows)."""
+        return ~self.spec.field.contains(state[:, :2], self.spec.field_margin)
+
+
+def _no_weeds() -> Any:
+    from rowbot_env.spray import Weeds
+
+    return Weeds(np.zeros((0, 2)), np.zeros(0, dtype=int), np.zeros(0), np.zeros(0))
