@@ -163,6 +163,9 @@ class TrackingCore:
         self.ops = SCALAR if scalar else NUMPY
         self.dt = config.dt
         self.plant = config.model.plant(self.num_envs, config.dt)
+        self.report_plant = config.plants.enabled
+        """Whether ``info`` carries ``plant``: when the plants are randomised (or a task,
+        e.g. the row-crop one, changes them; it sets this)."""
         self._plant_changed()
         self.integrator: Integrator | None = None if scalar else make_integrator(integrator)
         self.layout = ObservationLayout(config.preview_steps)
@@ -451,27 +454,31 @@ class TrackingCore:
     def info(self, index: Any = None) -> dict[str, Any]:
         """``state``, ``reference`` (position, velocity, acceleration), ``tracking_error``
         [m], ``time`` [s], ``command`` (the saturated command applied last),
-        ``diverged`` and ``plant`` (theta, accel_limit, disturbance); batched, of the
-        robots ``index`` (default all)."""
+        ``diverged`` and, if :attr:`report_plant`, ``plant`` (theta, accel_limit,
+        disturbance); batched, of the robots ``index`` (default all)."""
         return info_dict(*self.info_columns(index))
 
     def info_columns(self, index: Any = None) -> tuple[Any, Any, np.ndarray, Any]:
         """The numbers of :meth:`info` as ``(time, tracking_error, columns, diverged)``,
-        ``columns`` holding state, reference, command and plant (:data:`INFO_ROWS`):
-        ``(26,)`` for one robot, ``(26, n)`` for a batch (fresh arrays: a vector
-        environment edits them for its autoresets)."""
+        ``columns`` holding state, reference, command and, if :attr:`report_plant`,
+        the plant (:data:`INFO_ROWS`): ``(13 or 26,)`` for one robot, ``(13 or 26, n)``
+        for a batch (fresh arrays: a vector environment edits them for its
+        autoresets)."""
         plant = self.plant
         if self.scalar:
-            columns = np.array((*self.state, *self._rows[:6], *self.command,
-                                *self._plant_row), dtype=np.float64)
+            values = (*self.state, *self._rows[:6], *self.command)
+            if self.report_plant:
+                values += self._plant_row
+            columns = np.array(values, dtype=np.float64)
             return self.steps * self.dt, self.tracking_error, columns, self.diverged
         index = slice(None) if index is None else index
-        columns = np.empty((INFO_ROWS, len(self.steps[index])))
+        columns = np.empty((INFO_ROWS if self.report_plant else 13, len(self.steps[index])))
         for k in range(5):
             columns[k] = self.state[k][index]
         columns[5:11] = self._rows[:6, index]
         columns[11], columns[12] = self.command[0][index], self.command[1][index]
-        columns[13:26] = plant.columns[:, index]
+        if self.report_plant:
+            columns[13:26] = plant.columns[:, index]
         return (self.steps[index] * self.dt, np.array(self.tracking_error[index]), columns,
                 np.array(self.diverged[index]))
 
@@ -485,8 +492,8 @@ def info_dict(time: Any, tracking_error: Any, columns: np.ndarray,
               diverged: Any) -> dict[str, Any]:
     """The info of :meth:`TrackingCore.info` from :meth:`TrackingCore.info_columns`: its
     arrays are views of ``columns`` (one allocation instead of eight)."""
-    values = columns.T  # (26,) or (n, 26)
-    return {
+    values = columns.T  # (13 or 26,) or (n, 13 or 26)
+    info = {
         "time": time,
         "tracking_error": tracking_error,
         "state": values[..., 0:5],
@@ -497,12 +504,14 @@ def info_dict(time: Any, tracking_error: Any, columns: np.ndarray,
         },
         "command": values[..., 11:13],
         "diverged": diverged,
-        "plant": {
+    }
+    if values.shape[-1] == INFO_ROWS:
+        info["plant"] = {
             "theta": values[..., 13:19],
             "accel_limit": values[..., 19:21],
             "disturbance": values[..., 21:26],
-        },
-    }
+        }
+    return info
 
 
 def to_body_frame(c: Any, s: Any, dx: Any, dy: Any) -> tuple[Any, Any]:

@@ -65,6 +65,7 @@ class RowCropVectorEnv(TrackingVectorEnv):
         self.single_observation_space = self.observation_layout.space()
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.rowcrop = RowCropState(self.spec, self.num_envs, self.task.dt, self.task.a)
+        self.core.report_plant = True  # theta changes within the episode (the tank)
 
     def _resolve(self, config: dict[str, Any]) -> Any:
         defaults = rowcrop_defaults()

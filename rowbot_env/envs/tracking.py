@@ -254,8 +254,9 @@ class FigureEightEnv(TrackingEnv):
     drawn uniformly; default the configured ``theta``), ``theta_spread`` (each theta_i
     times ``1 + U(-s, s)``), ``dynamics_choices`` (names of ``DYNAMICS_PRESETS``, one
     drawn), ``disturbance_range`` (``(low, high)`` 5-vectors, delta of eq. 3 uniform in
-    between). ``info["plant"]`` says which ``theta``, ``accel_limit`` (``inf``: none)
-    and ``disturbance`` the episode got.
+    between). When any of them is on, ``info["plant"]`` says which ``theta``,
+    ``accel_limit`` (``inf``: none) and ``disturbance`` the episode got (a fixed plant
+    is ``env.unwrapped.config``'s).
 
     ## Version History
 
