@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from rowbot_env._ops import NUMPY, SCALAR
-from rowbot_env.validation import float_vector, positive_float
+from rowbot_env.validation import float_vector, positive_float, real_array
 
 Components = tuple[Any, Any, Any, Any, Any, Any]
 """``(x, y, vx, vy, ax, ay)``, each a float or an array shaped like ``t``."""
@@ -182,10 +182,11 @@ class Waypoints(Trajectory):
             self.speed = positive_float("speed", speed)
             knots = np.concatenate([[0.0], np.cumsum(chords) / self.speed])
         else:
-            knots = np.asarray(times, dtype=np.float64)
-            if knots.shape != (pts.shape[0],) or knots[0] != 0.0 or np.any(np.diff(knots) <= 0):
-                raise ValueError(f"times must be {pts.shape[0]} strictly increasing numbers "
-                                 f"starting at 0, got {times!r}")
+            knots = real_array("times", times, f"{pts.shape[0]} finite numbers").copy()
+            if (knots.shape != (pts.shape[0],) or not np.all(np.isfinite(knots))
+                    or knots[0] != 0.0 or np.any(np.diff(knots) <= 0)):
+                raise ValueError(f"times must be {pts.shape[0]} strictly increasing finite "
+                                 f"numbers starting at 0, got {times!r}")
             self.speed = float(np.sum(chords) / knots[-1])
         self.points = pts
         self.knots = knots
