@@ -32,6 +32,7 @@ from rowbot_env.envs.tracking import (
     command_space,
     render_frame,
 )
+from rowbot_env.validation import integer
 
 VECTOR_RESET_OPTIONS = (*RESET_OPTIONS, "reset_mask")
 """Keys accepted in the vector ``reset(options=...)``: ``state`` (an ``(N, 5)`` array of
@@ -117,11 +118,8 @@ class TrackingVectorEnv(TaskAttributes, VectorEnv):
         self.core = TrackingCore(self.task, num_envs=num_envs, scalar=False,
                                  integrator=integrator)
         n = self.num_envs = self.core.num_envs
-        if max_episode_steps is not None and (
-                isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, int)
-                or max_episode_steps < 1):
-            raise ValueError(f"max_episode_steps must be None or an integer >= 1, "
-                             f"got {max_episode_steps!r}")
+        if max_episode_steps is not None:  # NumPy integers too, as episode_steps
+            max_episode_steps = integer("max_episode_steps", max_episode_steps, 1, 10**9)
         self.max_episode_steps = max_episode_steps
         self._episode_steps = (self.task.episode_steps if max_episode_steps is None
                                else max_episode_steps)
