@@ -42,9 +42,11 @@ class PlantDistribution:
 
     @property
     def enabled(self) -> bool:
-        """True if anything is drawn at reset."""
-        return (len(self.theta_choices) > 1 or self.theta_spread > 0.0
-                or len(self.accel_choices) > 1 or self.disturbance_low is not None)
+        """True if an option is on: the plant is set at each reset (a single choice
+        replaces the configured theta or dynamics, drawing no number)."""
+        return (self.config["theta_choices"] is not None or self.theta_spread > 0.0
+                or self.config["dynamics_choices"] is not None
+                or self.disturbance_low is not None)
 
     def as_config(self) -> dict[str, Any]:
         return dict(self.config)
