@@ -100,7 +100,13 @@ def plant_distribution(model: RobotModel, *, dynamics: str | None, dt: float,
     # The worst corner: smallest inertias, largest dampings (the shortest time constant).
     worst = thetas * np.array([1 - spread, 1 - spread, 1, 1 + spread, 1, 1 + spread])
     theta_checked(worst, "theta (at the theta_spread corner)")
-    substeps_for(worst, dt)
+    try:
+        substeps_for(worst, dt)
+    except ValueError as why:  # name the keywords that can draw the plant
+        given = [f"{k}={config[k]!r}" for k in ("theta_choices", "theta_spread")
+                 if config[k] is not None and not (k == "theta_spread" and spread == 0.0)]
+        raise ValueError(f"{' with '.join(given)} can draw a plant too stiff for dt: "
+                         f"{why}") from None
     if dynamics_choices is None:
         nominal = model.accel_limit if model.accel_limit is not None else NO_LIMIT
         accels = np.array([nominal])
