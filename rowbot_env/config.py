@@ -19,6 +19,8 @@ MAX_PREVIEW_STEPS = 1000
 """Most preview points the observation may carry."""
 MAX_COMMAND_LIMIT = 1e3
 """Largest command limit [m/s or rad/s] (the action box must stay finite in float32)."""
+MIN_COMMAND_LIMIT = 1e-6
+"""Smallest command limit [m/s or rad/s] (the reward divides the effort by its square)."""
 
 DYNAMICS_PRESETS: dict[str, tuple[float, float] | None] = {
     # The paper's simulation (sec. IV): no acceleration saturation.
@@ -163,9 +165,9 @@ def resolve_config(defaults: dict[str, Any], overrides: dict[str, Any]) -> TaskC
     )
     command_limit = float_vector("command_limit", cfg["command_limit"], 2)
     for i, v in enumerate(command_limit):
-        if not 0.0 < v <= MAX_COMMAND_LIMIT:
-            raise ValueError(f"command_limit[{i}] must be in (0, {MAX_COMMAND_LIMIT:g}], "
-                             f"got {v!r}")
+        if not MIN_COMMAND_LIMIT <= v <= MAX_COMMAND_LIMIT:
+            raise ValueError(f"command_limit[{i}] must be in [{MIN_COMMAND_LIMIT:g}, "
+                             f"{MAX_COMMAND_LIMIT:g}], got {v!r}")
     preview_steps = integer("preview_steps", cfg["preview_steps"], 0, MAX_PREVIEW_STEPS)
     max_error = positive_float("max_error", cfg["max_error"])
     dt = positive_float("dt", cfg["dt"])
