@@ -71,6 +71,7 @@ def test_a_robot_that_accelerates_by_itself_is_refused(index, value):
     ({"preview_steps": 2.0}, "preview_steps"),
     ({"command_limit": (1e300, 3.0)}, r"command_limit\[0\]"),
     ({"command_limit": (1.0, math.inf)}, "command_limit"),
+    ({"command_limit": (1e-300, 3.0)}, r"command_limit\[0\]"),  # was a ZeroDivisionError
     ({"dt": "0.05"}, "dt must be a real number"),
     ({"a": "0.1"}, "a must be a real number"),
     ({"dt": True}, "dt must be a real number"),
