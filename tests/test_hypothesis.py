@@ -27,7 +27,7 @@ from test_vector import assert_close
 from rowbot_env import DYNAMICS_PRESETS, FIGURE_EIGHT_ID, THETA_PRESETS
 
 settings.register_profile(
-    "rowbot-ci", max_examples=60, deadline=None, derandomize=True, database=None,
+    "rowbot-ci", max_examples=150, deadline=None, derandomize=True, database=None,
     suppress_health_check=[HealthCheck.too_slow], print_blob=True)
 settings.register_profile(
     "rowbot-long", max_examples=1500, deadline=None, derandomize=False, database=None,
@@ -97,23 +97,24 @@ starts = st.tuples(st.floats(-2.0, 2.0), st.floats(-2.0, 2.0), st.floats(-4.0, 4
                    st.floats(-3.0, 3.0), st.floats(-8.0, 8.0))
 
 
-@st.composite
-def schedules(draw, steps):
-    """``steps`` events: a command ``(u, omega)`` as a fraction of the limits (random,
-    or bang-bang held for a few steps, a little past the box), or a reset (seeded,
-    unseeded, or from an exact start)."""
-    events = []
-    while len(events) < steps:
-        kind = draw(st.sampled_from(["random", "bang", "bang", "reset"]))
-        if kind == "random":
-            events.append(("act", (draw(st.floats(-1.3, 1.3)), draw(st.floats(-1.3, 1.3)))))
-        elif kind == "bang":
-            corner = (draw(st.sampled_from([-1.2, 1.2])), draw(st.sampled_from([-1.2, 1.2])))
-            events.extend([("act", corner)] * draw(st.integers(1, 40)))
-        elif draw(st.integers(0, 3)) == 0:  # resets are rarer than commands
-            events.append(("reset", draw(st.one_of(st.none(), st.integers(0, 2**16),
-                                                   starts))))
-    return events[:steps]
+random_commands = st.tuples(st.just("act"), st.tuples(st.floats(-1.3, 1.3),
+                                                     st.floats(-1.3, 1.3)), st.just(1))
+bang_bang = st.tuples(st.just("act"), st.tuples(st.sampled_from([-1.2, 1.2]),
+                                                st.sampled_from([-1.2, 1.2])),
+                      st.integers(1, 40))
+resets = st.tuples(st.just("reset"), st.one_of(st.none(), st.integers(0, 2**16), starts),
+                   st.just(1))
+
+
+def schedules(steps):
+    """At most ``steps`` events: a command ``(u, omega)`` as a fraction of the limits
+    (random, or bang-bang held for up to 40 steps, a little past the box), or a reset
+    (seeded, unseeded, or from an exact start), rarer than commands."""
+    chunk = st.one_of(random_commands, random_commands, bang_bang, bang_bang, bang_bang,
+                      resets)
+    return st.lists(chunk, min_size=3, max_size=steps).map(
+        lambda chunks: [(kind, value) for kind, value, hold in chunks
+                        for _ in range(hold)][:steps])
 
 
 def numbers(info, diverged):
