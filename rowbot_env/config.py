@@ -19,6 +19,8 @@ MAX_PREVIEW_STEPS = 1000
 """Most preview points the observation may carry."""
 MAX_COMMAND_LIMIT = 1e3
 """Largest command limit [m/s or rad/s] (the action box must stay finite in float32)."""
+MAX_EPISODE_STEPS = 10**9
+"""Longest episode [control steps]."""
 MIN_COMMAND_LIMIT = 1e-6
 """Smallest command limit [m/s or rad/s] (the reward divides the effort by its square)."""
 
@@ -182,7 +184,12 @@ def resolve_config(defaults: dict[str, Any], overrides: dict[str, Any]) -> TaskC
     episode_steps = cfg["episode_steps"]
     if episode_steps is None:
         episode_steps = route_steps(trajectory, dt)
-    episode_steps = integer("episode_steps", episode_steps, 1, 10**9)
+        if episode_steps > MAX_EPISODE_STEPS:  # name what the user passed
+            raise ValueError(
+                f"the episode length derived from trajectory={trajectory!r} and dt={dt!r} "
+                f"is {float(episode_steps):.3g} steps, more than {MAX_EPISODE_STEPS}: pass "
+                f"episode_steps=, a shorter trajectory or a longer dt")
+    episode_steps = integer("episode_steps", episode_steps, 1, MAX_EPISODE_STEPS)
     plants = plant_distribution(
         model, dynamics=dynamics, dt=dt, theta_choices=cfg["theta_choices"],
         theta_spread=cfg["theta_spread"], dynamics_choices=cfg["dynamics_choices"],
@@ -216,10 +223,10 @@ OPEN_PATH_S = 30.0
 """Episode length [s] of an open path without a duration (e.g. the straight line)."""
 
 
-def route_steps(trajectory: Trajectory, dt: float, laps: float = LAPS) -> int:
+def route_steps(trajectory: Trajectory, dt: float, laps: float = LAPS) -> int | float:
     """Control steps of one episode on ``trajectory``: ``laps`` laps of a periodic one,
     the duration of one that ends (``duration_s``, e.g. :class:`rowbot_env.Waypoints`),
-    else ``OPEN_PATH_S`` seconds."""
+    else ``OPEN_PATH_S`` seconds; ``math.inf`` if that is not a finite number."""
     period = trajectory.period_s
     duration = getattr(trajectory, "duration_s", None)
     if period is not None:
@@ -228,4 +235,5 @@ def route_steps(trajectory: Trajectory, dt: float, laps: float = LAPS) -> int:
         seconds = float(duration)
     else:
         seconds = OPEN_PATH_S
-    return max(1, math.ceil(seconds / dt - 1e-9))
+    steps = seconds / dt - 1e-9
+    return max(1, math.ceil(steps)) if math.isfinite(steps) else math.inf

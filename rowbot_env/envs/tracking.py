@@ -16,7 +16,7 @@ RESET_OPTIONS = ("state",)
 """Keys accepted in ``reset(options=...)``."""
 
 
-def episode_steps(task: TaskConfig, laps: float = 2.0) -> int:
+def episode_steps(task: TaskConfig, laps: float = 2.0) -> int | float:
     """Control steps for ``laps`` laps of the task's trajectory (its duration for a path
     that ends, 30 s for an open path): :func:`rowbot_env.config.route_steps`."""
     return route_steps(task.trajectory, task.dt, laps)
