@@ -187,6 +187,20 @@ def test_episode_length_is_derived_from_the_trajectory():
         assert truncated.all() == (step == 120)
 
 
+@pytest.mark.parametrize("kwargs", [
+    {"trajectory": Waypoints([[0.0, 0.0], [1.0, 0.0]], times=[0.0, 1e12])},
+    {"dt": 1e-12},
+    {"trajectory": "circle", "trajectory_kwargs": {"angular_speed": 5e-324}},
+], ids=["long waypoints", "tiny dt", "endless circle"])
+def test_a_derived_episode_length_too_long_names_what_the_user_passed(kwargs):
+    with pytest.raises(ValueError, match="episode length derived from trajectory=.* and "
+                                         "dt=.*pass episode_steps="):
+        gym.make(FIGURE_EIGHT_ID, **kwargs)
+    if "dt" not in kwargs:  # an explicit length is accepted
+        assert gym.make(FIGURE_EIGHT_ID, episode_steps=50, **kwargs).unwrapped \
+            .task.episode_steps == 50
+
+
 def test_a_waypoints_episode_ends_with_its_route():
     route = Waypoints([[0.0, 0.0], [0.6, 0.0]], times=[0.0, 2.0])
     env = gym.make(FIGURE_EIGHT_ID, trajectory=route, max_error=10.0)
