@@ -249,8 +249,9 @@ class Plant:
         """Write the given parameters for robots ``index`` (default all), each as one row
         per robot or one row for all of them; ``ValueError`` (nothing written) for an
         invalid one."""
-        rows = np.arange(self.num_robots)[slice(None) if index is None else index]
-        count = len(np.atleast_1d(rows))
+        rows = np.atleast_1d(np.arange(self.num_robots)[slice(None) if index is None
+                                                         else index])  # an int too
+        count = len(rows)
         new = {}
         if theta is not None:
             new["_theta"] = np.broadcast_to(theta_checked(theta), (count, 6))
