@@ -246,6 +246,23 @@ def test_set_plant_mid_episode_changes_the_dynamics_from_the_next_step(change):
     assert tuple(vinfo["plant"]["theta"][0]) == THETA_PRESETS["paper"]
 
 
+@pytest.mark.parametrize("index", [1, np.int64(1), [1], np.array([False, True, False]),
+                                   slice(1, 2)], ids=repr)
+def test_set_plant_takes_any_numpy_index_of_robots(index):
+    # An int index used to raise after writing theta, leaving stale coefficients.
+    venv = native(3, integrator="numpy")
+    _, info = venv.reset(seed=0)
+    venv.unwrapped.core.set_plant(**NEW_PLANT, index=index)
+    command = np.array([0.7, -1.5])
+    after = venv.step(np.tile(command, (3, 1)))[4]
+    np.testing.assert_allclose(after["state"][1], reference_step(info["state"][1], command,
+                                                                 **NEW_PLANT),
+                               rtol=1e-12, atol=1e-12)
+    assert tuple(after["plant"]["theta"][1]) == NEW_PLANT["theta"]
+    assert tuple(after["plant"]["theta"][0]) == tuple(after["plant"]["theta"][2]) \
+        == THETA_PRESETS["paper"]
+
+
 def test_set_plant_refuses_bad_values_and_writes_nothing():
     core = native(2).unwrapped.core
     before = core.plant.coefficients.copy()
