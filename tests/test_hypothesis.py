@@ -9,7 +9,8 @@ reward is finite, every info number is finite unless the episode terminated with
 single envs.
 
 The budget is fixed (``derandomize=True``: the same examples on every run, about ten
-seconds here). ``ROWBOT_HYPOTHESIS_PROFILE=long`` runs a longer, randomised search.
+seconds here). ``ROWBOT_HYPOTHESIS_PROFILE=long`` runs a longer, randomised search
+(1500 examples a test, about three minutes).
 """
 
 from __future__ import annotations
