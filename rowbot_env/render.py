@@ -70,7 +70,7 @@ class Canvas:
 def draw_scene(
     reference_path: np.ndarray,
     travelled_path: np.ndarray,
-    state: Sequence[float],
+    state: Sequence[float] | None,
     target: Sequence[float],
     a: float,
     bounds: Sequence[float],
@@ -79,13 +79,16 @@ def draw_scene(
 ) -> np.ndarray:
     """Render one frame; returns an ``(size, size, 3)`` uint8 image.
 
-    ``state`` is ``[x, y, psi, u, omega]`` of the point h; the wheel axle centre lies a
-    distance ``a`` behind h along the heading.
+    ``state`` is ``[x, y, psi, u, omega]`` of the point h (``None``: no robot is drawn);
+    the wheel axle centre lies a distance ``a`` behind h along the heading.
     """
     canvas = Canvas(bounds, size)
     canvas.polyline(reference_path, REFERENCE_COLOR, 1)
     if len(travelled_path):
         canvas.polyline(travelled_path, PATH_COLOR, 1)
+    canvas.disc(target, 0.02, TARGET_COLOR)
+    if state is None:
+        return canvas.image
     x, y, psi = state[0], state[1], state[2]
     cos_psi, sin_psi = math.cos(psi), math.sin(psi)
     axle = np.array([x - a * cos_psi, y - a * sin_psi])
@@ -97,6 +100,5 @@ def draw_scene(
         canvas.polyline(np.stack([wheel - fwd, wheel + fwd]), BODY_COLOR, 3)
     nose = axle + np.array([cos_psi, sin_psi]) * max(body_length_m, a + 0.05)
     canvas.polyline(np.stack([axle, nose]), HEADING_COLOR, 2)
-    canvas.disc(target, 0.02, TARGET_COLOR)
     canvas.disc((x, y), 0.015, HEADING_COLOR)
     return canvas.image

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import gymnasium as gym
@@ -9,7 +10,7 @@ import numpy as np
 from gymnasium import spaces
 
 from rowbot_env.config import TaskConfig, figure_eight_config, resolve_config, route_steps
-from rowbot_env.core import TrackingCore, check_scalar_action
+from rowbot_env.core import RUNAWAY_LIMITS, TrackingCore, check_scalar_action
 from rowbot_env.render import draw_scene
 
 RESET_OPTIONS = ("state",)
@@ -59,6 +60,13 @@ def render_frame(task: TaskConfig, path: Any, state: Any, target: Any) -> np.nda
     horizon = period if period is not None else 30.0
     ref_path = task.trajectory.sample(np.linspace(0.0, horizon, 400))[:, 0, :]
     travelled = np.asarray(path, dtype=np.float64).reshape(-1, 2)
+    # A diverged robot (non-finite or runaway, rowbot_env.core.RUNAWAY_LIMITS) is not
+    # drawn, nor the points of its path past the limits.
+    limit = RUNAWAY_LIMITS["position_m"]
+    travelled = travelled[np.all(np.abs(travelled) <= limit, axis=1)]
+    if not (np.all(np.abs(np.asarray(state[:2], dtype=np.float64)) <= limit)
+            and math.isfinite(state[2])):
+        state = None
     everything = np.vstack([ref_path, travelled])
     margin = 0.3
     bounds = (everything[:, 0].min() - margin, everything[:, 0].max() + margin,
