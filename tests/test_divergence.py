@@ -135,3 +135,20 @@ def test_the_runaway_limits_are_documented_numbers():
     assert info["diverged"] is False
     _, info = env.reset(options={"state": [0.0, 0.0, 0.0, 101.0, 0.0]})
     assert info["diverged"] is True
+
+
+def test_rendering_a_diverged_robot_draws_the_scene_without_it():
+    env = gym.make(FIGURE_EIGHT_ID, render_mode="rgb_array", **RUNAWAY)
+    env.reset(options={"state": [0.0] * 5})
+    clean = env.render()
+    info = env.step(RUNAWAY_ACTION)[4]
+    assert info["diverged"] and not np.all(np.isfinite(info["state"]))
+    frame = env.render()  # was: ValueError (NaN in the travelled path)
+    assert frame.shape == clean.shape == (500, 500, 3) and frame.dtype == np.uint8
+    venv = gym.make_vec(FIGURE_EIGHT_ID, num_envs=2, vectorization_mode="vector_entry_point",
+                        render_mode="rgb_array", **RUNAWAY)
+    venv.reset(options={"state": np.zeros((2, 5))})
+    info = venv.step([RUNAWAY_ACTION, [0.0, 0.0]])[4]
+    assert info["diverged"].tolist() == [True, False]
+    frames = venv.render()
+    assert [f.shape for f in frames] == [(500, 500, 3)] * 2
