@@ -340,11 +340,13 @@ def test_the_integrator_writes_no_file(tmp_path):
     env = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_")}
     env.update(HOME=str(home), XDG_CACHE_HOME=str(cache), TMPDIR=str(tmp),
                PYTHONDONTWRITEBYTECODE="1", PYTHONPATH=str(ROOT))
+    package = sorted(str(p) for p in (ROOT / "rowbot_env").rglob("*"))  # e.g. a Numba cache
     out = subprocess.run([sys.executable, "-c", code], cwd=work, env=env, capture_output=True,
                          text=True, timeout=120)
     assert out.returncode == 0 and out.stdout.split() == ["ran"], out.stderr
     written = [str(p) for p in tmp_path.rglob("*") if p.is_file()]
     assert written == []
+    assert sorted(str(p) for p in (ROOT / "rowbot_env").rglob("*")) == package
 
 
 # --------------------------------------------------------- bad keywords
