@@ -232,10 +232,21 @@ class Plant:
         self._theta = np.tile(np.array([1.0, 1.0, 0.0, 1.0, 0.0, 1.0]), (n, 1))
         self._accel_limit = np.full((n, 2), np.inf)
         self._disturbance = np.zeros((n, 5))
+        self._read_only()
         self.coefficients = np.zeros((len(COEFFICIENTS), n))
         self.substeps = np.ones(n, dtype=np.int64)
         self.substep_s = np.full(n, self.dt)
         self._refresh(slice(None))
+
+    def _read_only(self) -> None:
+        for array in (self._theta, self._accel_limit, self._disturbance):
+            array.flags.writeable = False
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        # pickle and deepcopy give writeable arrays: keep them read-only (an in-place
+        # write would bypass set() and leave the coefficients stale).
+        self.__dict__.update(state)
+        self._read_only()
 
     theta = property(lambda self: self._theta, doc="theta1..theta6 per robot, (N, 6).")
     accel_limit = property(lambda self: self._accel_limit,
