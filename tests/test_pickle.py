@@ -148,6 +148,18 @@ def test_a_copy_is_independent_of_its_original():
     assert twin.core.steps == 0 and env.core.steps == 3
 
 
+@pytest.mark.parametrize("how", sorted(COPIES))
+def test_a_copied_plant_stays_read_only(how):
+    # An in-place write would bypass Plant.set and leave the coefficients stale.
+    venv = gym.make_vec(IDS[0], num_envs=2, vectorization_mode="vector_entry_point")
+    plant = COPIES[how](venv).unwrapped.core.plant
+    for array in (plant.theta, plant.accel_limit, plant.disturbance):
+        with pytest.raises(ValueError, match="read-only"):
+            array[0, 0] = 5.0
+    plant.set(theta=(0.5, 0.2, 0.0, 1.0, 0.0, 1.0), index=[0])  # the way to change it
+    assert plant.coefficients[4, 0] == 2.0  # 1 / theta1
+
+
 def test_sb3_subproc_vec_env_with_spawn_runs_the_id_with_its_module():
     from stable_baselines3.common.vec_env import SubprocVecEnv
 
