@@ -19,7 +19,7 @@ import pytest
 from gymnasium.vector import AutoresetMode
 
 from rowbot_env import DYNAMICS_PRESETS, FIGURE_EIGHT_ID, THETA_PRESETS, RobotModel
-from rowbot_env.dynamics import Plant, make_integrator
+from rowbot_env.dynamics import STEP_ROWS, Plant, make_integrator
 
 ROOT = Path(__file__).resolve().parents[1]
 DISTURBANCE = ([-0.02, -0.01, 0.0, -0.2, -0.3], [0.02, 0.01, 0.0, 0.2, 0.3])
@@ -298,12 +298,16 @@ def test_numba_and_numpy_integrators_give_the_same_bits(dt):
     state = np.concatenate([rng.normal(0, 1, (3, n)), rng.normal(0, 0.5, (2, n))])
     numba, numpy = make_integrator("numba"), make_integrator("numpy")
     assert (numba.name, numpy.name) == ("numba", "numpy")
-    a, b = state.copy(), state.copy()
+    a = b = np.concatenate([state, np.cos(state[2:3]), np.sin(state[2:3])])
     for _ in range(50):
         command = rng.uniform(-1, 1, (2, n)) * [[1.0], [3.0]]
-        a, b = numba.step(a, command, plant), numpy.step(b, command, plant)
-        assert np.array_equal(a, b)
-    assert np.all(np.isfinite(a))
+        # rows: the state (0-4), cos psi and sin psi (5, 6), the divergence flag (7)
+        a = numba.step(np.ascontiguousarray(a[:5]), np.ascontiguousarray(a[5:7]), command,
+                       plant)
+        b = numpy.step(np.ascontiguousarray(b[:5]), np.ascontiguousarray(b[5:7]), command,
+                       plant)
+        assert a.shape == (STEP_ROWS, n) and np.array_equal(a, b)
+    assert np.all(np.isfinite(a)) and not a[7].any()
 
 
 def test_numba_and_numpy_vector_envs_give_the_same_numbers():
