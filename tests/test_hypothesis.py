@@ -10,7 +10,7 @@ single envs.
 
 The budget is fixed (``derandomize=True``: the same examples on every run, about ten
 seconds here). ``ROWBOT_HYPOTHESIS_PROFILE=long`` runs a longer, randomised search
-(1500 examples a test, about three minutes).
+(1500 examples a test, three to five minutes on 2 cores).
 """
 
 from __future__ import annotations
