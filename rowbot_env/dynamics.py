@@ -257,21 +257,30 @@ class Plant:
         self._groups: list[tuple[int, np.ndarray | None]] | None = None
         self.write(slice(None), self.columns)
 
-    theta = property(lambda self: self.columns[0:6].T,
-                     doc="theta1..theta6 per robot, (N, 6) (a view: use set() to change).")
-    accel_limit = property(lambda self: self.columns[6:8].T,
+    def _view(self, rows: slice) -> np.ndarray:
+        # Read-only: an in-place write would bypass set() and leave the coefficients stale.
+        view = self.columns[rows].T
+        view.flags.writeable = False
+        return view
+
+    theta = property(lambda self: self._view(slice(0, 6)),
+                     doc="theta1..theta6 per robot, (N, 6) (a read-only view: use set() "
+                         "to change).")
+    accel_limit = property(lambda self: self._view(slice(6, 8)),
                            doc="(u_dot_max [m/s^2], omega_dot_max [rad/s^2]) per robot "
-                               "(inf: no limit), (N, 2).")
-    disturbance = property(lambda self: self.columns[8:13].T,
-                           doc="delta of eq. 3 per robot, (N, 5).")
+                               "(inf: no limit), (N, 2), read-only.")
+    disturbance = property(lambda self: self._view(slice(8, 13)),
+                           doc="delta of eq. 3 per robot, (N, 5), read-only.")
 
     def set(self, theta: Any = None, accel_limit: Any = None, disturbance: Any = None,
             index: Any = None) -> None:
         """Write the given parameters for robots ``index`` (default all), each as one row
         per robot or one row for all of them; ``ValueError`` (nothing written) for an
         invalid one."""
-        rows = slice(None) if index is None else np.asarray(index, dtype=np.intp)
-        count = self.num_robots if index is None else len(np.atleast_1d(rows))
+        # Any NumPy index of robots (an int, a list, a boolean mask, a slice) as 1-D rows.
+        rows = (slice(None) if index is None
+                else np.atleast_1d(np.arange(self.num_robots)[index]))
+        count = self.num_robots if index is None else len(rows)
         block = self.columns[:, rows].copy()
         if theta is not None:
             block[0:6] = np.broadcast_to(theta_checked(theta), (count, 6)).T

@@ -42,9 +42,11 @@ class PlantDistribution:
 
     @property
     def enabled(self) -> bool:
-        """True if anything is drawn at reset."""
-        return (len(self.theta_choices) > 1 or self.theta_spread > 0.0
-                or len(self.accel_choices) > 1 or self.disturbance_low is not None)
+        """True if an option is on: the plant is set at each reset (a single choice
+        replaces the configured theta or dynamics, drawing no number)."""
+        return (self.config["theta_choices"] is not None or self.theta_spread > 0.0
+                or self.config["dynamics_choices"] is not None
+                or self.disturbance_low is not None)
 
     def as_config(self) -> dict[str, Any]:
         return dict(self.config)
@@ -115,7 +117,13 @@ def plant_distribution(model: RobotModel, *, dynamics: str | None, dt: float,
     # The worst corner: smallest inertias, largest dampings (the shortest time constant).
     worst = thetas * np.array([1 - spread, 1 - spread, 1, 1 + spread, 1, 1 + spread])
     theta_checked(worst, "theta (at the theta_spread corner)")
-    substeps_for(worst, dt)
+    try:
+        substeps_for(worst, dt)
+    except ValueError as why:  # name the keywords that can draw the plant
+        given = [f"{k}={config[k]!r}" for k in ("theta_choices", "theta_spread")
+                 if config[k] is not None and not (k == "theta_spread" and spread == 0.0)]
+        raise ValueError(f"{' with '.join(given)} can draw a plant too stiff for dt: "
+                         f"{why}") from None
     if dynamics_choices is None:
         nominal = model.accel_limit if model.accel_limit is not None else NO_LIMIT
         accels = np.array([nominal])
