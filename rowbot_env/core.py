@@ -164,8 +164,8 @@ class TrackingCore:
         self.dt = config.dt
         self.plant = config.model.plant(self.num_envs, config.dt)
         self.report_plant = config.plants.enabled
-        """Whether ``info`` carries ``plant``: when the plants are randomised (or a task,
-        e.g. the row-crop one, changes them; it sets this)."""
+        """Whether ``info`` carries ``plant``: when the plants are randomised or were
+        changed (:meth:`set_plant`, :meth:`write_plant`, e.g. by the row-crop task)."""
         self._plant_changed()
         self.integrator: Integrator | None = None if scalar else make_integrator(integrator)
         self.layout = ObservationLayout(config.preview_steps)
@@ -211,12 +211,14 @@ class TrackingCore:
         ``disturbance`` delta of eq. 3 ``(n, 5)``, each one row per robot or one row for
         all (:meth:`rowbot_env.dynamics.Plant.set`)."""
         self.plant.set(theta, accel_limit, disturbance, index)
+        self.report_plant = True  # from now on info says which plant each robot has
         self._plant_changed()
 
     def write_plant(self, block: np.ndarray, index: Any = None) -> None:
         """:meth:`set_plant` without the checks, for parameters known valid: ``block``
         ``(13, n)`` (:meth:`rowbot_env.dynamics.Plant.write`)."""
         self.plant.write(slice(None) if index is None else index, block)
+        self.report_plant = True
         self._plant_changed()
 
     def _plant_changed(self) -> None:

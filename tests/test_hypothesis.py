@@ -138,7 +138,8 @@ def check_outputs(obs, reward, terminated, info):
     if diverged:
         assert terminated
     assert all(math.isfinite(v) for v in numbers(info, diverged)), info
-    assert np.all(info["plant"]["accel_limit"] > 0)
+    if "plant" in info:  # reported when the plant is randomised
+        assert np.all(info["plant"]["accel_limit"] > 0)
 
 
 def reset(env, what):
@@ -222,8 +223,10 @@ def test_the_vector_env_equals_single_envs(config, mode, n, seed, events):
                             zip(theirs.envs, state)]
                 for i, (obs_i, info_i) in enumerate(expected):
                     np.testing.assert_allclose(obs[i], obs_i, rtol=0, atol=1e-9)
-                    np.testing.assert_array_equal(info["plant"]["theta"][i],
-                                                  info_i["plant"]["theta"])
+                    assert ("plant" in info) == ("plant" in info_i)
+                    if "plant" in info:
+                        np.testing.assert_array_equal(info["plant"]["theta"][i],
+                                                      info_i["plant"]["theta"])
                 ours.reset(seed=seed + 1)  # both back in step for the next events
                 theirs.reset(seed=seed + 1)
             continue

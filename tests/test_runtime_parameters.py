@@ -137,12 +137,17 @@ def test_without_randomisation_every_episode_gets_the_configured_plant():
     env = gym.make(FIGURE_EIGHT_ID, theta="pioneer3dx", dynamics="slow",
                    disturbance=[0.01, 0.0, 0.0, 0.1, 0.0])
     for seed in (0, 1, None):
-        theta, accel, delta = plant_of(env.reset(seed=seed)[1])
-        assert tuple(theta) == THETA_PRESETS["pioneer3dx"]
+        info = env.reset(seed=seed)[1]
+        assert "plant" not in info  # a fixed plant is the configuration's
+        plant = env.unwrapped.core.plant
+        theta, accel, delta = plant.theta[0], plant.accel_limit[0], plant.disturbance[0]
+        assert tuple(theta) == THETA_PRESETS["pioneer3dx"] == env.unwrapped.config["theta"]
         assert tuple(accel) == DYNAMICS_PRESETS["slow"]
         assert delta.tolist() == [0.01, 0.0, 0.0, 0.1, 0.0]
-    _, info = native(2).reset(seed=0)
-    assert np.all(info["plant"]["accel_limit"] == np.inf)  # "paper": no limit
+    venv = native(2)
+    _, info = venv.reset(seed=0)
+    assert "plant" not in info
+    assert np.all(venv.unwrapped.core.plant.accel_limit == np.inf)  # "paper": no limit
 
 
 def test_theta_choices_draw_presets_and_vectors_uniformly():
@@ -223,8 +228,8 @@ def test_set_plant_mid_episode_changes_the_dynamics_from_the_next_step(change):
                                                              theta=THETA_PRESETS["paper"]),
                                rtol=1e-12, atol=1e-12)
     before = info["state"]
+    assert "plant" not in info  # a fixed plant: the configuration says it
     env.core.set_plant(**change)
-    assert info["plant"]["theta"].tolist() == list(THETA_PRESETS["paper"])  # not rewritten
     info = env.step(command)[4]
     expected = reference_step(before, command, **change)
     np.testing.assert_allclose(info["state"], expected, rtol=1e-12, atol=1e-12)

@@ -231,6 +231,7 @@ def test_the_readable_configuration_round_trips_through_make(overrides):
     obs, info = env.reset(seed=5)
     obs2, info2 = again.reset(seed=5)
     np.testing.assert_array_equal(obs, obs2)
-    np.testing.assert_array_equal(info["plant"]["theta"], info2["plant"]["theta"])
+    np.testing.assert_array_equal(env.unwrapped.core.plant.theta, again.unwrapped.core.plant.theta)
+    assert ("plant" in info) == ("plant" in info2)
     assert rowbot_env.resolve_config(rowbot_env.figure_eight_config(), config).as_dict().keys() \
         == config.keys()

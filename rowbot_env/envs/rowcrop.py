@@ -64,7 +64,7 @@ class RowCropVectorEnv(TrackingVectorEnv):
         self.observation_layout = ObservationLayout(self.task.preview_steps, ROWCROP_FIELDS)
         self.single_observation_space = self.observation_layout.space()
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
-        self.rowcrop = RowCropState(self.spec, self.num_envs, self.task.dt, self.task.a)
+        self.rowcrop = RowCropState(self.field_spec, self.num_envs, self.task.dt, self.task.a)
         self.core.report_plant = True  # theta changes within the episode (the tank)
 
     def _resolve(self, config: dict[str, Any]) -> Any:
@@ -81,12 +81,12 @@ class RowCropVectorEnv(TrackingVectorEnv):
         u_max, omega_max = base.command_limit
         limits = DriveLimits(speed=u_max, yaw_rate=omega_max, accel=accel[0],
                              yaw_accel=accel[1], a=base.a)
-        self.spec = build_spec(cfg, limits)
+        self.field_spec = build_spec(cfg, limits)
         steps = cfg["episode_steps"]
         if steps is None:
-            steps = math.ceil(self.spec.route.duration_s / base.dt - 1e-9) + END_MARGIN_STEPS
+            steps = math.ceil(self.field_spec.route.duration_s / base.dt - 1e-9) + END_MARGIN_STEPS
         extra = {k: cfg[k] for k in rowcrop_config()}
-        return dataclasses.replace(base, trajectory=self.spec.route, episode_steps=steps,
+        return dataclasses.replace(base, trajectory=self.field_spec.route, episode_steps=steps,
                                    extra=extra)
 
     @property
@@ -97,7 +97,7 @@ class RowCropVectorEnv(TrackingVectorEnv):
     @property
     def route(self) -> Any:
         """The route (:class:`rowbot_env.route.RowRoute`)."""
-        return self.spec.route
+        return self.field_spec.route
 
     # ------------------------------------------------------------ task extensions
     def _task_reset(self, index: np.ndarray) -> None:
@@ -128,7 +128,7 @@ class RowCropVectorEnv(TrackingVectorEnv):
         treated, damage = task.account(time, state)
         task.measure(self._rngs_of(stepped))
         task.update_info(time, state)
-        spec = self.spec
+        spec = self.field_spec
         reward = spec.reward_weed_weight * treated - spec.reward_damage_weight * damage
         done = (time >= task.duration_s) | task.outside(state)
         return reward, done
@@ -158,9 +158,9 @@ class RowCropVectorEnv(TrackingVectorEnv):
             out[:, preview.start + 1:preview.stop:2] = cdp * py - sdp * px
         state = self.core.state_array()
         measured = state[:, :2] + error[:, :2]
-        lateral = self.spec.route.lateral_error(self.core.time, measured)
+        lateral = self.field_spec.route.lateral_error(self.core.time, measured)
         out[:, layout["row_lateral_error"]] = np.nan_to_num(lateral, nan=0.0)[:, None]
-        out[:, layout["spraying"]] = (self.spec.route.row_of(self.core.time) >= 0)[:, None]
+        out[:, layout["spraying"]] = (self.field_spec.route.row_of(self.core.time) >= 0)[:, None]
         return out
 
     def _task_info(self, info: dict[str, Any]) -> dict[str, Any]:
@@ -176,8 +176,8 @@ class RowCropVectorEnv(TrackingVectorEnv):
         state = self.core.state_array()
         nozzles = self.rowcrop.nozzles
         return tuple(draw_field_scene(
-            self.spec.field, self.spec.route.polyline(), self._paths[i], state[i], self.task.a,
-            self.spec.track_width, self.spec.nozzle_width, nozzles.xy[i][nozzles.valid[i]],
+            self.field_spec.field, self.field_spec.route.polyline(), self._paths[i], state[i], self.task.a,
+            self.field_spec.track_width, self.field_spec.nozzle_width, nozzles.xy[i][nozzles.valid[i]],
             nozzles.treated[i][nozzles.valid[i]], nozzles.passed[i][nozzles.valid[i]])
             for i in range(self.num_envs))
 
