@@ -10,6 +10,8 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from rowbot_env.model import RobotModel, resolve_theta
 from rowbot_env.randomization import PlantDistribution, plant_distribution
 from rowbot_env.trajectories import Trajectory, make_trajectory
@@ -190,6 +192,7 @@ def resolve_config(defaults: dict[str, Any], overrides: dict[str, Any]) -> TaskC
                 f"is {float(episode_steps):.3g} steps, more than {MAX_EPISODE_STEPS}: pass "
                 f"episode_steps=, a shorter trajectory or a longer dt")
     episode_steps = integer("episode_steps", episode_steps, 1, MAX_EPISODE_STEPS)
+    check_reference(trajectory, episode_steps * dt)
     plants = plant_distribution(
         model, dynamics=dynamics, dt=dt, theta_choices=cfg["theta_choices"],
         theta_spread=cfg["theta_spread"], dynamics_choices=cfg["dynamics_choices"],
@@ -237,3 +240,20 @@ def route_steps(trajectory: Trajectory, dt: float, laps: float = LAPS) -> int | 
         seconds = OPEN_PATH_S
     steps = seconds / dt - 1e-9
     return max(1, math.ceil(steps)) if math.isfinite(steps) else math.inf
+
+
+MAX_REFERENCE_M = 1e5
+"""Largest |position| [m], |velocity| [m/s] or |acceleration| [m/s^2] a reference may
+have: beyond it the float32 observation loses all precision (and overflows at 3e38)."""
+
+
+def check_reference(trajectory: Trajectory, seconds: float, samples: int = 257) -> None:
+    """``ValueError`` naming ``trajectory`` if its reference is non-finite or beyond
+    :data:`MAX_REFERENCE_M` at any of ``samples`` times over the episode's ``seconds``."""
+    t = np.linspace(0.0, seconds, samples)
+    values = np.array([np.broadcast_to(v, t.shape) for v in trajectory.evaluate(t)])
+    worst = np.max(np.abs(values)) if np.all(np.isfinite(values)) else math.inf
+    if not worst <= MAX_REFERENCE_M:
+        raise ValueError(f"trajectory {trajectory!r} reaches {worst:.3g} (position m, velocity "
+                         f"m/s or acceleration m/s^2) within the episode's {seconds:.4g} s: "
+                         f"the reference must stay finite and within {MAX_REFERENCE_M:g}")

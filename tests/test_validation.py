@@ -235,3 +235,13 @@ def test_the_readable_configuration_round_trips_through_make(overrides):
     assert ("plant" in info) == ("plant" in info2)
     assert rowbot_env.resolve_config(rowbot_env.figure_eight_config(), config).as_dict().keys() \
         == config.keys()
+
+
+@pytest.mark.parametrize("kwargs", [{"trajectory_kwargs": {"r_e": 1e300}},
+                                    {"trajectory": "line", "trajectory_kwargs": {"speed": 1e300}},
+                                    {"trajectory": "circle",
+                                     "trajectory_kwargs": {"radius": 1e200}}])
+def test_an_absurd_reference_is_refused_naming_the_trajectory(kwargs):
+    with pytest.raises(ValueError, match=r"trajectory .* reaches .* within the episode"):
+        gym.make(FIGURE_EIGHT_ID, **kwargs)
+    gym.make(FIGURE_EIGHT_ID, trajectory="line", trajectory_kwargs={"speed": 30.0})  # 900 m
