@@ -51,16 +51,9 @@ class RowCropVectorEnv(TrackingVectorEnv):
     """``RowBot/RowCrop-v0`` for N robots at once; see :class:`RowCropEnv` for the task
     and :class:`rowbot_env.envs.vector.TrackingVectorEnv` for the vector API."""
 
-    metadata: dict[str, Any] = {  # noqa: RUF012
-        "render_modes": ["rgb_array"], "render_fps": 20,
-        "autoreset_mode": AutoresetMode.SAME_STEP}
-
-    def __init__(self, num_envs: int = 1, max_episode_steps: int | None = None,
-                 render_mode: str | None = None,
-                 autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
-                 integrator: str = "auto", **config: Any) -> None:
-        super().__init__(num_envs, max_episode_steps, render_mode, autoreset_mode,
-                         integrator, **config)
+    def __init__(self, num_envs: int = 1, **kwargs: Any) -> None:
+        """The arguments of :class:`rowbot_env.envs.vector.TrackingVectorEnv`."""
+        super().__init__(num_envs, **kwargs)
         self.observation_layout = ObservationLayout(self.task.preview_steps, ROWCROP_FIELDS)
         self.single_observation_space = self.observation_layout.space()
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
