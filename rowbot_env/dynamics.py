@@ -229,6 +229,10 @@ def coefficients_of(theta: np.ndarray, accel_limit: np.ndarray,
         delta[0], delta[1], delta[3], delta[4]))
 
 
+_SIGNS = np.array([[-1.0], [1.0]])  # k_wu = -theta5 / theta2, k_ww = theta6 / theta2
+_PASSED_ROWS = [6, 7, 8, 9, 11, 12]  # accel limits, delta x, y, u, omega (not delta psi)
+
+
 class Plant:
     """The parameters of N robots as the integrator needs them, changeable between steps.
 
@@ -305,20 +309,14 @@ class Plant:
         ``(13, n)`` rows of theta, accel_limit, disturbance for the robots ``rows``."""
         if block is not self.columns:
             self.columns[:, rows] = block
-        theta = block[0:6]
-        t1, t2, t3, t4, t5, t6 = theta
+        t1, t2, _, t4, _, t6 = block[0:6]
         tau = np.minimum(t1 / t4, t2 / t6)
         substeps = np.maximum(1, np.ceil(self.dt / np.minimum(SUBSTEP_FRACTION * tau,
                                                               MAX_SUBSTEP_S) - 1e-9))
-        coefficients = self.coefficients
-        coefficients[0, rows] = t3 / t1
-        coefficients[1, rows] = t4 / t1
-        coefficients[2, rows] = -t5 / t2
-        coefficients[3, rows] = t6 / t2
-        coefficients[4, rows] = 1.0 / t1
-        coefficients[5, rows] = 1.0 / t2
-        coefficients[6:10, rows] = block[[6, 7, 8, 9]]
-        coefficients[10:12, rows] = block[[11, 12]]
+        # the COEFFICIENTS rows in one assignment: k_uw, k_uu | k_wu, k_ww | 1/t1, 1/t2 | rest
+        self.coefficients[:, rows] = np.concatenate(
+            [block[2:4] / block[0], block[4:6] * _SIGNS / block[1], 1.0 / block[0:2],
+             block[_PASSED_ROWS]])
         if not np.array_equal(self.substeps[rows], substeps):
             self.substeps[rows] = substeps
             self.substep_s = self.dt / self.substeps
