@@ -172,3 +172,107 @@ def mean_std(values: Sequence[float]) -> tuple[float, float]:
     seeds; the standard deviation of a single value is 0."""
     v = _series(values, "values")
     return float(np.mean(v)), float(np.std(v))
+
+
+# --------------------------------------------------------------------- row-crop task
+ROWCROP_METRIC_INFO: dict[str, tuple[str, str]] = {
+    "weeds_treated": ("-", "fraction of the field's weeds treated at the end, "
+                           "weeds_treated / weeds_total (the table shows %)"),
+    "weeds_missed": ("weeds", "weeds the nozzle array passed without treating them, at the end"),
+    "lateral_rms": ("m", "RMS of the true lateral error to the row centre line over the "
+                         "samples inside rows (info row >= 0)"),
+    "lateral_p95": ("m", "95th percentile of |lateral error| over the samples inside rows"),
+    "crop_damage": ("events", "wheel entries into a crop strip over the run"),
+    "completion_time": ("s", "time of the termination at the route's end (field done); NaN "
+                             "if the run did not finish"),
+    "finished": ("-", "1 if the run ended at the route's end, else 0"),
+    "lateral_rms_row{i}": ("m", "RMS lateral error inside row i (NaN if the run never "
+                                "drove it)"),
+}
+"""Name -> (unit, formula) of every metric :func:`rowcrop_summary` returns (per-row
+entries ``lateral_rms_row0``, ``lateral_rms_row1``, ... for each row of the field)."""
+
+
+def _rows_series(row: Any, lateral_error: Any) -> tuple[np.ndarray, np.ndarray]:
+    r = _series(row, "row")
+    e = _series(lateral_error, "lateral_error")
+    if r.shape != e.shape:
+        raise ValueError(f"row and lateral_error must have the same length, got {r.shape} "
+                         f"and {e.shape}")
+    if np.any(r != np.round(r)) or np.any(r < -1):
+        raise ValueError("row must hold row indices >= 0 or -1 (headland)")
+    return r.astype(np.int64), e
+
+
+def lateral_per_row(row: Any, lateral_error: Any, n_rows: int) -> np.ndarray:
+    """RMS lateral error [m] inside each of rows ``0..n_rows-1`` ``(n_rows,)``: over the
+    samples with ``row_k == i``; NaN for a row without samples (not reached)."""
+    r, e = _rows_series(row, lateral_error)
+    if isinstance(n_rows, bool) or not isinstance(n_rows, (int, np.integer)) or n_rows < 1:
+        raise ValueError(f"n_rows must be an integer >= 1, got {n_rows!r}")
+    out = np.full(int(n_rows), np.nan)
+    for i in range(int(n_rows)):
+        inside = e[r == i]
+        if inside.size:
+            out[i] = float(np.sqrt(np.mean(inside * inside)))
+    return out
+
+
+def rowcrop_summary(
+    row: Any,
+    lateral_error: Any,
+    weeds_total: float,
+    weeds_treated: float,
+    weeds_missed: float,
+    crop_damage: float,
+    end_time: float,
+    finished: bool,
+    n_rows: int,
+) -> dict[str, float]:
+    """The row-crop metrics of :data:`ROWCROP_METRIC_INFO` for one run.
+
+    ``row`` and ``lateral_error`` are the T samples after each step (``info["row"]``, -1
+    in the headland, and ``info["lateral_error"]`` [m], the true offset from the row
+    centre); the counts are those of the last ``info``; ``end_time`` [s] is the time of
+    the last sample and ``finished`` whether the run ended at the route's end. The
+    lateral statistics cover the samples inside rows only (NaN if there is none); a
+    field without weeds has ``weeds_treated`` = 1 (nothing was left)."""
+    r, e = _rows_series(row, lateral_error)
+    counts = {"weeds_total": weeds_total, "weeds_treated": weeds_treated,
+              "weeds_missed": weeds_missed, "crop_damage": crop_damage}
+    for name, value in counts.items():
+        v = float(value)
+        if not (math.isfinite(v) and v >= 0.0):
+            raise ValueError(f"{name} must be a count >= 0, got {value!r}")
+    if float(weeds_treated) > float(weeds_total):
+        raise ValueError(f"weeds_treated ({weeds_treated!r}) exceeds weeds_total "
+                         f"({weeds_total!r})")
+    end = float(end_time)
+    if not (math.isfinite(end) and end >= 0.0):
+        raise ValueError(f"end_time must be a time >= 0 [s], got {end_time!r}")
+    inside = np.abs(e[r >= 0])
+    total = float(weeds_total)
+    out = {
+        "weeds_treated": float(weeds_treated) / total if total else 1.0,
+        "weeds_missed": float(weeds_missed),
+        "lateral_rms": float(np.sqrt(np.mean(inside * inside))) if inside.size else math.nan,
+        "lateral_p95": float(np.percentile(inside, 95.0)) if inside.size else math.nan,
+        "crop_damage": float(crop_damage),
+        "completion_time": end if finished else math.nan,
+        "finished": float(bool(finished)),
+    }
+    for i, value in enumerate(lateral_per_row(r, e, n_rows)):
+        out[f"lateral_rms_row{i}"] = float(value)
+    return out
+
+
+def nan_mean_std(values: Sequence[float]) -> tuple[float, float]:
+    """Mean and population standard deviation over the finite values (e.g. the completion
+    time of the runs that finished); ``(nan, nan)`` if there is none."""
+    v = np.asarray(values, dtype=np.float64).reshape(-1)
+    if v.size == 0:
+        raise ValueError("values is empty: a run needs at least one step")
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        return math.nan, math.nan
+    return float(np.mean(v)), float(np.std(v))

@@ -134,3 +134,59 @@ def test_metrics_module_imports_only_numpy():
 
 def _repo_root() -> str:
     return str(Path(__file__).resolve().parents[1])
+
+
+# ----------------------------------------------------------------------- row crop
+ROW = np.array([-1, -1, 0, 0, 0, -1, 1, 1])
+LAT = np.array([0.0, 0.0, 0.01, -0.02, 0.02, 0.0, 0.03, -0.03])
+
+
+def test_rowcrop_summary_on_a_hand_made_run():
+    out = M.rowcrop_summary(ROW, LAT, weeds_total=40, weeds_treated=38, weeds_missed=2,
+                            crop_damage=1, end_time=12.5, finished=True, n_rows=2)
+    inside = np.array([0.01, 0.02, 0.02, 0.03, 0.03])  # the headland samples are left out
+    assert out["lateral_rms"] == pytest.approx(np.sqrt(np.mean(inside**2)))
+    # 95th percentile of |e| (linear interpolation): 0.03 m
+    assert out["lateral_p95"] == pytest.approx(np.percentile(inside, 95)) == pytest.approx(0.03)
+    assert out["lateral_rms_row0"] == pytest.approx(np.sqrt((1 + 4 + 4) / 3) * 0.01)
+    assert out["lateral_rms_row1"] == pytest.approx(0.03)
+    assert out["weeds_treated"] == pytest.approx(0.95) and out["weeds_missed"] == 2.0
+    assert out["crop_damage"] == 1.0 and out["finished"] == 1.0
+    assert out["completion_time"] == 12.5
+    documented = {k for k in M.ROWCROP_METRIC_INFO if "{" not in k}
+    assert documented <= set(out) and set(out) - documented == {"lateral_rms_row0",
+                                                                "lateral_rms_row1"}
+
+
+def test_rowcrop_summary_unfinished_run_and_unreached_rows():
+    out = M.rowcrop_summary(ROW[:5], LAT[:5], 40, 10, 0, 0, end_time=4.0, finished=False,
+                            n_rows=3)
+    assert math.isnan(out["completion_time"]) and out["finished"] == 0.0
+    assert math.isnan(out["lateral_rms_row1"]) and math.isnan(out["lateral_rms_row2"])
+    assert out["weeds_treated"] == pytest.approx(0.25)
+    headland_only = M.rowcrop_summary([-1, -1], [0.0, 0.0], 0, 0, 0, 0, 1.0, False, 1)
+    assert math.isnan(headland_only["lateral_rms"]) and math.isnan(headland_only["lateral_p95"])
+    assert headland_only["weeds_treated"] == 1.0  # no weeds: nothing was left untreated
+
+
+def test_lateral_per_row_and_nan_mean_std():
+    np.testing.assert_allclose(M.lateral_per_row(ROW, LAT, 2),
+                               [np.sqrt(9e-4 / 3), 0.03])
+    assert M.nan_mean_std([1.0, math.nan, 3.0]) == (2.0, 1.0)
+    assert all(map(math.isnan, M.nan_mean_std([math.nan])))
+
+
+@pytest.mark.parametrize("call, match", [
+    (lambda: M.rowcrop_summary(ROW, LAT[:3], 1, 1, 0, 0, 1.0, True, 2), "same length"),
+    (lambda: M.rowcrop_summary([-2, 0], [0, 0], 1, 1, 0, 0, 1.0, True, 2), "row must hold"),
+    (lambda: M.rowcrop_summary([0.5, 0], [0, 0], 1, 1, 0, 0, 1.0, True, 2), "row must hold"),
+    (lambda: M.rowcrop_summary(ROW, LAT, 10, 11, 0, 0, 1.0, True, 2), "exceeds weeds_total"),
+    (lambda: M.rowcrop_summary(ROW, LAT, -1, 0, 0, 0, 1.0, True, 2), "weeds_total must be"),
+    (lambda: M.rowcrop_summary(ROW, LAT, 1, 1, 0, 0, -1.0, True, 2), "end_time"),
+    (lambda: M.rowcrop_summary(ROW, LAT, 1, 1, 0, 0, 1.0, True, 0), "n_rows"),
+    (lambda: M.rowcrop_summary([], [], 1, 1, 0, 0, 1.0, True, 1), "empty"),
+    (lambda: M.lateral_per_row(ROW, [np.nan] * 8, 2), "finite"),
+])
+def test_rowcrop_bad_input_raises(call, match):
+    with pytest.raises(ValueError, match=match):
+        call()
