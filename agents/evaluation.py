@@ -148,7 +148,14 @@ class EpisodeRecord:
     (a leading batch axis of size 1 is dropped); ``observation`` (T+1, D) the observation
     the policy saw at each sample (float64), only when asked for (``observations=True``),
     else ``None``. ``metrics`` are those of :func:`rowbot_env.metrics.summarize` over
-    samples 1..T.
+    samples 1..T (and on the row-crop task those of
+    :func:`rowbot_env.metrics.rowcrop_summary`). ``task_data`` holds what a task's
+    figures need beyond the tracking series: on the row-crop task (see
+    :func:`rowcrop_data`) ``row`` (T+1,) int8 and ``lateral_error`` (T+1,) [m] per
+    sample, the weeds at the end (``weeds_xy`` (n, 2) [m], ``weeds_treated``,
+    ``weeds_passed`` (n,) bool), ``row_lines`` (R, 2, 2) [m] each row's entry and exit
+    in driving order, ``route_xy`` (m, 2) [m] the route every 0.1 m, ``route_end_s``, and ``theta_end``
+    the true θ at the last sample (the tank has emptied; ``theta`` is that at reset).
     """
 
     policy: str
@@ -169,6 +176,7 @@ class EpisodeRecord:
     internals: dict[str, np.ndarray]
     metrics: dict[str, float]
     observation: np.ndarray | None = None
+    task_data: dict[str, Any] = field(default_factory=dict)
 
     @property
     def steps(self) -> int:
@@ -242,12 +250,24 @@ def run_episode(
             infos.append(info)
             seen.append(obs)
         config = env.unwrapped.config
+        task_data = rowcrop_data(env.unwrapped, infos)
     finally:
         env.close()
 
     time = np.array([i["time"] for i in infos], dtype=np.float64)
     error = np.array([i["tracking_error"] for i in infos], dtype=np.float64)
     command = np.array([i["command"] for i in infos], dtype=np.float64)
+    failed = bool(terminated)
+    metrics: dict[str, float] = {}
+    if task_data:  # the row-crop task: the route's end is a success, not a failure
+        finished = bool(terminated) and finished_at_route_end(
+            time[-1], error[-1], task_data["route_end_s"], float(config["max_error"]))
+        failed = bool(terminated) and not finished
+        last = infos[-1]
+        metrics = M.rowcrop_summary(
+            task_data["row"][1:], task_data["lateral_error"][1:], last["weeds_total"],
+            last["weeds_treated"], last["weeds_missed"], last["crop_damage"],
+            end_time=float(time[-1]), finished=finished, n_rows=len(task_data["row_lines"]))
     record = EpisodeRecord(
         policy=name if name is not None else getattr(policy, "__name__", type(policy).__name__),
         task=task_name,
@@ -266,11 +286,44 @@ def run_episode(
         terminated=bool(terminated),
         truncated=bool(truncated),
         internals={k: np.array(v) for k, v in internals.items()},
-        metrics=M.summarize(time[1:], error[1:], command[1:], float(config["dt"]),
-                            terminated=bool(terminated), tolerance=tolerance),
+        metrics={**M.summarize(time[1:], error[1:], command[1:], float(config["dt"]),
+                               terminated=failed, tolerance=tolerance), **metrics},
         observation=np.array(seen, dtype=np.float64) if observations else None,
+        task_data=task_data,
     )
     return record
+
+
+def rowcrop_data(env: Any, infos: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """What the row-crop figures and metrics need of a finished run of ``env`` (the
+    unwrapped row-crop environment, with ``route`` and ``rowcrop``), see
+    :class:`EpisodeRecord`; ``{}`` for any other task. Small: two per-step series and the
+    weeds at the end."""
+    route, task = getattr(env, "route", None), getattr(env, "rowcrop", None)
+    if route is None or task is None or "row" not in infos[0]:
+        return {}
+    nozzles = task.nozzles
+    valid = np.asarray(nozzles.valid[0], dtype=bool)
+    n_rows = route.field.n_rows
+    return {
+        "row": np.array([i["row"] for i in infos], dtype=np.int8),
+        "lateral_error": np.array([i["lateral_error"] for i in infos], dtype=np.float64),
+        "weeds_xy": np.array(nozzles.xy[0][valid], dtype=np.float64),
+        "weeds_treated": np.array(nozzles.treated[0][valid], dtype=bool),
+        "weeds_passed": np.array(nozzles.passed[0][valid], dtype=bool),
+        "row_lines": np.array([route.row_line(i) for i in range(n_rows)], dtype=np.float64),
+        "route_xy": np.asarray(route.polyline(0.1), dtype=np.float64),
+        "route_end_s": float(route.duration_s),
+        "theta_end": np.array(infos[-1]["plant"]["theta"], dtype=np.float64),
+    }
+
+
+def finished_at_route_end(end_time: float, end_error: float, route_end_s: float,
+                          max_error: float) -> bool:
+    """Whether a terminated row-crop run ended at the route's end (the field done) rather
+    than early (h off the field or the error past ``max_error``): the environment
+    terminates once the time reaches the route's duration."""
+    return bool(end_time >= route_end_s - 1e-9 and end_error <= max_error)
 
 
 def evaluate(
@@ -321,7 +374,9 @@ def aggregate(records: Sequence[EpisodeRecord]) -> list[dict[str, Any]]:
     """One row per ``(task, dynamics, policy)`` group, in first-seen order: ``task``,
     ``dynamics``, ``policy``, ``n`` (runs), ``seeds``, and for every metric ``m`` of the
     records ``m`` (mean over the runs), ``m_std`` (population standard deviation) and
-    ``m_median`` (robust to the odd failed run)."""
+    ``m_median`` (robust to the odd failed run); a metric that is NaN in some runs (the
+    completion time of a run that did not finish) is averaged over the others (NaN if
+    none), and the ``finished`` fraction says how many."""
     groups: dict[tuple, list[EpisodeRecord]] = {}
     for record in records:
         groups.setdefault(record.key, []).append(record)
@@ -330,8 +385,13 @@ def aggregate(records: Sequence[EpisodeRecord]) -> list[dict[str, Any]]:
         row: dict[str, Any] = {"task": task, "dynamics": dynamics, "policy": policy,
                                "n": len(group), "seeds": [r.seed for r in group]}
         for metric in group[0].metrics:
-            values = [r.metrics[metric] for r in group]
-            row[metric], row[f"{metric}_std"] = M.mean_std(values)
-            row[f"{metric}_median"] = float(np.median(values))
+            values = [r.metrics.get(metric, math.nan) for r in group]
+            if all(map(math.isfinite, values)):
+                row[metric], row[f"{metric}_std"] = M.mean_std(values)
+                row[f"{metric}_median"] = float(np.median(values))
+            else:  # e.g. the completion time of a run that did not finish: finite ones
+                row[metric], row[f"{metric}_std"] = M.nan_mean_std(values)
+                finite = [v for v in values if math.isfinite(v)]
+                row[f"{metric}_median"] = float(np.median(finite)) if finite else math.nan
         rows.append(row)
     return rows
