@@ -105,9 +105,12 @@ BASELINES: dict[str, Controller] = {c.name: c for c in (
     Controller("mrac", "MRAC", _baseline("mrac"),
                {g: _attribute(g) for g in MRAC_GAINS},
                description="direct model reference adaptive controller, Table I"),
+    Controller("pure_pursuit", "pure pursuit", _baseline("pure_pursuit"),
+               description="pure-pursuit path follower on the preview points (a "
+                           "practitioner's baseline, not in the paper)"),
 )}
 ROLES = {"kinematic": "kinematic", "dynamic": "dynamic", "dynamic_true": "dynamic_true_theta",
-         "adaptive": "adaptive_dynamic", "mrac": "mrac"}
+         "adaptive": "adaptive_dynamic", "mrac": "mrac", "pure_pursuit": "pure_pursuit"}
 """Which controllers the findings compare."""
 
 
@@ -143,6 +146,39 @@ QUICK_DURATION_S = 10.0
 DEFAULT_DYNAMICS = ("slow", "fast")
 
 
+@dataclass(frozen=True)
+class TaskPlan:
+    """How the study runs one task unless the command line says otherwise: dynamics
+    presets, seeds, run length (``duration`` [s]; ``None``: the task's own episode, two
+    laps of the figure eight or the row-crop field to the route's end) and environment
+    keywords."""
+
+    dynamics: tuple[str, ...] = DEFAULT_DYNAMICS
+    seeds: tuple[int, ...] = DEFAULT_SEEDS
+    duration: float | None = None
+    env_kwargs: Mapping[str, Any] = field(default_factory=dict)
+
+
+ROWCROP_SEEDS = (0, 1)
+"""Seeds of the row-crop task in the default study. One run drives the whole default
+field (4 rows of 10 m, a 111.3 s route, 2226 steps), about 2.5-3.5 s of CPU against 0.15 s
+for a figure-eight run (the row-crop step costs about 1 ms against 0.14 ms): with 3
+seeds the default study took 129 s on 2 shared cores (70 s of CPU), with 2 it stays under
+2 minutes (README, "The comparison study"). The field stays the default one, since the
+bars are about it."""
+QUICK_FIELD = {"n_rows": 2, "length": 2.0}
+"""The row-crop field of ``--quick``: 2 rows of 2 m (a 22.8 s route), driven to its end."""
+STUDY_PLANS: dict[str, TaskPlan] = {
+    # the task's own dynamics (the paper's robot with its motor controller, "slow")
+    "row_crop": TaskPlan(dynamics=("slow",), seeds=ROWCROP_SEEDS),
+}
+QUICK_PLANS: dict[str, TaskPlan] = {
+    "figure_eight": TaskPlan(seeds=QUICK_SEEDS, duration=QUICK_DURATION_S),
+    "row_crop": TaskPlan(dynamics=("slow",), seeds=QUICK_SEEDS[:1],
+                         env_kwargs={"field": QUICK_FIELD}),
+}
+
+
 def build_parser(controllers: Sequence[str], tasks: Sequence[str]) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="rowbot-compare",
@@ -158,20 +194,27 @@ def build_parser(controllers: Sequence[str], tasks: Sequence[str]) -> argparse.A
     parser.add_argument("--out", default="results", metavar="DIR",
                         help="folder for the table, JSON and figures (default: results/)")
     parser.add_argument("--quick", action="store_true",
-                        help=f"small setting for smoke tests: seeds {list(QUICK_SEEDS)}, "
-                             f"{QUICK_DURATION_S:g} s per run (explicit --seeds/--duration "
-                             f"still win)")
+                        help=f"small setting for smoke tests: figure eight seeds "
+                             f"{list(QUICK_SEEDS)}, {QUICK_DURATION_S:g} s per run; row crop "
+                             f"seed {QUICK_SEEDS[0]} on a {QUICK_FIELD['n_rows']}-row field of "
+                             f"{QUICK_FIELD['length']:g} m (explicit --seeds/--duration/"
+                             f"--dynamics still win)")
     parser.add_argument("--tasks", nargs="+", metavar="TASK",
                         help="tasks to run (default: every registered task)")
     parser.add_argument("--controllers", nargs="+", metavar="NAME",
                         help="controllers to run (default: all baselines and learned agents)")
     parser.add_argument("--dynamics", nargs="+", metavar="PRESET",
-                        help=f"dynamics presets (default: {' '.join(DEFAULT_DYNAMICS)})")
+                        help=f"dynamics presets for every task (default: "
+                             f"{' '.join(DEFAULT_DYNAMICS)}; row crop: "
+                             f"{' '.join(STUDY_PLANS['row_crop'].dynamics)})")
     parser.add_argument("--seeds", nargs="+", type=int, metavar="SEED",
-                        help=f"seeds of the starts (default: {' '.join(map(str, DEFAULT_SEEDS))})")
+                        help=f"seeds of the starts for every task (default: "
+                             f"{' '.join(map(str, DEFAULT_SEEDS))}; row crop: "
+                             f"{' '.join(map(str, ROWCROP_SEEDS))})")
     parser.add_argument("--duration", type=float, metavar="SECONDS",
-                        help="length of each run [s] (default: the task's episode length, "
-                             "two laps of the figure eight = 41.9 s)")
+                        help="length of each run [s] (default: the task's episode, two laps "
+                             "of the figure eight = 41.9 s, the row-crop field to the "
+                             "route's end; a row-crop run cut short is not 'finished')")
     parser.add_argument("--tolerance", type=float, default=M.DEFAULT_TOLERANCE_M,
                         metavar="METRES",
                         help="half-width of the tolerance band (default: 0.025 m, the nozzle "
@@ -200,6 +243,9 @@ def _pick(parser: argparse.ArgumentParser, kind: str, asked: Sequence[str] | Non
 
 @dataclass(frozen=True)
 class Settings:
+    """The study's settings. ``dynamics``, ``seeds``, ``duration`` are the command line's
+    (``None``/empty: each task's plan decides); ``plans`` the resolved per-task ones."""
+
     tasks: list[str]
     controllers: list[str]
     dynamics: list[str]
@@ -211,9 +257,18 @@ class Settings:
     quick: bool
     disturbance: tuple[float, ...] | None = None
     delay: int = 0
+    plans: dict[str, TaskPlan] = field(default_factory=dict)
 
-    def env_kwargs(self) -> dict[str, Any]:
-        return {} if self.disturbance is None else {"disturbance": self.disturbance}
+    def env_kwargs(self, task: str | None = None) -> dict[str, Any]:
+        plan = self.plans.get(task) if task is not None else None
+        kwargs = dict(plan.env_kwargs) if plan is not None else {}
+        return kwargs if self.disturbance is None else {**kwargs,
+                                                        "disturbance": self.disturbance}
+
+    def plan(self, task: str) -> TaskPlan:
+        return self.plans.get(task, TaskPlan(tuple(self.dynamics or DEFAULT_DYNAMICS),
+                                             tuple(self.seeds or DEFAULT_SEEDS),
+                                             self.duration))
 
     def wrappers(self) -> list[Callable[[Any], Any]]:
         from agents.wrappers import ActionDelay
@@ -232,19 +287,18 @@ def parse_settings(argv: Sequence[str] | None, controllers: Mapping[str, Control
             task_names.append(resolve_task(t)[0])
         except ValueError as err:
             parser.error(str(err))
-    dynamics = args.dynamics or list(DEFAULT_DYNAMICS)
+    dynamics = args.dynamics or []
     for d in dynamics:
         try:
             check_dynamics(d)
         except ValueError as err:
             parser.error(str(err))
-    duration = args.duration if args.duration is not None else (
-        QUICK_DURATION_S if args.quick else None)
+    duration = args.duration
     if duration is not None and not (math.isfinite(duration) and duration > 0):
         parser.error(f"--duration must be a positive number of seconds, got {duration!r}")
     if not (math.isfinite(args.tolerance) and args.tolerance >= 0):
         parser.error(f"--tolerance must be a distance >= 0 in metres, got {args.tolerance!r}")
-    seeds = args.seeds if args.seeds else list(QUICK_SEEDS if args.quick else DEFAULT_SEEDS)
+    seeds = args.seeds or []
     for seed in seeds:
         if seed < 0:
             parser.error(f"--seeds must be integers >= 0, got {seed}")
@@ -256,8 +310,18 @@ def parse_settings(argv: Sequence[str] | None, controllers: Mapping[str, Control
             parser.error(f"--disturbance must be 5 finite numbers DX DY 0 DU DW (the third, "
                          f"δ on ψ̇, is 0 in eq. 3), got {args.disturbance!r}")
         disturbance = tuple(args.disturbance)
+    task_names = list(dict.fromkeys(task_names))
+    plans = {}
+    for task in task_names:
+        base = (QUICK_PLANS if args.quick else STUDY_PLANS).get(task, TaskPlan(
+            seeds=QUICK_SEEDS if args.quick else DEFAULT_SEEDS))
+        plans[task] = TaskPlan(
+            dynamics=tuple(dict.fromkeys(dynamics)) or base.dynamics,
+            seeds=tuple(dict.fromkeys(seeds)) or base.seeds,
+            duration=duration if duration is not None else base.duration,
+            env_kwargs=dict(base.env_kwargs))
     settings = Settings(
-        tasks=list(dict.fromkeys(task_names)),
+        tasks=task_names,
         controllers=_pick(parser, "controllers", args.controllers, list(controllers)),
         dynamics=list(dict.fromkeys(dynamics)),
         seeds=list(dict.fromkeys(seeds)),
@@ -268,6 +332,7 @@ def parse_settings(argv: Sequence[str] | None, controllers: Mapping[str, Control
         quick=bool(args.quick),
         disturbance=disturbance,
         delay=int(args.delay),
+        plans=plans,
     )
     return settings, args
 
@@ -280,11 +345,15 @@ def add_theta_metrics(record: EpisodeRecord) -> None:
     if "theta_hat" not in record.internals:
         return
     theta = np.asarray(record.theta)
+    # on the row-crop task θ changes as the tank empties: the final error is against the
+    # true θ at the end
+    end = np.asarray(record.task_data.get("theta_end", theta), dtype=np.float64)
     hat = np.asarray(record.internals["theta_hat"], dtype=np.float64).reshape(-1, theta.size)
-    rel = np.linalg.norm(hat - theta, axis=1) / np.linalg.norm(theta)
-    record.metrics["theta_err_start"] = float(rel[0])
-    record.metrics["theta_err_final"] = float(rel[-1])
-    for i, (h, t) in enumerate(zip(hat[-1], theta), start=1):
+    record.metrics["theta_err_start"] = float(np.linalg.norm(hat[0] - theta)
+                                              / np.linalg.norm(theta))
+    record.metrics["theta_err_final"] = float(np.linalg.norm(hat[-1] - end)
+                                              / np.linalg.norm(end))
+    for i, (h, t) in enumerate(zip(hat[-1], end), start=1):
         record.metrics[f"theta{i}_err"] = float(abs(h - t) / abs(t)) if t else float(abs(h))
 
 
@@ -301,22 +370,41 @@ TABLE_COLUMNS = (
     ("smoothness", "TV", 1.0, 2),
     ("theta_err_final", "θ̂ err", 1.0, 3),
 )
+ROWCROP_COLUMNS = (
+    ("weeds_treated", "treated [%]", 100.0, 1),
+    ("weeds_missed", "missed", 1.0, 1),
+    ("lateral_rms", "lateral RMS [cm]", 100.0, 2),
+    ("lateral_p95", "lateral p95 [cm]", 100.0, 2),
+    ("crop_damage", "crop damage", 1.0, 1),
+    ("completion_time", "completion [s]", 1.0, 1),
+    ("rms_error", "tracking RMS [cm]", 100.0, 2),
+    ("effort", "effort", 1.0, 1),
+    ("theta_err_final", "θ̂ err", 1.0, 3),
+)
+"""The row-crop table (:data:`rowbot_env.metrics.ROWCROP_METRIC_INFO`); ``finished``
+follows as a count. The tracking RMS is the distance to h_d(t), as the figure eight's."""
+TASK_COLUMNS = {"row_crop": ROWCROP_COLUMNS}
 
 
 def _pm(row: Mapping[str, Any], metric: str, scale: float, digits: int) -> str:
-    if metric not in row:
+    if metric not in row or not math.isfinite(row[metric]):
         return "–"
     if f"{metric}_std" not in row:  # a median
         return f"{row[metric] * scale:.{digits}f}"
     return f"{row[metric] * scale:.{digits}f} ± {row[f'{metric}_std'] * scale:.{digits}f}"
 
 
-def markdown_table(rows: Sequence[Mapping[str, Any]], labels: Mapping[str, str]) -> str:
-    header = ["task", "dynamics", "controller"] + [h for _, h, _, _ in TABLE_COLUMNS] + ["failed"]
+def markdown_table(rows: Sequence[Mapping[str, Any]], labels: Mapping[str, str],
+                   columns: Sequence[tuple[str, str, float, int]] = TABLE_COLUMNS) -> str:
+    finished = any("finished" in r for r in rows)
+    header = (["task", "dynamics", "controller"] + [h for _, h, _, _ in columns]
+              + (["finished"] if finished else []) + ["failed"])
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for r in rows:
         cells = [r["task"], str(r["dynamics"]), labels.get(r["policy"], r["policy"])]
-        cells += [_pm(r, m, s, d) for m, _, s, d in TABLE_COLUMNS]
+        cells += [_pm(r, m, s, d) for m, _, s, d in columns]
+        if finished:
+            cells.append(f"{round(r.get('finished', 0.0) * r['n'])}/{r['n']}")
         cells.append(f"{round(r['failed'] * r['n'])}/{r['n']}")
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
@@ -338,7 +426,13 @@ def theta_table(records: Sequence[EpisodeRecord], labels: Mapping[str, str]) -> 
         lines.append(f"| {task} | {dyn} | {labels.get(policy, policy)} | " + " | ".join(cells)
                      + " |")
     theta = group[0].theta
-    lines.append("| | | **true θ** | " + " | ".join(f"{v:.3f}" for v in theta) + " |")
+    ends = [r.task_data["theta_end"] for g in groups.values() for r in g
+            if "theta_end" in r.task_data]
+    lines.append(f"| | | **true θ{' at the start' if ends else ''}** | "
+                 + " | ".join(f"{v:.3f}" for v in theta) + " |")
+    if ends:  # the row crop: the tank has emptied
+        lines.append("| | | **true θ at the end** | "
+                     + " | ".join(f"{v:.3f}" for v in np.mean(ends, axis=0)) + " |")
     return "\n".join(lines)
 
 
@@ -366,6 +460,12 @@ def write_figures(records: Sequence[EpisodeRecord], settings: Settings,
     written: list[Path] = []
     for task in settings.tasks:
         recs = [r for r in records if r.task == task]
+        dynamics = settings.plan(task).dynamics
+        if task == "row_crop":
+            from scripts import figures_rowcrop
+
+            written += figures_rowcrop.write(recs, labels, out, task)
+            continue
         made = [
             figures.fig8_comparison(recs, labels, out / f"fig8_{task}.png", PAPER_PANELS),
             figures.fig6_theta_hat(recs, ROLES["adaptive"], out / f"fig6_{task}.png",
@@ -374,8 +474,8 @@ def write_figures(records: Sequence[EpisodeRecord], settings: Settings,
                                     labels.get(ROLES["mrac"]), mrac_ideal_gains(recs)),
             figures.fig7_commands(recs, [ROLES["mrac"], ROLES["adaptive"]], labels,
                                   out / f"fig7_{task}.png",
-                                  dynamics="slow" if "slow" in settings.dynamics
-                                  else settings.dynamics[0], notes=FIG7_NOTES),
+                                  dynamics="slow" if "slow" in dynamics else dynamics[0],
+                                  notes=FIG7_NOTES),
         ]
         written += [p for p in made if p is not None]
     return written
@@ -413,6 +513,30 @@ def mrac_ideal_gains(records: Sequence[EpisodeRecord]) -> dict[str, float] | Non
     return dict(zip(MRAC_GAINS, map(float, values)))
 
 
+def run_length(records: Sequence[EpisodeRecord], plan: TaskPlan) -> str:
+    """The run length of a task's runs, in words, for the report."""
+    if plan.duration is not None:
+        return f"{plan.duration:g} s"
+    ends = sorted({round(r.task_data["route_end_s"], 1) for r in records
+                   if "route_end_s" in r.task_data})
+    if ends:
+        return (f"the whole field, to the route's end ({', '.join(f'{e:g}' for e in ends)} s; "
+                f"the run terminates there)")
+    return "two laps (41.9 s)"
+
+
+def _json_safe(value: Any) -> Any:
+    """``value`` with every non-finite float (a run that did not finish has no completion
+    time) as ``None``, so that results.json is strict JSON."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, Mapping):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_safe(v) for v in value]
+    return value
+
+
 def machine() -> str:
     return (f"{platform.machine()}, {os.cpu_count()} cores, {platform.system()} "
             f"{platform.release()}, Python {platform.python_version()}, NumPy {np.__version__}")
@@ -429,7 +553,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     out = staged_dir(final)  # written whole, then renamed onto --out (scripts.outputs)
 
     policies = {name: controllers[name].spec() for name in settings.controllers}
-    n_runs = len(settings.tasks) * len(settings.dynamics) * len(policies) * len(settings.seeds)
+    n_runs = sum(len(settings.plan(t).dynamics) * len(policies) * len(settings.plan(t).seeds)
+                 for t in settings.tasks)
     from tqdm import tqdm
 
     with tqdm(total=n_runs, desc="runs", unit="run", file=sys.stderr,
@@ -439,34 +564,43 @@ def main(argv: Sequence[str] | None = None) -> int:
                                 refresh=False)
             bar.update(1)
 
-        records = evaluate(policies, settings.tasks, settings.dynamics, settings.seeds,
-                           settings.duration, env_kwargs=settings.env_kwargs(),
-                           tolerance=settings.tolerance, progress=progress,
-                           wrappers=settings.wrappers())
+        records = []
+        for task in settings.tasks:
+            plan = settings.plan(task)
+            records += evaluate(policies, [task], plan.dynamics, plan.seeds, plan.duration,
+                                env_kwargs=settings.env_kwargs(task),
+                                tolerance=settings.tolerance, progress=progress,
+                                wrappers=settings.wrappers())
     for r in records:
         add_theta_metrics(r)
     rows = aggregate(records)
 
-    from scripts.findings import check_findings, findings_markdown
+    from scripts.findings import check_task_findings, findings_markdown
 
     sections = [f"# Comparison study ({'quick' if settings.quick else 'default'} setting)", "",
-                f"Seeds {settings.seeds}; dynamics {settings.dynamics}; run length "
-                + (f"{settings.duration:g} s" if settings.duration else "two laps (41.9 s)")
-                + f"; tolerance band ±{100 * settings.tolerance:g} cm"
+                f"Tolerance band ±{100 * settings.tolerance:g} cm"
                 + (f"; disturbance δ = {list(settings.disturbance)}" if settings.disturbance
                    else "")
                 + (f"; actuator delay {settings.delay} period(s)" if settings.delay else "")
                 + ". Mean ± std over seeds "
                 "(settled median: the median over seeds; the findings compare it).",
-                "", agents_note, "", markdown_table(rows, labels)]
-    thetas = theta_table(records, labels)
-    if thetas:
-        sections += ["", "Final θ̂ of the adaptive controllers:", "", thetas]
+                "", agents_note]
+    for task in settings.tasks:
+        recs = [r for r in records if r.task == task]
+        plan = settings.plan(task)
+        sections += ["", f"## {task}", "", f"Seeds {list(plan.seeds)}; dynamics "
+                     f"{list(plan.dynamics)}; run length {run_length(recs, plan)}"
+                     + (f"; environment {plan.env_kwargs}" if plan.env_kwargs else "") + ".",
+                     "", markdown_table([r for r in rows if r["task"] == task], labels,
+                                        TASK_COLUMNS.get(task, TABLE_COLUMNS))]
+        thetas = theta_table(recs, labels)
+        if thetas:
+            sections += ["", "Final θ̂ of the adaptive controllers:", "", thetas]
     findings: dict[str, list[dict[str, Any]]] = {}
     sections += ["", "## Findings", ""]
     for task in settings.tasks:
         task_rows = [r for r in rows if r["task"] == task]
-        found = check_findings(task_rows, ROLES)
+        found = check_task_findings(task, task_rows, ROLES)
         findings[task] = [asdict(f) for f in found]
         sections += [findings_markdown(task, found), ""]
     report = "\n".join(sections).rstrip() + "\n"
@@ -474,12 +608,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     (out / "table.md").write_text(report)
     write_csv(out / "table.csv", rows)
     write_csv(out / "runs.csv", run_rows(records))
-    (out / "results.json").write_text(json.dumps({
+    (out / "results.json").write_text(json.dumps(_json_safe({
         # no output folder or wall time here: the same study gives the same file
         "settings": {k: v for k, v in asdict(settings).items() if k != "out"}, "rows": rows, "runs": run_rows(records),
-        "findings": findings, "metrics": {k: {"unit": u, "formula": f}
-                                          for k, (u, f) in M.METRIC_INFO.items()},
-    }, indent=1, default=str) + "\n")
+        "findings": findings, "metrics": {k: {"unit": u, "formula": f} for k, (u, f) in
+                                          {**M.METRIC_INFO, **M.ROWCROP_METRIC_INFO}.items()},
+    }), indent=1, default=str, allow_nan=False) + "\n")
     figures = write_figures(records, settings, labels, out) if settings.figures else []
     publish(out, final)
 
