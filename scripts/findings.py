@@ -239,3 +239,140 @@ def findings_markdown(task: str, findings: Sequence[Finding]) -> str:
         lines.append(f"{f.number}. **{f.status.upper()}**: {f.claim}  ")
         lines.append(f"   {f.evidence}")
     return "\n".join(lines)
+
+
+# ------------------------------------------------------------------ the row-crop task
+MET, NOT_MET = "met", "not met"
+"""Verdicts of the row-crop task's bars (issue 10), which are the project's targets, not
+the paper's claims; the third (finding 9) is the paper's reason for adaptation and gets
+the paper's verdicts."""
+TREATED_TARGET = 0.99
+"""Finding 8: the best baseline treats at least this fraction of the weeds (mean over
+the seeds)."""
+ROW_GROWTH = 0.2
+"""Finding 9: a lateral RMS error in the last row more than (1 + this) times the first
+row's 'grows'; at most (1 + this) times is 'no worse'. The rows' errors differ by tens of
+per cent from row to row through the drift and the GNSS errors alone, so a smaller
+threshold would read noise as a trend."""
+ROWCROP_BASELINES = ("kinematic", "dynamic", "dynamic_true", "adaptive", "mrac",
+                     "pure_pursuit")
+"""The roles of finding 7: every paper baseline (with the known-model reference) and pure
+pursuit."""
+
+ROWCROP_CLAIMS = {
+    7: "Every paper baseline and pure pursuit finishes the default field from every study "
+       "seed (issue 10).",
+    8: f"The best baseline treats at least {TREATED_TARGET:.0%} of the weeds under the "
+       f"default realities (issue 10).",
+    9: "Adaptation pays over a whole field with the tank emptying: the adaptive dynamic "
+       "controller's lateral error in the last row is no worse than in the first, while "
+       "the fixed-θ̂ dynamic controller's grows (the paper's sec. I).",
+}
+
+
+def _rows_of(table: _Table, policy: str) -> list[Mapping[str, Any]]:
+    return [r for (d, p), r in table.rows.items() if p == policy]
+
+
+def finding_7(table: _Table, roles: Mapping[str, str]) -> Finding:
+    names = [roles[k] for k in ROWCROP_BASELINES if k in roles]
+    missing = [n for n in names if not _rows_of(table, n)]
+    if missing:
+        return Finding(7, ROWCROP_CLAIMS[7], NOT_CHECKED,
+                       f"the study has no row-crop run of {', '.join(missing)}")
+    parts, ok = [], True
+    for name in names:
+        for row in _rows_of(table, name):
+            done = round(row.get("finished", 0.0) * row["n"])
+            ok &= done == row["n"]
+            parts.append(f"{name} ({row['dynamics']}) {done}/{row['n']}")
+    return Finding(7, ROWCROP_CLAIMS[7], MET if ok else NOT_MET,
+                   "runs that reached the route's end: " + ", ".join(parts))
+
+
+def finding_8(table: _Table, roles: Mapping[str, str]) -> Finding:
+    names = [roles[k] for k in ROWCROP_BASELINES if k in roles]
+    rows = [r for n in names for r in _rows_of(table, n) if "weeds_treated" in r]
+    if not rows:
+        return Finding(8, ROWCROP_CLAIMS[8], NOT_CHECKED, "the study has no row-crop run")
+    best = max(rows, key=lambda r: (r.get("finished", 0.0), r["weeds_treated"]))
+    ok = best["weeds_treated"] >= TREATED_TARGET and best.get("finished", 0.0) == 1.0
+    others = ", ".join(f"{r['policy']} ({r['dynamics']}) {100 * r['weeds_treated']:.1f} %"
+                       for r in rows if r is not best)
+    note = "" if ok else (" None reaches the target: switch the realities off one at a time "
+                          "to see which costs what (docs/comparison.md, 'Row crop').")
+    return Finding(8, ROWCROP_CLAIMS[8], MET if ok else NOT_MET,
+                   f"weeds treated (mean over seeds): best {best['policy']} "
+                   f"({best['dynamics']}) {100 * best['weeds_treated']:.1f} % ± "
+                   f"{100 * best.get('weeds_treated_std', 0.0):.1f}, "
+                   f"{best['weeds_missed']:.1f} missed, lateral RMS "
+                   f"{_cm(best['lateral_rms'])} (target {TREATED_TARGET:.0%}); {others}."
+                   + note)
+
+
+def _row_trend(row: Mapping[str, Any]) -> tuple[float, float, int] | None:
+    """(first row's, last row's lateral RMS [m], number of rows) of an aggregated row (mean
+    over seeds), or None without per-row errors."""
+    per = sorted(int(k[len("lateral_rms_row"):]) for k in row
+                 if k.startswith("lateral_rms_row") and k[len("lateral_rms_row"):].isdigit())
+    if len(per) < 2:
+        return None
+    return row[f"lateral_rms_row{per[0]}"], row[f"lateral_rms_row{per[-1]}"], len(per)
+
+
+def finding_9(table: _Table, roles: Mapping[str, str]) -> Finding:
+    dyn, ada = roles["dynamic"], roles["adaptive"]
+    pairs = [(d, table.get(d, dyn), table.get(d, ada)) for d, p in table.rows if p == ada]
+    pairs = [(d, a, b) for d, a, b in pairs if a is not None and b is not None]
+    trends = [(d, _row_trend(a), _row_trend(b)) for d, a, b in pairs]
+    trends = [(d, a, b) for d, a, b in trends if a is not None and b is not None]
+    if not trends:
+        return Finding(9, ROWCROP_CLAIMS[9], NOT_CHECKED,
+                       f"the study has no row-crop run of both {dyn} and {ada} on a field of "
+                       f"two rows or more")
+    verdicts, grew, parts = [], [], []
+    for d, (d_first, d_last, n_rows), (a_first, a_last, _) in trends:
+        d_ratio = d_last / max(d_first, 1e-12)
+        a_ratio = a_last / max(a_first, 1e-12)
+        ada_ok = a_ratio <= 1.0 + ROW_GROWTH
+        dyn_grows = d_ratio > 1.0 + ROW_GROWTH
+        verdicts.append(int(ada_ok) + int(dyn_grows))
+        grew.append(dyn_grows)
+        parts.append(f"{d}, {n_rows} rows: adaptive dynamic {_cm(a_first)} -> {_cm(a_last)} "
+                     f"(x{a_ratio:.2f}, 'no worse' needs <= x{1 + ROW_GROWTH:.1f}: "
+                     f"{'yes' if ada_ok else 'no'}); dynamic (θ̂0) {_cm(d_first)} -> "
+                     f"{_cm(d_last)} (x{d_ratio:.2f}, 'grows' needs > x{1 + ROW_GROWTH:.1f}: "
+                     f"{'yes' if dyn_grows else 'no'}); last row adaptive/dynamic "
+                     f"x{a_last / max(d_last, 1e-12):.3f}")
+    # the advantage needs the fixed-θ̂ error to grow: without that there is nothing for
+    # adaptation to win, whatever the adaptive controller does (not reproduced); partly:
+    # the fixed-θ̂ error grows and the adaptive one grows too
+    grows = all(g for g in grew)
+    status = (REPRODUCED if min(verdicts) == 2 else PARTLY) if grows else NOT_REPRODUCED
+    why = "" if grows else (
+        " The fixed-θ̂ error does not grow: the mass enters eq. 1 through θ1, θ2 (times the "
+        "accelerations) and θ3, θ5 (times the yaw rate), all about zero on a straight row "
+        "at the working speed, so the emptying tank hardly moves the lateral error; that "
+        "error comes from the drift, slip and RTK-GNSS errors, the same for both "
+        "controllers (docs/comparison.md, 'Row crop'; tests/test_compare.py "
+        "test_finding_9_explanation_*).")
+    return Finding(9, ROWCROP_CLAIMS[9], status,
+                   "lateral RMS per row (mean over seeds), first row -> last row: "
+                   + "; ".join(parts) + "." + why)
+
+
+def check_rowcrop_findings(rows: Sequence[Mapping[str, Any]],
+                           names: Mapping[str, str]) -> list[Finding]:
+    """Findings 7-9 (issue 10's bars) for the rows of the row-crop task; ``names`` as for
+    :func:`check_findings`, with ``pure_pursuit``."""
+    table = _Table(rows)
+    return [finding_7(table, names), finding_8(table, names), finding_9(table, names)]
+
+
+def check_task_findings(task: str, rows: Sequence[Mapping[str, Any]],
+                        names: Mapping[str, str]) -> list[Finding]:
+    """The findings that apply to ``task``: the row-crop task's bars for ``row_crop``,
+    the paper's six (Fig. 8 on the figure eight) for any other task."""
+    if task == "row_crop":
+        return check_rowcrop_findings(rows, names)
+    return check_findings(rows, names)
