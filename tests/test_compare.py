@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
 import types
@@ -240,7 +241,7 @@ def quick(tmp_path_factory):
 
 
 FIGURES = ("fig5_figure_eight.png", "fig6_figure_eight.png", "fig7_figure_eight.png",
-           "fig8_figure_eight.png")
+           "fig8_figure_eight.png", "field_row_crop.png", "lateral_row_crop.png")
 
 
 def test_quick_writes_every_figure_as_a_valid_png(quick):
@@ -257,18 +258,30 @@ def test_quick_writes_every_figure_as_a_valid_png(quick):
 
 def test_quick_writes_tables_and_findings(quick, capsys):
     table = (quick / "table.md").read_text()
-    for label in ("kinematic", "dynamic (θ̂0)", "dynamic (true θ)", "adaptive dynamic", "MRAC"):
-        assert f"| {label} |" in table
-    assert "## Findings" in table and table.count("**") >= 12
+    for label in ("kinematic", "dynamic (θ̂0)", "dynamic (true θ)", "adaptive dynamic", "MRAC",
+                  "pure pursuit"):
+        assert table.count(f"| {label} |") >= 3, label  # figure eight x 2 + row crop
+    assert "## Findings" in table and table.count("**") >= 18
     assert "Learned agents: none" in table
+    assert "| treated [%] | missed | lateral RMS [cm] | lateral p95 [cm] |" in table
     data = json.loads((quick / "results.json").read_text())
-    # two tasks (figure eight, row crop) x two dynamics x the controllers of the study
-    n_rows = 2 * 2 * len(data["settings"]["controllers"])
-    assert len(data["rows"]) == n_rows and len(data["runs"]) == 2 * n_rows
-    assert data["settings"]["seeds"] == [0, 1] and data["settings"]["duration"] == 10.0
+    n_ctrl = len(data["settings"]["controllers"])
+    assert n_ctrl == len(compare.BASELINES) == 6
+    # figure eight: 2 dynamics x 2 seeds of 10 s; row crop: slow x seed 0, the whole
+    # quick field
+    plans = data["settings"]["plans"]
+    assert plans["figure_eight"]["seeds"] == [0, 1] and plans["figure_eight"]["duration"] == 10
+    assert plans["row_crop"] == {"dynamics": ["slow"], "seeds": [0], "duration": None,
+                                 "env_kwargs": {"field": compare.QUICK_FIELD}}
+    assert len(data["rows"]) == 3 * n_ctrl and len(data["runs"]) == 5 * n_ctrl
     assert len(data["findings"]["figure_eight"]) == 6
+    assert [f["number"] for f in data["findings"]["row_crop"]] == [7, 8, 9]
+    crop = [r for r in data["runs"] if r["task"] == "row_crop"]
+    assert all(r["finished"] == 1.0 and r["failed"] == 0.0 and r["terminated"] for r in crop)
+    assert all(r["completion_time"] == pytest.approx(r["duration_s"]) for r in crop)
     csv_lines = (quick / "table.csv").read_text().splitlines()
-    assert len(csv_lines) == 1 + n_rows and "rms_error_std" in csv_lines[0]
+    assert len(csv_lines) == 1 + 3 * n_ctrl and "rms_error_std" in csv_lines[0]
+    assert "lateral_p95_std" in csv_lines[0] and "lateral_rms_row1" in csv_lines[0]
 
 
 def test_quick_is_deterministic(quick, tmp_path):
@@ -434,11 +447,199 @@ def test_figures_show_what_the_findings_rest_on(monkeypatch, tmp_path):
                                           "MRAC"] * 2):
         assert any(t.startswith(f"({letter}) {who}") for t in titles), letter
     errors = [ax for ax in fig8.axes if "error" in ax.get_title()]
-    assert len(errors) == 5 and all(ax.get_yscale() == "log" for ax in errors)
+    assert len(errors) == len(compare.BASELINES) and all(ax.get_yscale() == "log" for ax in errors)
     labels6 = [ax.get_ylabel() for ax in seen["fig6_figure_eight.png"].axes]
     assert labels6 == ["θ1 [s]", "θ2 [s]", "θ3 [s·m/rad²]", "θ4 [-]", "θ5 [s/m]", "θ6 [-]"]
     fig5 = seen["fig5_figure_eight.png"]
     assert all("eq. 42" in [line.get_label() for line in ax.lines] for ax in fig5.axes)
     texts = " ".join(t.get_text() for t in seen["fig7_figure_eight.png"].texts)
     assert "θ̂2 = 1 against θ2 = 0.4" in texts and "saturated" in texts
+    plt.close("all")
+
+
+# ------------------------------------------------------------------------ row crop
+QUICK_FIELD = {"field": compare.QUICK_FIELD}
+
+
+def _baseline_factory(name):
+    import baselines
+
+    return lambda env: baselines.make(name, env)
+
+
+def test_row_crop_run_goes_to_the_routes_end_and_records_what_the_figures_need():
+    rec = E.run_episode(_baseline_factory("dynamic"), "row_crop", seed=0, env_kwargs=QUICK_FIELD)
+    data = rec.task_data
+    assert rec.terminated and not rec.truncated
+    assert rec.time[-1] >= data["route_end_s"] > rec.time[-2]  # terminated at the route's end
+    assert rec.metrics["finished"] == 1.0 and rec.metrics["failed"] == 0.0
+    assert rec.metrics["completion_time"] == pytest.approx(rec.time[-1])
+    assert data["row"].shape == data["lateral_error"].shape == (rec.steps + 1,)
+    assert data["row"].dtype == np.int8 and set(np.unique(data["row"])) == {-1, 0, 1}
+    n = len(data["weeds_xy"])
+    assert n > 0 and data["weeds_treated"].shape == data["weeds_passed"].shape == (n,)
+    assert rec.metrics["weeds_treated"] == pytest.approx(data["weeds_treated"].mean())
+    assert rec.metrics["weeds_missed"] == np.sum(data["weeds_passed"] & ~data["weeds_treated"])
+    assert data["row_lines"].shape == (2, 2, 2)
+    inside = data["row"][1:] >= 0
+    assert rec.metrics["lateral_rms"] == pytest.approx(
+        np.sqrt(np.mean(data["lateral_error"][1:][inside] ** 2)))
+    # the true θ at the end: the tank has emptied (θ1 falls with the mass, eq. 2)
+    assert data["theta_end"][0] < rec.theta[0]
+    figure_eight = E.run_episode(_baseline_factory("dynamic"), seed=0, duration=1.0)
+    assert figure_eight.task_data == {} and "finished" not in figure_eight.metrics
+
+
+def test_row_crop_run_cut_short_is_not_finished_nor_failed_and_aggregates():
+    recs = E.evaluate({"d": _baseline_factory("dynamic")}, ["row_crop"], ["slow"], [0, 1],
+                      duration=2.0, env_kwargs=QUICK_FIELD)
+    assert all(r.truncated and r.metrics["finished"] == 0.0 and r.metrics["failed"] == 0.0
+               for r in recs)
+    assert all(math.isnan(r.metrics["completion_time"]) for r in recs)
+    (row,) = E.aggregate(recs)
+    assert math.isnan(row["completion_time"]) and row["finished"] == 0.0
+    assert compare._json_safe({"a": [math.nan, 1.0]}) == {"a": [None, 1.0]}
+    assert E.finished_at_route_end(30.0, 0.01, 30.0, 1.0)
+    assert not E.finished_at_route_end(29.9, 0.01, 30.0, 1.0)
+    assert not E.finished_at_route_end(30.0, 1.5, 30.0, 1.0)  # the error limit, not the end
+
+
+def test_default_plans_run_every_baseline_on_both_tasks():
+    settings, _ = compare.parse_settings(["--out", "x"], compare.BASELINES)
+    assert settings.tasks == ["figure_eight", "row_crop"]
+    assert "pure_pursuit" in settings.controllers
+    assert settings.plan("figure_eight") == compare.TaskPlan(("slow", "fast"), tuple(range(10)))
+    assert settings.plan("row_crop") == compare.TaskPlan(("slow",), compare.ROWCROP_SEEDS)
+    assert settings.env_kwargs("row_crop") == {}  # the default field and realities
+    explicit, _ = compare.parse_settings(["--seeds", "3", "--dynamics", "fast", "--duration",
+                                          "5", "--out", "x"], compare.BASELINES)
+    assert all(explicit.plan(t) == compare.TaskPlan(("fast",), (3,), 5.0) for t in
+               explicit.tasks)
+    quick, _ = compare.parse_settings(["--quick", "--out", "x"], compare.BASELINES)
+    assert quick.env_kwargs("row_crop") == {"field": compare.QUICK_FIELD}
+
+
+def _crop_row(policy, treated=1.0, finished=1.0, rows=(0.010, 0.010, 0.010, 0.010), n=2):
+    out = {"task": "row_crop", "dynamics": "slow", "policy": policy, "n": n,
+           "weeds_treated": treated, "weeds_treated_std": 0.0, "weeds_missed": 0.0,
+           "lateral_rms": float(np.sqrt(np.mean(np.square(rows)))), "finished": finished,
+           "failed": 0.0}
+    out.update({f"lateral_rms_row{i}": v for i, v in enumerate(rows)})
+    return out
+
+
+def _crop_rows(**changes):
+    names = ("kinematic", "dynamic", "dynamic_true_theta", "adaptive_dynamic", "mrac",
+             "pure_pursuit")
+    return [_crop_row(n, **changes.get(n, {})) for n in names]
+
+
+def test_rowcrop_findings_met_and_not_met():
+    found = findings.check_task_findings("row_crop", _crop_rows(), compare.ROLES)
+    assert [f.number for f in found] == [7, 8, 9]
+    assert found[0].status == found[1].status == findings.MET
+    one_short = _crop_rows(mrac={"finished": 0.5})
+    f7 = findings.check_rowcrop_findings(one_short, compare.ROLES)[0]
+    assert f7.status == findings.NOT_MET and "mrac (slow) 1/2" in f7.evidence
+    low = _crop_rows(**{n: {"treated": 0.98} for n in ("kinematic", "dynamic",
+                                                          "dynamic_true_theta",
+                                                          "adaptive_dynamic", "mrac",
+                                                          "pure_pursuit")})
+    f8 = findings.check_rowcrop_findings(low, compare.ROLES)[1]
+    assert f8.status == findings.NOT_MET and "switch the realities off" in f8.evidence
+    # an unfinished run's weeds do not make it the best
+    unfinished_best = _crop_rows(kinematic={"treated": 1.0, "finished": 0.5},
+                                 dynamic={"treated": 0.995})
+    f8 = findings.check_rowcrop_findings(unfinished_best, compare.ROLES)[1]
+    assert "best dynamic" in f8.evidence
+    missing = findings.check_rowcrop_findings(_crop_rows()[:3], compare.ROLES)
+    assert missing[0].status == findings.NOT_CHECKED and "mrac" in missing[0].evidence
+    assert missing[2].status == findings.NOT_CHECKED
+    # the figure eight keeps the paper's six
+    assert len(findings.check_task_findings("figure_eight", _rows(), compare.ROLES)) == 6
+
+
+@pytest.mark.parametrize("dyn_rows, ada_rows, status", [
+    ((0.010, 0.011, 0.012, 0.015), (0.010, 0.010, 0.010, 0.010), findings.REPRODUCED),
+    ((0.010, 0.011, 0.012, 0.015), (0.010, 0.011, 0.012, 0.014), findings.PARTLY),
+    ((0.010, 0.010, 0.010, 0.011), (0.010, 0.010, 0.010, 0.010), findings.NOT_REPRODUCED),
+    ((0.010, 0.010, 0.010, 0.010), (0.010, 0.010, 0.010, 0.020), findings.NOT_REPRODUCED),
+])
+def test_finding_9_verdicts(dyn_rows, ada_rows, status):
+    rows = _crop_rows(dynamic={"rows": dyn_rows}, adaptive_dynamic={"rows": ada_rows})
+    f9 = findings.check_rowcrop_findings(rows, compare.ROLES)[2]
+    assert f9.status == status
+    assert ("does not grow" in f9.evidence) == (status == findings.NOT_REPRODUCED)
+    one_row = _crop_rows(dynamic={"rows": (0.01,)}, adaptive_dynamic={"rows": (0.01,)})
+    assert findings.check_rowcrop_findings(one_row, compare.ROLES)[2].status == \
+        findings.NOT_CHECKED
+
+
+REALITIES_OFF = {"drift_u_std": 0.0, "drift_omega_std": 0.0, "slip_std": 0.0,
+                 "bump_rate_hz": 0.0, "gnss_position_std": 0.0, "gnss_heading_std": 0.0}
+
+
+def _row_rms(name, **env):
+    """Per-row lateral RMS [m] of baseline ``name`` over the default field, seed 0."""
+    rec = E.run_episode(_baseline_factory(name), "row_crop", seed=0, env_kwargs=env)
+    assert rec.metrics["finished"] == 1.0
+    return np.array([rec.metrics[f"lateral_rms_row{i}"] for i in range(4)])
+
+
+def test_finding_9_explanation_the_tank_hardly_reaches_the_lateral_error():
+    """Finding 9: with every reality off but the tank (30 kg of 150 kg used over the
+    field), the dynamic controller with the fixed θ̂0 stays within 0.1 mm of the row
+    centre in every row (measured 0.001-0.025 mm): on straight rows at the working speed
+    the mass-dependent terms of eq. 1 are about zero. With all the default realities the
+    tank changes its last row's lateral RMS by under 5 % (measured 0.90 vs 0.91 cm), far
+    below the 1 cm the drift, slip and GNSS errors give."""
+    tank_only = _row_rms("dynamic", **REALITIES_OFF)
+    assert np.all(tank_only < 1e-4)
+    with_tank, without = _row_rms("dynamic"), _row_rms("dynamic", tank_kg=0.0)
+    assert np.all(with_tank > 30 * tank_only.max())  # the realities dominate
+    assert abs(with_tank[-1] / without[-1] - 1.0) < 0.05
+
+
+def test_finding_9_explanation_both_controllers_see_the_same_noise():
+    """Finding 9: under the default realities the adaptive and the fixed-θ̂ dynamic
+    controllers' lateral errors coincide row by row (measured within 1 %): the error is the
+    drift's, the slip's and the GNSS errors', which adaptation of θ cannot remove."""
+    fixed, adaptive = _row_rms("dynamic"), _row_rms("adaptive_dynamic")
+    np.testing.assert_allclose(adaptive, fixed, rtol=0.03)
+
+
+def test_row_crop_figures_label_every_panel_and_name_hidden_curves(monkeypatch, tmp_path):
+    """The field figure: one lettered panel per controller with its missed weeds, axes in
+    metres; the lateral-error figure: one panel per row, units on both axes, and a note
+    naming the curves that coincide (hide each other)."""
+    import matplotlib.pyplot as plt
+
+    from scripts import figures_rowcrop
+
+    seen = {}
+    monkeypatch.setattr(figures_rowcrop, "_save", lambda fig, path: seen.setdefault(
+        Path(path).name, fig) and path)
+    names = ("kinematic", "dynamic", "adaptive_dynamic")
+    specs = {n: compare.BASELINES[n].spec() for n in names}
+    records = E.evaluate(specs, ["row_crop"], ["slow"], [0], env_kwargs=QUICK_FIELD)
+    labels = {n: compare.BASELINES[n].label for n in names}
+    figures_rowcrop.write(records, labels, tmp_path)
+    field = seen["field_row_crop.png"]
+    titles = [ax.get_title(loc="left") for ax in field.axes]
+    for letter, rec in zip("abc", records):
+        missed = int(np.sum(~rec.task_data["weeds_treated"]))
+        assert titles["abc".index(letter)].startswith(
+            f"({letter}) {labels[rec.policy]}: {missed} of ")
+    assert all(ax.get_ylabel() == "y [m]" for ax in field.axes)
+    assert field.axes[-1].get_xlabel() == "x [m]"
+    lateral = seen["lateral_row_crop.png"]
+    visible = [ax for ax in lateral.axes if ax.get_visible()]
+    assert [ax.get_title(loc="left")[:10] for ax in visible] == ["(a) row 0 ", "(b) row 1 "]
+    assert all(ax.get_ylabel() == "lateral error [cm]" and "[m]" in ax.get_xlabel()
+               for ax in visible)
+    note = lateral._suptitle.get_text()
+    same = figures_rowcrop.coinciding(figures_rowcrop.chosen_runs(records), labels)
+    assert ("dynamic (θ̂0) and adaptive dynamic" in note) == any(
+        {a, b} == {"dynamic (θ̂0)", "adaptive dynamic"} for a, b, _ in same)
+    assert same and all(d < figures_rowcrop.COINCIDE_CM for *_, d in same)
     plt.close("all")
