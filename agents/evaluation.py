@@ -266,7 +266,7 @@ def run_episode(
         last = infos[-1]
         metrics = M.rowcrop_summary(
             task_data["row"][1:], task_data["lateral_error"][1:], last["weeds_total"],
-            last["weeds_treated"], last["weeds_missed"], last["crop_damage"],
+            last["weeds_treated"], last["weeds_passed"], last["crop_damage"],
             end_time=float(time[-1]), finished=finished, n_rows=len(task_data["row_lines"]))
     record = EpisodeRecord(
         policy=name if name is not None else getattr(policy, "__name__", type(policy).__name__),

@@ -178,7 +178,11 @@ def mean_std(values: Sequence[float]) -> tuple[float, float]:
 ROWCROP_METRIC_INFO: dict[str, tuple[str, str]] = {
     "weeds_treated": ("-", "fraction of the field's weeds treated at the end, "
                            "weeds_treated / weeds_total (the table shows %)"),
-    "weeds_missed": ("weeds", "weeds the nozzle array passed without treating them, at the end"),
+    "weeds_missed": ("weeds", "weeds left untreated at the end, weeds_total - weeds_treated "
+                              "(passed without treatment, or never passed)"),
+    "weeds_unreached": ("weeds", "weeds the nozzle array never passed while spraying, "
+                                 "weeds_total - weeds_passed (a run cut short, or h lagging "
+                                 "behind the route when spraying stops at a row's end)"),
     "lateral_rms": ("m", "RMS of the true lateral error to the row centre line over the "
                          "samples inside rows (info row >= 0)"),
     "lateral_p95": ("m", "95th percentile of |lateral error| over the samples inside rows"),
@@ -223,7 +227,7 @@ def rowcrop_summary(
     lateral_error: Any,
     weeds_total: float,
     weeds_treated: float,
-    weeds_missed: float,
+    weeds_passed: float,
     crop_damage: float,
     end_time: float,
     finished: bool,
@@ -239,14 +243,15 @@ def rowcrop_summary(
     field without weeds has ``weeds_treated`` = 1 (nothing was left)."""
     r, e = _rows_series(row, lateral_error)
     counts = {"weeds_total": weeds_total, "weeds_treated": weeds_treated,
-              "weeds_missed": weeds_missed, "crop_damage": crop_damage}
+              "weeds_passed": weeds_passed, "crop_damage": crop_damage}
     for name, value in counts.items():
         v = float(value)
         if not (math.isfinite(v) and v >= 0.0):
             raise ValueError(f"{name} must be a count >= 0, got {value!r}")
-    if float(weeds_treated) > float(weeds_total):
-        raise ValueError(f"weeds_treated ({weeds_treated!r}) exceeds weeds_total "
-                         f"({weeds_total!r})")
+    if not float(weeds_treated) <= float(weeds_passed) <= float(weeds_total):
+        raise ValueError(f"the counts must satisfy weeds_treated <= weeds_passed <= "
+                         f"weeds_total, got {weeds_treated!r}, {weeds_passed!r}, "
+                         f"{weeds_total!r}")
     end = float(end_time)
     if not (math.isfinite(end) and end >= 0.0):
         raise ValueError(f"end_time must be a time >= 0 [s], got {end_time!r}")
@@ -254,7 +259,8 @@ def rowcrop_summary(
     total = float(weeds_total)
     out = {
         "weeds_treated": float(weeds_treated) / total if total else 1.0,
-        "weeds_missed": float(weeds_missed),
+        "weeds_missed": total - float(weeds_treated),
+        "weeds_unreached": total - float(weeds_passed),
         "lateral_rms": float(np.sqrt(np.mean(inside * inside))) if inside.size else math.nan,
         "lateral_p95": float(np.percentile(inside, 95.0)) if inside.size else math.nan,
         "crop_damage": float(crop_damage),

@@ -373,6 +373,7 @@ TABLE_COLUMNS = (
 ROWCROP_COLUMNS = (
     ("weeds_treated", "treated [%]", 100.0, 1),
     ("weeds_missed", "missed", 1.0, 1),
+    ("weeds_unreached", "of which not reached", 1.0, 1),
     ("lateral_rms", "lateral RMS [cm]", 100.0, 2),
     ("lateral_p95", "lateral p95 [cm]", 100.0, 2),
     ("crop_damage", "crop damage", 1.0, 1),

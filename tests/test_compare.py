@@ -263,7 +263,8 @@ def test_quick_writes_tables_and_findings(quick, capsys):
         assert table.count(f"| {label} |") >= 3, label  # figure eight x 2 + row crop
     assert "## Findings" in table and table.count("**") >= 18
     assert "Learned agents: none" in table
-    assert "| treated [%] | missed | lateral RMS [cm] | lateral p95 [cm] |" in table
+    assert ("| treated [%] | missed | of which not reached | lateral RMS [cm] | lateral p95 "
+            "[cm] |") in table
     data = json.loads((quick / "results.json").read_text())
     n_ctrl = len(data["settings"]["controllers"])
     assert n_ctrl == len(compare.BASELINES) == 6
@@ -479,7 +480,8 @@ def test_row_crop_run_goes_to_the_routes_end_and_records_what_the_figures_need()
     n = len(data["weeds_xy"])
     assert n > 0 and data["weeds_treated"].shape == data["weeds_passed"].shape == (n,)
     assert rec.metrics["weeds_treated"] == pytest.approx(data["weeds_treated"].mean())
-    assert rec.metrics["weeds_missed"] == np.sum(data["weeds_passed"] & ~data["weeds_treated"])
+    assert rec.metrics["weeds_missed"] == np.sum(~data["weeds_treated"])
+    assert rec.metrics["weeds_unreached"] == np.sum(~data["weeds_passed"])
     assert data["row_lines"].shape == (2, 2, 2)
     inside = data["row"][1:] >= 0
     assert rec.metrics["lateral_rms"] == pytest.approx(
@@ -643,3 +645,27 @@ def test_row_crop_figures_label_every_panel_and_name_hidden_curves(monkeypatch, 
         {a, b} == {"dynamic (θ̂0)", "adaptive dynamic"} for a, b, _ in same)
     assert same and all(d < figures_rowcrop.COINCIDE_CM for *_, d in same)
     plt.close("all")
+
+
+def test_kinematic_misses_explanation_it_lags_behind_the_route_at_the_row_ends():
+    """README/docs, row crop: the kinematic controller's untreated weeds are those at the
+    row ends that its nozzle array never reached: h lags 15-70 cm behind the route
+    (eq. 8 ignores the robot's lag, finding 1) and spraying stops when the route leaves
+    the row. Every weed it did not reach lies beyond where h was at that moment (less the
+    array's half-width), and more than half of its untreated weeds are such."""
+    from scripts.figures_rowcrop import along_row
+
+    rec = E.run_episode(_baseline_factory("kinematic"), "row_crop", seed=0,
+                        env_kwargs=QUICK_FIELD)
+    data = rec.task_data
+    unreached = data["weeds_xy"][~data["weeds_passed"]]
+    assert len(unreached) > 0.5 * np.sum(~data["weeds_treated"]) > 0
+    for row, (entry, exit_) in enumerate(data["row_lines"]):
+        direction = (exit_ - entry) / np.linalg.norm(exit_ - entry)
+        normal = np.array([-direction[1], direction[0]])
+        length = float(np.linalg.norm(exit_ - entry))
+        s_end = along_row(rec, row)[0][-1]  # where h is when the route leaves the row
+        assert length - s_end > 0.1  # h lags (measured 0.51 and 0.19 m here; 0.15-0.71 m
+        # at the exits of the default field)
+        mine = unreached[np.abs((unreached - entry) @ normal) < 0.2]
+        assert np.all((mine - entry) @ direction > s_end - 0.075)

@@ -142,7 +142,7 @@ LAT = np.array([0.0, 0.0, 0.01, -0.02, 0.02, 0.0, 0.03, -0.03])
 
 
 def test_rowcrop_summary_on_a_hand_made_run():
-    out = M.rowcrop_summary(ROW, LAT, weeds_total=40, weeds_treated=38, weeds_missed=2,
+    out = M.rowcrop_summary(ROW, LAT, weeds_total=40, weeds_treated=37, weeds_passed=39,
                             crop_damage=1, end_time=12.5, finished=True, n_rows=2)
     inside = np.array([0.01, 0.02, 0.02, 0.03, 0.03])  # the headland samples are left out
     assert out["lateral_rms"] == pytest.approx(np.sqrt(np.mean(inside**2)))
@@ -150,7 +150,8 @@ def test_rowcrop_summary_on_a_hand_made_run():
     assert out["lateral_p95"] == pytest.approx(np.percentile(inside, 95)) == pytest.approx(0.03)
     assert out["lateral_rms_row0"] == pytest.approx(np.sqrt((1 + 4 + 4) / 3) * 0.01)
     assert out["lateral_rms_row1"] == pytest.approx(0.03)
-    assert out["weeds_treated"] == pytest.approx(0.95) and out["weeds_missed"] == 2.0
+    assert out["weeds_treated"] == pytest.approx(37 / 40)
+    assert out["weeds_missed"] == 3.0 and out["weeds_unreached"] == 1.0
     assert out["crop_damage"] == 1.0 and out["finished"] == 1.0
     assert out["completion_time"] == 12.5
     documented = {k for k in M.ROWCROP_METRIC_INFO if "{" not in k}
@@ -159,11 +160,11 @@ def test_rowcrop_summary_on_a_hand_made_run():
 
 
 def test_rowcrop_summary_unfinished_run_and_unreached_rows():
-    out = M.rowcrop_summary(ROW[:5], LAT[:5], 40, 10, 0, 0, end_time=4.0, finished=False,
+    out = M.rowcrop_summary(ROW[:5], LAT[:5], 40, 10, 12, 0, end_time=4.0, finished=False,
                             n_rows=3)
     assert math.isnan(out["completion_time"]) and out["finished"] == 0.0
     assert math.isnan(out["lateral_rms_row1"]) and math.isnan(out["lateral_rms_row2"])
-    assert out["weeds_treated"] == pytest.approx(0.25)
+    assert out["weeds_treated"] == pytest.approx(0.25) and out["weeds_unreached"] == 28
     headland_only = M.rowcrop_summary([-1, -1], [0.0, 0.0], 0, 0, 0, 0, 1.0, False, 1)
     assert math.isnan(headland_only["lateral_rms"]) and math.isnan(headland_only["lateral_p95"])
     assert headland_only["weeds_treated"] == 1.0  # no weeds: nothing was left untreated
@@ -177,14 +178,15 @@ def test_lateral_per_row_and_nan_mean_std():
 
 
 @pytest.mark.parametrize("call, match", [
-    (lambda: M.rowcrop_summary(ROW, LAT[:3], 1, 1, 0, 0, 1.0, True, 2), "same length"),
-    (lambda: M.rowcrop_summary([-2, 0], [0, 0], 1, 1, 0, 0, 1.0, True, 2), "row must hold"),
-    (lambda: M.rowcrop_summary([0.5, 0], [0, 0], 1, 1, 0, 0, 1.0, True, 2), "row must hold"),
-    (lambda: M.rowcrop_summary(ROW, LAT, 10, 11, 0, 0, 1.0, True, 2), "exceeds weeds_total"),
+    (lambda: M.rowcrop_summary(ROW, LAT[:3], 1, 1, 1, 0, 1.0, True, 2), "same length"),
+    (lambda: M.rowcrop_summary([-2, 0], [0, 0], 1, 1, 1, 0, 1.0, True, 2), "row must hold"),
+    (lambda: M.rowcrop_summary([0.5, 0], [0, 0], 1, 1, 1, 0, 1.0, True, 2), "row must hold"),
+    (lambda: M.rowcrop_summary(ROW, LAT, 10, 11, 11, 0, 1.0, True, 2), "weeds_passed <= wee"),
+    (lambda: M.rowcrop_summary(ROW, LAT, 10, 5, 4, 0, 1.0, True, 2), "weeds_treated <= wee"),
     (lambda: M.rowcrop_summary(ROW, LAT, -1, 0, 0, 0, 1.0, True, 2), "weeds_total must be"),
-    (lambda: M.rowcrop_summary(ROW, LAT, 1, 1, 0, 0, -1.0, True, 2), "end_time"),
-    (lambda: M.rowcrop_summary(ROW, LAT, 1, 1, 0, 0, 1.0, True, 0), "n_rows"),
-    (lambda: M.rowcrop_summary([], [], 1, 1, 0, 0, 1.0, True, 1), "empty"),
+    (lambda: M.rowcrop_summary(ROW, LAT, 1, 1, 1, 0, -1.0, True, 2), "end_time"),
+    (lambda: M.rowcrop_summary(ROW, LAT, 1, 1, 1, 0, 1.0, True, 0), "n_rows"),
+    (lambda: M.rowcrop_summary([], [], 1, 1, 1, 0, 1.0, True, 1), "empty"),
     (lambda: M.lateral_per_row(ROW, [np.nan] * 8, 2), "finite"),
 ])
 def test_rowcrop_bad_input_raises(call, match):
