@@ -222,7 +222,9 @@ def run_episode(
     for one episode of ``task`` from ``reset(seed=seed)`` and return its record.
 
     The episode ends when the environment terminates it (error past ``max_error``: a
-    failure) or truncates it (after ``duration`` seconds, default the registered length).
+    failure; on the row-crop task also the route's end: *finished*, not a failure, see
+    :func:`finished_at_route_end`) or truncates it (after ``duration`` seconds, default
+    the registered length; the row-crop task's runs to its route's end and a margin).
     Actions are always ``predict(obs[None], state, episode_start, deterministic=True)``.
     ``observations=True`` also keeps every observation (``EpisodeRecord.observation``).
     ``wrappers`` wrap the environment (see :func:`make_env`).

@@ -1,19 +1,24 @@
 """rowbot-compare: the paper's comparison study (Fig. 8) in one command.
 
 Runs every paper baseline (kinematic, dynamic with θ̂0, dynamic with the true θ,
-adaptive dynamic, MRAC) and every shipped learned agent on each task, under the slow
-and the fast dynamics, over several seeds, all through one evaluation harness
-(:mod:`agents.evaluation`). Writes to ``--out`` (default ``results/``):
+adaptive dynamic, MRAC), pure pursuit and every shipped learned agent on each task, over
+several seeds, all through one evaluation harness (:mod:`agents.evaluation`): the figure
+eight under the slow and the fast dynamics for two laps, the row crop over its whole
+default field to the route's end (:data:`STUDY_PLANS`). Writes to ``--out`` (default
+``results/``):
 
 * ``table.md``, ``table.csv``: one row per task, dynamics and controller, every metric of
   :mod:`rowbot_env.metrics` as mean ± std over the seeds; ``runs.csv``: one row per run;
 * ``results.json``: the settings, the rows, the runs and the findings;
 * ``fig8_<task>.png`` (paths and tracking error of each controller), ``fig6_<task>.png``
   (θ̂ of the adaptive dynamic controller, true θ dashed), ``fig5_<task>.png`` (MRAC
-  gains), ``fig7_<task>.png`` (commands of MRAC and adaptive dynamic).
+  gains), ``fig7_<task>.png`` (commands of MRAC and adaptive dynamic) for the figure
+  eight; ``field_row_crop.png`` (paths and missed weeds) and ``lateral_row_crop.png``
+  (lateral error along each row) for the row crop (:mod:`scripts.figures_rowcrop`).
 
-It prints the table and a "Findings" section: each of the paper's findings checked
-against the table. Everything but the wall time is deterministic: the same command gives
+It prints the tables and a "Findings" section: each of the paper's findings checked
+against the figure eight's table, and the row-crop task's bars (findings 7-9) against
+its table. Everything but the wall time is deterministic: the same command gives
 the same table.
 
 Usage: ``rowbot-compare``, ``python -m scripts.compare`` or ``python scripts/compare.py``
