@@ -217,6 +217,10 @@ class RowCropState:
         self.nozzles = NozzleArray([_no_weeds()] * n, spec.nozzle_width, spec.field)
         self.damage = CropDamage(spec.field, n, spec.track_width, a, spec.crop_half_width)
         self.base_theta = np.tile([1.0, 0.4, 0.2, 1.1, 0.2, 0.9], (n, 1))
+        self.base_delta = np.zeros((n, 5))  # the episode's own delta (configured or drawn)
+        # The route's row at every control step t = k dt (it depends on time only).
+        steps = np.arange(math.ceil(spec.route.duration_s / dt) + 2)
+        self._row_at_step = spec.route.row_of(steps * dt)
         self.drift = np.zeros((n, 3))  # OU states: delta_u, delta_omega, lateral slip
         self.gnss = np.zeros((n, 3))  # Gauss-Markov errors: x, y [m], psi [rad]
         self.prev_pose = np.zeros((n, 3))  # h, psi at the last step
@@ -225,14 +229,16 @@ class RowCropState:
 
     # ------------------------------------------------------------------ episodes
     def reset(self, index: np.ndarray, rngs: list[np.random.Generator], state: np.ndarray,
-              theta: np.ndarray) -> None:
-        """Start robots ``index`` (true states ``(k, 5)``, episode theta ``(k, 6)``): new
-        weeds from their generators, nothing treated or damaged, realities at rest."""
+              theta: np.ndarray, delta: np.ndarray) -> None:
+        """Start robots ``index`` (true states ``(k, 5)``, the episode's theta ``(k, 6)``
+        and delta ``(k, 5)``): new weeds from their generators, nothing treated or
+        damaged, realities at rest."""
         spec = self.spec
         weeds = [scatter_weeds(spec.field, rng, spec.weed_density, spec.weed_band_width)
                  for rng in rngs]
         self.nozzles.set_weeds(index, weeds)
         self.base_theta[index] = theta
+        self.base_delta[index] = delta
         self.drift[index] = 0.0
         for i, rng in zip(index, rngs):
             self.gnss[i] = self._gnss_stationary(rng)
@@ -270,14 +276,15 @@ class RowCropState:
         self.drift[idx] = drift
         c, s = heading[0, idx], heading[1, idx]
         slip = drift[:, 2]
-        delta = np.zeros((len(idx), 5))
-        delta[:, 0], delta[:, 1] = -s * slip, c * slip  # lateral slip: body y axis
+        delta = self.base_delta[idx].copy()  # the configured (or drawn) delta, plus:
+        delta[:, 0] += -s * slip  # lateral slip: body y axis
+        delta[:, 1] += c * slip
         if spec.slope_rad:
             down = -spec.field.normal * spec.slope_slip_m_s_per_rad * spec.slope_rad
             delta[:, 0] += down[0]
             delta[:, 1] += down[1]
-        delta[:, 3] = drift[:, 0] + np.where(bumped, spec.bump_u_std * noise[:, 3], 0.0)
-        delta[:, 4] = drift[:, 1] + np.where(bumped, spec.bump_omega_std * noise[:, 3], 0.0)
+        delta[:, 3] += drift[:, 0] + np.where(bumped, spec.bump_u_std * noise[:, 3], 0.0)
+        delta[:, 4] += drift[:, 1] + np.where(bumped, spec.bump_omega_std * noise[:, 3], 0.0)
         block[8:13, idx] = delta.T
         return block
 
@@ -287,12 +294,28 @@ class RowCropState:
         used = np.clip(np.asarray(time_s, dtype=np.float64) / self.duration_s, 0.0, 1.0)
         return spec.mass_full_kg - spec.tank_kg * used
 
-    def account(self, time_s: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Treated weeds and crop-damage events of the step just made (true states
-        ``(N, 5)``, ``time_s`` after the step): ``(treated (N,), damage (N,))``."""
+    def row(self, steps: np.ndarray) -> np.ndarray:
+        """The route's row after ``steps`` control steps (-1 in the headland)."""
+        return self._row_at_step[np.minimum(steps, len(self._row_at_step) - 1)]
+
+    def lateral(self, steps: np.ndarray, xy: np.ndarray) -> np.ndarray:
+        """Signed offset [m] of ``xy`` ``(N, 2)`` from the centre line of the route's row
+        after ``steps``, left of the driving direction positive; 0 in the headland
+        (:meth:`rowbot_env.route.RowRoute.lateral_error` on the tabulated rows)."""
+        row = self.row(steps)
+        safe = np.maximum(row, 0)
         route = self.spec.route
+        error = route.field.lateral_offset(safe, xy) * route.row_direction(safe)
+        return np.where(row >= 0, error, 0.0)
+
+    def account(self, steps: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Treated weeds and crop-damage events of the step just made (true states
+        ``(N, 5)``, ``steps`` after the step): ``(treated (N,), damage (N,))``. The row
+        sprayed over the step is the route's at its start, else at its end (neither row
+        end is lost to a step straddling it; :meth:`RowRoute.spray_row`)."""
         pose = state[:, :3]
-        row = route.spray_row(np.maximum(time_s - self.dt, 0.0), time_s)
+        before = self.row(np.maximum(steps - 1, 0))
+        row = np.where(before >= 0, before, self.row(steps))
         treated = self.nozzles.update(self.prev_pose[:, :2], self.prev_pose[:, 2],
                                       pose[:, :2], pose[:, 2], row)
         damage = self.damage.update(pose[:, :2], pose[:, 2])
@@ -309,12 +332,11 @@ class RowCropState:
                 self.gnss[i] = decay * self.gnss[i] + spread * self._gnss_stationary(rng)
         return self.gnss
 
-    def update_info(self, time_s: np.ndarray, state: np.ndarray) -> None:
+    def update_info(self, steps: np.ndarray, state: np.ndarray) -> None:
         """The task's numbers of ``info`` (true state, never the noisy measurement)."""
-        route = self.spec.route
         counts = self.nozzles.counts()
-        row = route.row_of(time_s)
-        lateral = route.lateral_error(time_s, state[:, :2])
+        row = self.row(steps)
+        lateral = self.lateral(steps, state[:, :2])
         info = self.info
         info["weeds_total"] = counts["total"].astype(np.float64)
         info["weeds_passed"] = counts["passed"].astype(np.float64)
@@ -322,9 +344,9 @@ class RowCropState:
         info["weeds_missed"] = counts["missed"].astype(np.float64)
         info["crop_damage"] = self.damage.events.astype(np.float64)
         info["row"] = row.astype(np.float64)
-        info["lateral_error"] = np.where(row >= 0, lateral, 0.0)
+        info["lateral_error"] = lateral
         info["spraying"] = (row >= 0).astype(np.float64)
-        info["mass_kg"] = self.mass_kg(time_s)
+        info["mass_kg"] = self.mass_kg(steps * self.dt)
 
     def outside(self, state: np.ndarray) -> np.ndarray:
         """True where h has left the field (beyond ``field_margin`` of its headlands and

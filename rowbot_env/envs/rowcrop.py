@@ -99,8 +99,8 @@ class RowCropVectorEnv(TrackingVectorEnv):
             nominal = self.task.model.plant(1, self.task.dt).columns
             core.write_plant(np.repeat(nominal, len(index), axis=1), index)
         self.rowcrop.reset(index, [self._rng(i) for i in index], core.state_array()[index],
-                           core.plant.theta[index])
-        self.rowcrop.update_info(core.time, core.state_array())
+                           core.plant.theta[index], core.plant.disturbance[index])
+        self.rowcrop.update_info(core.steps, core.state_array())
 
     def _task_before_step(self, pending: np.ndarray | None) -> None:
         core = self.core
@@ -118,9 +118,9 @@ class RowCropVectorEnv(TrackingVectorEnv):
             stepped[resets] = False
         state = core.state_array()
         time = core.time
-        treated, damage = task.account(time, state)
+        treated, damage = task.account(core.steps, state)
         task.measure(self._rngs_of(stepped))
-        task.update_info(time, state)
+        task.update_info(core.steps, state)
         spec = self.field_spec
         reward = spec.reward_weed_weight * treated - spec.reward_damage_weight * damage
         done = (time >= task.duration_s) | task.outside(state)
@@ -151,9 +151,9 @@ class RowCropVectorEnv(TrackingVectorEnv):
             out[:, preview.start + 1:preview.stop:2] = cdp * py - sdp * px
         state = self.core.state_array()
         measured = state[:, :2] + error[:, :2]
-        lateral = self.field_spec.route.lateral_error(self.core.time, measured)
-        out[:, layout["row_lateral_error"]] = np.nan_to_num(lateral, nan=0.0)[:, None]
-        out[:, layout["spraying"]] = (self.field_spec.route.row_of(self.core.time) >= 0)[:, None]
+        steps = self.core.steps
+        out[:, layout["row_lateral_error"]] = task.lateral(steps, measured)[:, None]
+        out[:, layout["spraying"]] = (task.row(steps) >= 0)[:, None]
         return out
 
     def _task_info(self, info: dict[str, Any]) -> dict[str, Any]:
