@@ -1,0 +1,20 @@
+# PPO on the figure eight, RL Baselines3 Zoo format (rowbot-train --algo ppo, or
+# python -m rl_zoo3.train --algo ppo --env RowBot/FigureEight-v0 --gym-packages rowbot_env
+# --conf-file agents/configs/ppo.yml). A new randomised plant every episode (domain
+# randomisation, agents.plants.RandomPlant); the direct command is the action.
+RowBot/FigureEight-v0:
+  n_envs: 8
+  n_timesteps: 600000
+  policy: MlpPolicy
+  policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.5)"
+  normalize: "dict(norm_obs=True, norm_reward=False)"
+  env_wrapper:
+    - agents.plants.RandomPlant: {}
+  n_steps: 512
+  batch_size: 256
+  n_epochs: 10
+  gamma: 0.98
+  gae_lambda: 0.95
+  learning_rate: 0.0003
+  clip_range: 0.2
+  ent_coef: 0.0

@@ -1,0 +1,491 @@
+"""rowbot-train: PPO, SAC or TD3 on a rowbot-env task from an RL Baselines3 Zoo config.
+
+The hyperparameters come from ``agents/configs/<algo>.yml`` (or ``--conf-file``) in RL
+Baselines3 Zoo's format: one entry per environment id with ``n_envs``, ``n_timesteps``,
+``policy``, ``policy_kwargs``, ``normalize``, ``env_wrapper``, ``env_kwargs``,
+``frame_stack`` and the algorithm's own keywords (plus Zoo's ``noise_type`` /
+``noise_std`` for the action noise of SAC and TD3); the same file runs under
+``python -m rl_zoo3.train --algo ppo --env RowBot/FigureEight-v0 --gym-packages
+rowbot_env --conf-file agents/configs/ppo.yml``. Unknown keys are errors.
+
+What RL Zoo does not do, and why this command exists beside it:
+
+* **the native vector environment**: a config without ``env_wrapper`` trains on the
+  batched core (:func:`agents.sb3_vec.make_sb3_vec_env`), not N separate envs;
+* **resume**: a run folder (``<log-folder>/<algo>/<task>_<run-name>``) with checkpoints
+  resumes from the last one (``num_timesteps`` continues; the evaluation history is
+  kept), and checkpoints are written atomically (:mod:`agents.callbacks`);
+* **checkpoint selection on a randomised validation set**: the evaluation env runs the
+  fixed plant set ``validation`` of :mod:`agents.plants` (never the nominal plant, never
+  the held-out set), one env per plant, and the best model is kept by (runaways, median
+  settled error) with its ``VecNormalize`` statistics.
+
+SB3 does the rest: ``EvalCallback`` (subclassed), ``CheckpointCallback`` (subclassed, with
+``VecNormalize`` statistics and the replay buffer), ``ProgressBarCallback``
+(``--progress``) and TensorBoard (``--tensorboard``).
+
+Usage::
+
+    rowbot-train --algo sac --seed 0 -n 100000 --run-name ship
+    rowbot-train --algo ppo -params n_envs:4 learning_rate:0.001 --log-folder /tmp/logs
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import inspect
+import json
+import math
+import platform
+import re
+import sys
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import yaml
+
+import rowbot_env
+from agents.plants import MAX_TRAINING_SEED, PLANT_SETS
+
+CONFIG_DIR = Path(__file__).resolve().parent / "configs"
+ALGOS = ("ppo", "sac", "td3")
+ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "policy_kwargs", "normalize", "env_wrapper",
+            "env_kwargs", "frame_stack", "noise_type", "noise_std")
+"""Keys of a config entry that are not keywords of the algorithm."""
+RANDOM_PLANT = "agents.plants.RandomPlant"
+CHECKPOINT_PREFIX = "rl_model"
+_CHECKPOINT = re.compile(rf"^{CHECKPOINT_PREFIX}_(\d+)_steps\.zip$")
+
+
+def algo_class(algo: str) -> type:
+    """The SB3 class of ``algo`` (``ppo``, ``sac``, ``td3``)."""
+    if algo not in ALGOS:
+        raise ValueError(f"algo must be one of {list(ALGOS)}, got {algo!r}")
+    import stable_baselines3
+
+    return getattr(stable_baselines3, algo.upper())
+
+
+# --------------------------------------------------------------------------- config
+def _eval_string(key: str, value: Any) -> Any:
+    """Zoo writes some values as Python expressions (``"dict(net_arch=[64, 64])"``);
+    evaluate those with ``dict`` and ``torch.nn`` only in scope."""
+    if not isinstance(value, str):
+        return value
+    import torch
+
+    try:
+        return eval(value, {"__builtins__": {}}, {"dict": dict, "nn": torch.nn})  # noqa: S307
+    except Exception as err:  # noqa: BLE001
+        raise ValueError(f"{key}: cannot evaluate {value!r} ({err})") from None
+
+
+def parse_override(item: str) -> tuple[str, Any]:
+    """``"key:value"`` with the value read as YAML (``lr:3e-4`` -> ``("lr", 0.0003)``)."""
+    if ":" not in item:
+        raise ValueError(f"-params entries must be key:value, got {item!r}")
+    key, raw = item.split(":", 1)
+    value = yaml.safe_load(raw)
+    if isinstance(value, str) and re.fullmatch(r"[-+]?[0-9.]+e[-+]?[0-9]+", value):
+        value = float(value)  # YAML 1.1 reads 3e-4 as a string
+    return key.strip(), value
+
+
+def load_hyperparams(conf_file: str | Path, env_id: str, algo: str,
+                     overrides: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """The entry ``env_id`` of the Zoo config ``conf_file`` with ``overrides`` applied.
+
+    Raises ``ValueError`` if the file lacks the environment id (listing those it has) and
+    for a key that is neither a Zoo key (:data:`ZOO_KEYS`) nor a keyword of the algorithm
+    (listing the valid ones).
+    """
+    path = Path(conf_file)
+    if not path.is_file():
+        raise ValueError(f"conf_file {str(path)!r} does not exist")
+    entries = yaml.safe_load(path.read_text()) or {}
+    if env_id not in entries:
+        raise ValueError(f"{path} has no entry for {env_id!r}; it has {sorted(entries)}")
+    params = {**entries[env_id], **dict(overrides or {})}
+    valid = set(ZOO_KEYS) | set(inspect.signature(algo_class(algo).__init__).parameters) - {
+        "self", "env", "seed", "device", "tensorboard_log", "_init_setup_model"}
+    unknown = sorted(set(params) - valid)
+    if unknown:
+        raise ValueError(f"unknown key(s) {unknown} in {path} [{env_id}]; valid keys: "
+                         f"{sorted(valid)}")
+    for key in ("n_timesteps", "policy"):
+        if key not in params:
+            raise ValueError(f"{path} [{env_id}] needs {key!r}")
+    return params
+
+
+def wrapper_specs(value: Any) -> list[tuple[str, dict[str, Any]]]:
+    """Zoo's ``env_wrapper`` (a name, a ``{name: kwargs}`` or a list of those) as
+    ``[(dotted name, kwargs), ...]``, innermost first."""
+    if value is None:
+        return []
+    items = value if isinstance(value, list) else [value]
+    specs = []
+    for item in items:
+        if isinstance(item, str):
+            specs.append((item, {}))
+        elif isinstance(item, Mapping) and len(item) == 1:
+            name, kwargs = next(iter(item.items()))
+            specs.append((str(name), dict(kwargs or {})))
+        else:
+            raise ValueError(f"env_wrapper entries must be a class name or {{name: kwargs}}, "
+                             f"got {item!r}")
+    return specs
+
+
+def import_name(dotted: str) -> Any:
+    module, _, name = dotted.rpartition(".")
+    try:
+        return getattr(importlib.import_module(module), name)
+    except (ImportError, AttributeError, ValueError):
+        raise ValueError(f"cannot import {dotted!r} (env_wrapper)") from None
+
+
+def wrap(env: gym.Env, specs: Sequence[tuple[str, Mapping[str, Any]]]) -> gym.Env:
+    """``env`` inside the wrappers ``specs`` (innermost first)."""
+    for name, kwargs in specs:
+        env = import_name(name)(env, **kwargs)
+    return env
+
+
+def validation_specs(specs: Sequence[tuple[str, Mapping[str, Any]]], index: int,
+                     n: int) -> list[tuple[str, dict[str, Any]]]:
+    """The wrappers of validation env ``index`` of ``n``: the training ones with the plant
+    distribution replaced by (or preceded by) the fixed plant set ``validation``."""
+    fixed = (RANDOM_PLANT, {"plants": "validation", "index": index, "stride": n})
+    out = [fixed if name == RANDOM_PLANT else (name, dict(kw)) for name, kw in specs]
+    return out if any(name == RANDOM_PLANT for name, _ in specs) else [fixed, *out]
+
+
+# ---------------------------------------------------------------------- environments
+@dataclass
+class EnvRecipe:
+    """How to build the training and the validation envs of a config."""
+
+    env_id: str
+    n_envs: int
+    env_kwargs: dict[str, Any]
+    wrappers: list[tuple[str, dict[str, Any]]]
+    normalize: dict[str, Any] | None
+    frame_stack: int | None
+
+    @classmethod
+    def from_params(cls, env_id: str, params: Mapping[str, Any]) -> EnvRecipe:
+        n_envs = params.get("n_envs", 1)
+        if isinstance(n_envs, bool) or not isinstance(n_envs, int) or n_envs < 1:
+            raise ValueError(f"n_envs must be an integer >= 1, got {n_envs!r}")
+        normalize = _eval_string("normalize", params.get("normalize", False))
+        if normalize is True:
+            normalize = {}
+        elif normalize is False or normalize is None:
+            normalize = None
+        elif not isinstance(normalize, Mapping):
+            raise ValueError(f"normalize must be a bool or a dict of VecNormalize keywords, "
+                             f"got {normalize!r}")
+        else:
+            normalize = dict(normalize)
+        if normalize is not None and "gamma" in params:
+            normalize.setdefault("gamma", params["gamma"])
+        frame_stack = params.get("frame_stack")
+        if frame_stack is not None and (isinstance(frame_stack, bool) or
+                                        not isinstance(frame_stack, int) or frame_stack < 1):
+            raise ValueError(f"frame_stack must be an integer >= 1, got {frame_stack!r}")
+        env_kwargs = _eval_string("env_kwargs", params.get("env_kwargs") or {})
+        return cls(env_id, n_envs, dict(env_kwargs), wrapper_specs(params.get("env_wrapper")),
+                   normalize, frame_stack)
+
+    def _vec_wrappers(self, venv: Any, training: bool, stats: str | Path | None) -> Any:
+        """``VecFrameStack`` inside ``VecNormalize`` (RL Zoo stacks outside, which breaks
+        off-policy algorithms: their buffer stores ``VecNormalize``'s original, unstacked
+        observation); the statistics are then over the stacked observation."""
+        from stable_baselines3.common.vec_env import VecFrameStack, VecNormalize
+
+        if self.frame_stack and self.frame_stack > 1:
+            venv = VecFrameStack(venv, self.frame_stack)
+        if self.normalize is not None:
+            if stats is not None:
+                venv = VecNormalize.load(str(stats), venv)
+                venv.training = training
+            else:
+                venv = VecNormalize(venv, training=training, **self.normalize)
+            if not training:
+                venv.norm_reward = False
+        return venv
+
+    def train_env(self, seed: int, stats: str | Path | None = None) -> Any:
+        """The training ``VecEnv``: the native vector env when there are no wrappers,
+        else ``n_envs`` wrapped envs in a ``DummyVecEnv``; seeded ``seed + i``."""
+        from stable_baselines3.common.env_util import make_vec_env
+        from stable_baselines3.common.vec_env import VecMonitor
+
+        if not self.wrappers:
+            from agents.sb3_vec import make_sb3_vec_env
+
+            venv = VecMonitor(make_sb3_vec_env(self.env_id, self.n_envs, keep_info=False,
+                                               **self.env_kwargs))
+            venv.seed(seed)
+        else:
+            venv = make_vec_env(self.env_id, self.n_envs, seed=seed, env_kwargs=self.env_kwargs,
+                                wrapper_class=lambda env: wrap(env, self.wrappers))
+        return self._vec_wrappers(venv, True, stats)
+
+    def validation_env(self) -> tuple[Any, int]:
+        """The validation ``VecEnv`` (one env per plant of the ``validation`` set) and the
+        number of plants."""
+        from stable_baselines3.common.monitor import Monitor
+        from stable_baselines3.common.vec_env import DummyVecEnv
+
+        n = PLANT_SETS["validation"]["n"]
+
+        def maker(i: int) -> Callable[[], gym.Env]:
+            return lambda: wrap(Monitor(gym.make(self.env_id, **self.env_kwargs)),
+                                validation_specs(self.wrappers, i, n))
+
+        return self._vec_wrappers(DummyVecEnv([maker(i) for i in range(n)]), False, None), n
+
+
+def action_noise(params: Mapping[str, Any], n_actions: int) -> Any:
+    """Zoo's ``noise_type`` (``normal`` or ``ornstein-uhlenbeck``) and ``noise_std``."""
+    kind = params.get("noise_type")
+    if kind is None:
+        return None
+    from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
+
+    std = float(params.get("noise_std", 0.1)) * np.ones(n_actions)
+    classes = {"normal": NormalActionNoise, "ornstein-uhlenbeck": OrnsteinUhlenbeckActionNoise}
+    if kind not in classes:
+        raise ValueError(f"noise_type must be one of {list(classes)}, got {kind!r}")
+    return classes[kind](mean=np.zeros(n_actions), sigma=std)
+
+
+def algo_kwargs(params: Mapping[str, Any]) -> dict[str, Any]:
+    """The algorithm's keywords of a config: Zoo's schedules (``lin_3e-4``) as callables,
+    ``policy_kwargs`` evaluated, ``train_freq`` lists as tuples."""
+    kwargs = {k: v for k, v in params.items() if k not in ZOO_KEYS}
+    for key in ("learning_rate", "clip_range", "clip_range_vf"):
+        value = kwargs.get(key)
+        if isinstance(value, str):
+            kind, _, start = value.partition("_")
+            if kind != "lin":
+                raise ValueError(f"{key} must be a number or 'lin_<start>', got {value!r}")
+            kwargs[key] = (lambda s: lambda progress: progress * s)(float(start))
+    if "policy_kwargs" in params:
+        kwargs["policy_kwargs"] = _eval_string("policy_kwargs", params["policy_kwargs"])
+    if isinstance(kwargs.get("train_freq"), list):
+        kwargs["train_freq"] = tuple(kwargs["train_freq"])
+    return kwargs
+
+
+# ------------------------------------------------------------------------- training
+def task_slug(env_id: str) -> str:
+    """``"RowBot/FigureEight-v0"`` -> ``"FigureEight-v0"``."""
+    return env_id.split("/")[-1]
+
+
+def last_checkpoint(run_dir: Path) -> tuple[int, Path] | None:
+    """``(steps, path)`` of the newest complete checkpoint in ``run_dir``, if any."""
+    found = [(int(m.group(1)), p) for p in (run_dir / "checkpoints").glob("*.zip")
+             if (m := _CHECKPOINT.match(p.name))]
+    return max(found) if found else None
+
+
+@dataclass
+class TrainResult:
+    """What :func:`train` returns."""
+
+    model: Any
+    run_dir: Path
+    resumed_from: int | None
+    wall_seconds: float
+
+
+def machine() -> str:
+    import os
+
+    import torch
+
+    return (f"{platform.machine()}, {os.cpu_count()} cores, {platform.system()} "
+            f"{platform.release()}, Python {platform.python_version()}, torch "
+            f"{torch.__version__}")
+
+
+def train(algo: str, env_id: str = rowbot_env.FIGURE_EIGHT_ID, *,
+          conf_file: str | Path | None = None, overrides: Mapping[str, Any] | None = None,
+          n_timesteps: int | None = None, seed: int = 0, log_folder: str | Path = "logs",
+          run_name: str | None = None, eval_freq: int = 10_000, save_freq: int = 10_000,
+          resume: bool = True, progress: bool = False, tensorboard: bool = False,
+          torch_threads: int = 1, verbose: int = 0,
+          callbacks: Sequence[Any] = ()) -> TrainResult:
+    """Train ``algo`` on ``env_id`` and return the model and its run folder.
+
+    Arguments:
+        algo: ``ppo``, ``sac`` or ``td3``.
+        env_id: a registered environment id.
+        conf_file: Zoo config (default ``agents/configs/<algo>.yml``).
+        overrides: config keys replaced (``-params``).
+        n_timesteps: total environment steps (default: the config's).
+        seed: seed of the model and of the training envs (``seed + i``), in
+            ``[0, MAX_TRAINING_SEED - n_envs)``.
+        log_folder, run_name: the run folder is ``log_folder/algo/<task>_<run_name>``
+            (default run name ``seed<seed>``).
+        eval_freq, save_freq: environment steps between evaluations / checkpoints
+            (0 disables).
+        resume: resume from the run folder's last checkpoint if there is one; ``False``
+            raises ``FileExistsError`` if the folder holds checkpoints.
+        progress, tensorboard: SB3's progress bar; TensorBoard logs in the run folder.
+        torch_threads: ``torch.set_num_threads`` (1 on a shared 2-core machine).
+        callbacks: more SB3 callbacks (tests use one to interrupt a run).
+    """
+    import torch
+    from stable_baselines3.common.callbacks import CallbackList, ProgressBarCallback
+
+    from agents.callbacks import AtomicCheckpointCallback, TrackingEvalCallback
+
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < MAX_TRAINING_SEED:
+        raise ValueError(f"seed must be an integer in [0, {MAX_TRAINING_SEED}), got {seed!r}")
+    if env_id not in rowbot_env.ENV_SPECS:
+        raise ValueError(f"unknown env_id {env_id!r}; valid ids: {sorted(rowbot_env.ENV_SPECS)}")
+    for name, value in (("eval_freq", eval_freq), ("save_freq", save_freq)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+            raise ValueError(f"{name} must be an integer >= 0 (steps), got {value!r}")
+    if isinstance(torch_threads, bool) or not isinstance(torch_threads, int) or torch_threads < 1:
+        raise ValueError(f"torch_threads must be an integer >= 1, got {torch_threads!r}")
+    torch.set_num_threads(torch_threads)
+    conf = Path(conf_file) if conf_file is not None else CONFIG_DIR / f"{algo}.yml"
+    params = load_hyperparams(conf, env_id, algo, overrides)
+    total = int(n_timesteps if n_timesteps is not None else float(params["n_timesteps"]))
+    if total < 1:
+        raise ValueError(f"n_timesteps must be >= 1, got {total}")
+    recipe = EnvRecipe.from_params(env_id, params)
+    run_dir = Path(log_folder) / algo / f"{task_slug(env_id)}_{run_name or f'seed{seed}'}"
+    settings = {"algo": algo, "env_id": env_id, "conf_file": str(conf), "seed": seed,
+                "hyperparams": params}
+    checkpoint = last_checkpoint(run_dir)
+    if checkpoint is not None and not resume:
+        raise FileExistsError(f"{run_dir} holds checkpoints (last: {checkpoint[1].name}); "
+                              f"resume it or choose another run name")
+    run_dir.mkdir(parents=True, exist_ok=True)
+    saved = run_dir / "config.json"
+    if checkpoint is not None and saved.exists():
+        before = json.loads(saved.read_text())
+        if before != json.loads(json.dumps(settings, default=str)):
+            raise ValueError(f"{run_dir} was started with other settings ({before}); resume "
+                             f"it with those or choose another run name")
+    saved.write_text(json.dumps(settings, indent=1, default=str) + "\n")
+
+    cls = algo_class(algo)
+    tb = str(run_dir / "tb") if tensorboard else None
+    if checkpoint is not None:
+        steps, path = checkpoint
+        stats = run_dir / "checkpoints" / f"{CHECKPOINT_PREFIX}_vecnormalize_{steps}_steps.pkl"
+        env = recipe.train_env(seed, stats if recipe.normalize is not None else None)
+        model = cls.load(path, env=env, device="cpu", tensorboard_log=tb)
+        buffer = run_dir / "checkpoints" / f"{CHECKPOINT_PREFIX}_replay_buffer_{steps}_steps.pkl"
+        if buffer.exists():
+            model.load_replay_buffer(buffer)
+        if verbose:
+            print(f"Resuming {run_dir} from {path.name} ({model.num_timesteps} steps)")
+    else:
+        env = recipe.train_env(seed)
+        kwargs = algo_kwargs(params)
+        noise = action_noise(params, env.action_space.shape[0])
+        if noise is not None:
+            kwargs["action_noise"] = noise
+        model = cls(params["policy"], env, seed=seed, device="cpu", tensorboard_log=tb,
+                    verbose=verbose, **kwargs)
+    start_steps = model.num_timesteps
+
+    cbs: list[Any] = []
+    if save_freq:
+        cbs.append(AtomicCheckpointCallback(max(save_freq // recipe.n_envs, 1),
+                                            str(run_dir / "checkpoints"), CHECKPOINT_PREFIX,
+                                            save_replay_buffer=True, save_vecnormalize=True))
+    if eval_freq:
+        eval_env, n_plants = recipe.validation_env()
+        evaluation = TrackingEvalCallback(eval_env, n_eval_episodes=n_plants,
+                                          eval_freq=max(eval_freq // recipe.n_envs, 1),
+                                          log_path=str(run_dir), best_model_save_path=str(run_dir),
+                                          deterministic=True, verbose=verbose, warn=False)
+        if checkpoint is not None:
+            evaluation.restore(start_steps)
+        cbs.append(evaluation)
+    if progress:
+        cbs.append(ProgressBarCallback())
+    cbs.extend(callbacks)
+    started = time.perf_counter()
+    try:
+        if total > start_steps:
+            model.learn(total - start_steps, callback=CallbackList(cbs),
+                        reset_num_timesteps=checkpoint is None, tb_log_name=algo)
+    finally:
+        wall = time.perf_counter() - started
+        log = run_dir / "wall.json"
+        history = json.loads(log.read_text()) if log.exists() else []
+        history.append({"from_steps": start_steps, "to_steps": int(model.num_timesteps),
+                        "wall_seconds": round(wall, 1), "machine": machine(),
+                        "torch_threads": torch_threads})
+        log.write_text(json.dumps(history, indent=1) + "\n")
+    model.save(run_dir / "final_model.zip")
+    if model.get_vec_normalize_env() is not None:
+        model.get_vec_normalize_env().save(str(run_dir / "final_vecnormalize.pkl"))
+    env.close()
+    return TrainResult(model, run_dir, None if checkpoint is None else checkpoint[0], wall)
+
+
+# ------------------------------------------------------------------------------ CLI
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="rowbot-train", description=__doc__.split("\n\n")[0])
+    p.add_argument("--algo", required=True, choices=ALGOS)
+    p.add_argument("--env", default=rowbot_env.FIGURE_EIGHT_ID, choices=sorted(rowbot_env.ENV_SPECS))
+    p.add_argument("--conf-file", "-conf", default=None,
+                   help="Zoo config (default agents/configs/<algo>.yml)")
+    p.add_argument("-n", "--n-timesteps", type=int, default=None,
+                   help="environment steps (default: the config's n_timesteps)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("-params", "--hyperparams", nargs="+", default=[], metavar="KEY:VALUE",
+                   help="override config keys, e.g. -params n_envs:4 learning_rate:0.001")
+    p.add_argument("-f", "--log-folder", default="logs")
+    p.add_argument("--run-name", default=None, help="run folder suffix (default seed<seed>)")
+    p.add_argument("--eval-freq", type=int, default=10_000, help="steps between validations")
+    p.add_argument("--save-freq", type=int, default=10_000, help="steps between checkpoints")
+    p.add_argument("--no-resume", action="store_true",
+                   help="fail instead of resuming a run folder that holds checkpoints")
+    p.add_argument("--progress", action="store_true", help="SB3's progress bar")
+    p.add_argument("--tensorboard", action="store_true", help="TensorBoard logs in <run>/tb")
+    p.add_argument("--torch-threads", type=int, default=1)
+    p.add_argument("-v", "--verbose", type=int, default=1)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        overrides = dict(parse_override(item) for item in args.hyperparams)
+        result = train(args.algo, args.env, conf_file=args.conf_file, overrides=overrides,
+                       n_timesteps=args.n_timesteps, seed=args.seed, log_folder=args.log_folder,
+                       run_name=args.run_name, eval_freq=args.eval_freq,
+                       save_freq=args.save_freq, resume=not args.no_resume,
+                       progress=args.progress, tensorboard=args.tensorboard,
+                       torch_threads=args.torch_threads, verbose=args.verbose)
+    except (ValueError, FileExistsError) as err:
+        parser.error(str(err))
+    steps = result.model.num_timesteps
+    print(f"{args.algo} on {args.env}: {steps} steps in {result.wall_seconds:.0f} s "
+          f"({'resumed from ' + str(result.resumed_from) if result.resumed_from else 'fresh'}); "
+          f"run folder {result.run_dir}")
+    return 0 if math.isfinite(result.wall_seconds) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
