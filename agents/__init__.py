@@ -2,17 +2,45 @@
 
 Kept light: importing ``agents`` imports neither torch nor Stable-Baselines3. The SB3
 adapter loads on first use (``agents.SB3VecEnv``, ``agents.make_sb3_vec_env`` or ``from agents.sb3_vec import ...``).
+
+``agents.load(name)`` gives a shipped learned agent (``agents.pretrained.available()``)
+with the baselines' ``predict``; ``agents.load(path, trust=True)`` a user's own SB3 zip.
+Loading an SB3 zip unpickles it, which can run arbitrary code: load only files you trust.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["SB3VecEnv", "make_sb3_vec_env", "unbatch_infos"]
+__all__ = ["SB3VecEnv", "load", "make_sb3_vec_env", "unbatch_infos"]
+
+
+def load(name: str, env: Any = None, *, trust: bool = False) -> Any:
+    """A learned agent with the baselines' ``predict(obs, state, episode_start,
+    deterministic)`` (normalisation, frame stacking and a residual baseline inside).
+
+    Arguments:
+        name: a shipped agent (``agents.pretrained.available()``), or the path of a
+            user's own SB3 ``.zip`` (then ``trust=True`` is required).
+        env: the environment a residual agent's baseline is built for (default: the
+            task's nominal environment).
+        trust: allow loading a file that is not shipped. Loading unpickles it, which can
+            run arbitrary code: only for files you trust.
+    """
+    from agents import pretrained
+
+    if name in pretrained.available():
+        return pretrained.load(name, env=env)
+    if str(name).endswith(".zip"):
+        from agents.policy import load_zip
+
+        return load_zip(name, env, trust=trust)
+    raise ValueError(f"unknown agent {name!r}; shipped agents: {pretrained.available()}, "
+                     f"or the path of an SB3 .zip with trust=True")
 
 
 def __getattr__(name: str) -> Any:
-    if name in __all__:
+    if name in ("SB3VecEnv", "make_sb3_vec_env", "unbatch_infos"):
         from agents import sb3_vec
 
         return getattr(sb3_vec, name)

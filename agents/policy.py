@@ -1,0 +1,252 @@
+"""A trained SB3 model as a policy with the baselines' ``predict``: :class:`AgentPolicy`.
+
+A trained agent acts through a pipeline that training built from wrappers: the residual
+baseline (:mod:`agents.wrappers`), ``VecNormalize`` and ``VecFrameStack``. A loaded
+agent must run the same pipeline on the raw observation of the environment, with one
+memory per env that resets at ``episode_start``, as the baselines do. ``AgentPolicy``
+holds it, so ``agents.evaluation`` and ``evaluate_policy`` run a learned agent exactly like
+a paper controller.
+
+A shipped agent is four files in ``agents/pretrained/``: ``<name>.zip`` (the SB3 model, no
+replay buffer), ``<name>.npz`` (the observation normalisation, plain arrays: no pickle),
+``<name>.json`` and ``<name>.md`` (the model card). :func:`export` writes them from a run
+folder of ``rowbot-train``.
+
+Loading an SB3 zip unpickles Python objects, which can run arbitrary code: load only files
+you trust. :func:`load_zip` therefore needs ``trust=True``.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from baselines.base import episode_starts
+
+PIPELINE_KEYS = ("algo", "env_id", "residual", "frame_stack", "obs_dim")
+
+
+class AgentPolicy:
+    """An SB3 model behind the pipeline it was trained with.
+
+    Arguments:
+        model: the SB3 model (``PPO``, ``SAC``, ``TD3``).
+        pipeline: ``algo``, ``env_id``, ``residual`` (``None`` or the keywords of
+            :class:`agents.wrappers.ResidualCommand`), ``frame_stack`` (``None`` or
+            n >= 1) and ``obs_dim`` (the environment's observation size).
+        normalization: ``None`` or ``{"mean", "var", "clip_obs", "epsilon"}`` of
+            ``VecNormalize``'s observation statistics.
+        env: the environment the residual baseline is built for (its ``dt``, ``a``,
+            ``command_limit``); needed for a residual agent, else ignored.
+        name: a label.
+    """
+
+    def __init__(self, model: Any, pipeline: Mapping[str, Any],
+                 normalization: Mapping[str, Any] | None = None, env: Any = None,
+                 name: str = "agent") -> None:
+        missing = sorted(set(PIPELINE_KEYS) - set(pipeline))
+        if missing:
+            raise ValueError(f"pipeline lacks {missing}; it needs {list(PIPELINE_KEYS)}")
+        self.model = model
+        self.pipeline = dict(pipeline)
+        self.name = name
+        self.obs_dim = int(pipeline["obs_dim"])
+        self.residual = None
+        if pipeline["residual"] is not None:
+            if env is None:
+                raise ValueError(f"the residual agent {name!r} needs env= (the environment its "
+                                 f"baseline runs on)")
+            from agents.wrappers import ResidualCommand
+
+            self.residual = ResidualCommand(env, **pipeline["residual"])
+        self.norm = None if normalization is None else {
+            k: np.asarray(normalization[k], dtype=np.float64)
+            for k in ("mean", "var", "clip_obs", "epsilon")}
+        self.stack = int(pipeline["frame_stack"] or 1)
+        self._frames: np.ndarray | None = None
+
+    def reset(self) -> None:
+        """Forget every env's memory."""
+        self._frames = None
+        if self.residual is not None:
+            self.residual.controller.reset()
+
+    def features(self, observation: np.ndarray,
+                 episode_start: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None]:
+        """The model's input for raw observations ``(n, obs_dim)`` and the residual
+        baseline's commands (``None`` for a direct agent); updates the memories."""
+        obs = np.asarray(observation, dtype=np.float64)
+        if obs.ndim != 2 or obs.shape[1] != self.obs_dim:
+            raise ValueError(f"observation must have shape ({self.obs_dim},) or (n_envs, "
+                             f"{self.obs_dim}), got {np.shape(observation)}")
+        starts = episode_starts(episode_start, len(obs))
+        base = None
+        x = obs
+        if self.residual is not None:
+            base = self.residual.base(obs, starts)
+            x = self.residual.observe(obs, base).astype(np.float64)
+        x = x.astype(np.float32)
+        if self.stack > 1:  # stacked first, then normalised, as in agents.train
+            d = x.shape[1]
+            if self._frames is None or self._frames.shape[0] != len(x):
+                self._frames = np.zeros((len(x), d * self.stack), np.float32)
+                starts = np.ones(len(x), dtype=bool)
+            self._frames[starts] = 0.0
+            self._frames = np.roll(self._frames, -d, axis=1)
+            self._frames[:, -d:] = x
+            x = self._frames.copy()
+        if self.norm is not None:
+            x = np.clip((x - self.norm["mean"]) / np.sqrt(self.norm["var"] + self.norm["epsilon"]),
+                        -self.norm["clip_obs"], self.norm["clip_obs"]).astype(np.float32)
+        return x, base
+
+    def predict(self, observation: np.ndarray, state: Any = None,
+                episode_start: np.ndarray | None = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        """Stable-Baselines3's policy protocol on raw observations of the environment.
+
+        Arguments:
+            observation: ``(n_envs, obs_dim)`` or one ``(obs_dim,)`` observation.
+            state: passed through unchanged (the memory is inside).
+            episode_start: one bool per env; those envs' memories reset first.
+            deterministic: the model's deterministic action (default).
+
+        Returns:
+            ``(commands, state)``: float32 ``(n_envs, 2)`` (``(2,)`` for one observation).
+        """
+        obs = np.asarray(observation)
+        single = obs.ndim == 1
+        x, base = self.features(obs[None] if single else obs, episode_start)
+        action, _ = self.model.predict(x, deterministic=deterministic)
+        action = np.asarray(action, dtype=np.float32).reshape(-1, 2)
+        if self.residual is not None:
+            action = self.residual.command(base, action)
+        return (action[0] if single else action), state
+
+    def __repr__(self) -> str:
+        return f"AgentPolicy({self.name!r}, {self.pipeline['algo']}, residual=" \
+               f"{None if self.residual is None else self.residual.baseline_name})"
+
+
+# ----------------------------------------------------------------------- files
+def _algo_of(path: Path, algo: str | None) -> str:
+    if algo is not None:
+        return algo
+    import zipfile
+
+    with zipfile.ZipFile(path) as archive:
+        data = json.loads(archive.read("data"))
+    # the policy class is pickled by reference: its module and name are plain bytes
+    import base64
+
+    policy = data.get("policy_class", {}).get(":serialized:", "")
+    raw = base64.b64decode(policy) if policy else b""
+    for name in ("sac", "td3"):
+        if f"stable_baselines3.{name}".encode() in raw:
+            return name
+    if b"ActorCriticPolicy" in raw:
+        return "ppo"
+    raise ValueError(f"cannot tell the algorithm of {path}; pass algo='ppo'|'sac'|'td3'")
+
+
+def load_model(path: str | Path, algo: str | None = None) -> Any:
+    """The SB3 model in ``path`` (CPU). Unpickles: only for trusted files."""
+    from agents.train import algo_class
+
+    path = Path(path)
+    return algo_class(_algo_of(path, algo)).load(path, device="cpu")
+
+
+def load_shipped(directory: str | Path, name: str, env: Any = None) -> AgentPolicy:
+    """The agent ``name`` of ``directory`` (``name.zip``, ``name.json``, ``name.npz``)."""
+    directory = Path(directory)
+    card = json.loads((directory / f"{name}.json").read_text())
+    pipeline = card["pipeline"]
+    npz = directory / f"{name}.npz"
+    normalization = dict(np.load(npz)) if npz.exists() else None
+    model = load_model(directory / f"{name}.zip", pipeline["algo"])
+    if env is None and pipeline["residual"] is not None:
+        import gymnasium as gym
+
+        import rowbot_env  # noqa: F401  (registers the ids)
+
+        env = gym.make(pipeline["env_id"])
+    return AgentPolicy(model, pipeline, normalization, env, name)
+
+
+def load_zip(path: str | Path, env: Any = None, *, trust: bool = False,
+             algo: str | None = None) -> AgentPolicy:
+    """A user's own SB3 zip as a policy: a direct agent on the raw observation, or the
+    pipeline of a shipped-style ``.json`` beside it (``path`` with ``.json``).
+
+    ``trust=True`` is required: loading unpickles the file, which can run any code.
+    """
+    path = Path(path)
+    if not trust:
+        raise PermissionError(f"loading {path} unpickles it, which can run arbitrary code; "
+                              f"pass trust=True only for a file you trust")
+    if not path.is_file():
+        raise ValueError(f"path {str(path)!r} is not a file")
+    if path.with_suffix(".json").exists():
+        return load_shipped(path.parent, path.stem, env)
+    model = load_model(path, algo)
+    obs_dim = int(np.prod(model.observation_space.shape))
+    pipeline = {"algo": _algo_of(path, algo), "env_id": "", "residual": None,
+                "frame_stack": None, "obs_dim": obs_dim}
+    return AgentPolicy(model, pipeline, None, env, path.stem)
+
+
+# ---------------------------------------------------------------------- export
+def pipeline_of(run_config: Mapping[str, Any], obs_dim: int) -> dict[str, Any]:
+    """The pipeline of a ``rowbot-train`` run from its ``config.json``."""
+    from agents.train import RANDOM_PLANT, EnvRecipe
+
+    recipe = EnvRecipe.from_params(run_config["env_id"], run_config["hyperparams"])
+    residual = None
+    for name, kwargs in recipe.wrappers:
+        if name == "agents.wrappers.ResidualWrapper":
+            from agents.wrappers import ResidualCommand
+
+            residual = {k: v for k, v in kwargs.items()
+                        if k in ("baseline", "scale", "gains")}
+            residual.setdefault("baseline", "adaptive_dynamic")
+            residual.setdefault("scale", ResidualCommand.__init__.__defaults__[1])
+        elif name != RANDOM_PLANT:
+            raise ValueError(f"cannot export the wrapper {name!r}: AgentPolicy knows "
+                             f"RandomPlant and ResidualWrapper only")
+    return {"algo": run_config["algo"], "env_id": run_config["env_id"], "residual": residual,
+            "frame_stack": recipe.frame_stack, "obs_dim": int(obs_dim)}
+
+
+def export(run_dir: str | Path, out_dir: str | Path, name: str,
+           which: str = "best") -> AgentPolicy:
+    """Write ``name.zip`` (no replay buffer) and ``name.npz`` from a run folder's best
+    (``which="best"``, chosen on the validation plants) or final model, and return the
+    loaded agent; the model card is written by :mod:`agents.ship`."""
+    import pickle
+
+    run_dir, out_dir = Path(run_dir), Path(out_dir)
+    if which not in ("best", "final"):
+        raise ValueError(f"which must be 'best' or 'final', got {which!r}")
+    config = json.loads((run_dir / "config.json").read_text())
+    model = load_model(run_dir / f"{which}_model.zip", config["algo"])
+    out_dir.mkdir(parents=True, exist_ok=True)
+    model.save(out_dir / f"{name}.zip", exclude=["replay_buffer", "_last_obs",
+                                                  "_last_original_obs", "_last_episode_starts"])
+    stats = run_dir / f"{which}_vecnormalize.pkl"
+    if stats.exists():
+        with stats.open("rb") as fh:  # our own run's file
+            vecnorm = pickle.load(fh)  # noqa: S301
+        np.savez(out_dir / f"{name}.npz", mean=vecnorm.obs_rms.mean, var=vecnorm.obs_rms.var,
+                 clip_obs=np.float64(vecnorm.clip_obs), epsilon=np.float64(vecnorm.epsilon))
+    env_dim = int(np.prod(model.observation_space.shape))
+    probe = pipeline_of(config, 0)
+    stack = probe["frame_stack"] or 1
+    obs_dim = env_dim // stack - (2 if probe["residual"] is not None else 0)
+    pipeline = pipeline_of(config, obs_dim)
+    (out_dir / f"{name}.json").write_text(json.dumps({"pipeline": pipeline}, indent=1) + "\n")
+    return load_shipped(out_dir, name)

@@ -1,0 +1,153 @@
+"""Ship a trained agent: export it from its run folder and write its model card.
+
+``python -m agents.ship NAME RUN_DIR`` exports the run's best model (chosen on the
+validation plants) to ``agents/pretrained/NAME.{zip,npz,json}``, evaluates it with
+:mod:`agents.evaluation` on the nominal plant (slow and fast dynamics, seeds 0-9) and on
+the held-out plant set (:func:`agents.plants.plant_set`), and writes the model card
+(``NAME.json`` and ``NAME.md``): the config, timesteps, seed, wall time and machine,
+the evaluation, and the commands that reproduce it.
+
+``python -m agents.ship NAME --evaluate-only [--quick]`` re-evaluates a shipped agent
+and prints the card's evaluation (``--quick``: the short check stored in the card, the
+one the tests rerun).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agents.evaluation import aggregate, evaluate
+from agents.plants import evaluate_plants, plant_set, plant_summary
+from agents.pretrained import DIRECTORY
+
+NOMINAL_SEEDS = tuple(range(10))
+QUICK = {"plants": 2, "duration": 10.0, "seeds": (0,)}
+"""The short check of a card: the first 2 held-out plants and seed 0 nominal, 10 s."""
+
+
+def evaluation(name: str, quick: bool = False, directory: Path = DIRECTORY) -> dict[str, Any]:
+    """The card's evaluation of the agent ``name`` of ``directory``: ``nominal`` rows of
+    :func:`agents.evaluation.aggregate` (slow, fast) and ``held_out`` rows of
+    :func:`agents.plants.plant_summary`; ``quick`` for the short check."""
+    from agents.policy import load_shipped
+
+    def factory(env: Any) -> Any:
+        return load_shipped(directory, name, env)
+
+    seeds = QUICK["seeds"] if quick else NOMINAL_SEEDS
+    duration = QUICK["duration"] if quick else None
+    plants = plant_set("held_out")[: QUICK["plants"]] if quick else "held_out"
+    nominal = aggregate(evaluate({name: factory}, dynamics=("slow", "fast"), seeds=seeds,
+                                 duration=duration))
+    keep = ("dynamics", "n", "settled_rms_median", "within_tol", "smoothness_median",
+            "rms_error_median", "failed")
+    return {
+        "nominal": [{k: r[k] for k in keep} for r in nominal],
+        "held_out": plant_summary(evaluate_plants({name: factory}, plants, duration=duration)),
+        "setting": {"nominal_seeds": list(seeds), "duration_s": duration,
+                    "held_out_plants": QUICK["plants"] if quick else len(plant_set("held_out"))},
+    }
+
+
+def _cm(value: float) -> str:
+    return f"{100 * value:.3f}"
+
+
+def card_markdown(name: str, card: Mapping[str, Any]) -> str:
+    t, e = card["training"], card["evaluation"]
+    lines = [f"# Model card: {name}", "", card.get("description", ""), "",
+             f"* algorithm: {t['algo'].upper()}, policy {t['hyperparams']['policy']}, "
+             f"task {t['env_id']}", f"* pipeline: {json.dumps(card['pipeline'])}",
+             f"* seed {t['seed']}; trained {t['timesteps']} steps; shipped checkpoint at "
+             f"{t['selected_timesteps']} steps (best on the validation plants)",
+             f"* wall time {t['wall_seconds']:.0f} s on {t['machine']} "
+             f"(torch threads {t['torch_threads']}; the machine was shared)",
+             "", "Reproduce:", "", "```bash", *card["commands"], "```", "",
+             "Config (RL Baselines3 Zoo format):", "", "```json",
+             json.dumps(t["hyperparams"], indent=1), "```", "",
+             "## Evaluation", "", "Nominal plant (paper θ), seeds "
+             f"{e['setting']['nominal_seeds']}:", "",
+             "| dynamics | settled median [cm] | in ±2.5 cm [%] | TV median | runaways |",
+             "|---|---|---|---|---|"]
+    for r in e["nominal"]:
+        lines.append(f"| {r['dynamics']} | {_cm(r['settled_rms_median'])} | "
+                     f"{100 * r['within_tol']:.1f} | {r['smoothness_median']:.1f} | "
+                     f"{round(r['failed'] * r['n'])}/{r['n']} |")
+    lines += ["", f"Held-out plants ({e['setting']['held_out_plants']}, agents.plants."
+              "plant_set('held_out')):", "",
+              "| dynamics | settled median [cm] | in ±2.5 cm [%] | TV median | runaways |",
+              "|---|---|---|---|---|"]
+    for r in e["held_out"]:
+        lines.append(f"| {r['dynamics']} | {_cm(r['settled_median'])} | "
+                     f"{100 * r['within_tol']:.1f} | {r['tv_median']:.1f} | "
+                     f"{r['runaways']}/{r['n']} |")
+    lines += ["", "Load only files you trust: an SB3 zip is unpickled when loaded.", ""]
+    return "\n".join(lines)
+
+
+def ship(name: str, run_dir: str | Path, description: str = "",
+         train_command: str = "", which: str = "best") -> dict[str, Any]:
+    """Export ``run_dir``'s model as ``name`` and write its model card; returns the card."""
+    from agents.policy import export
+
+    run_dir = Path(run_dir)
+    export(run_dir, DIRECTORY, name, which)
+    config = json.loads((run_dir / "config.json").read_text())
+    walls = json.loads((run_dir / "wall.json").read_text())
+    selected = int(np.load(run_dir / "best_timesteps.npy")) if which == "best" else \
+        walls[-1]["to_steps"]
+    pipeline = json.loads((DIRECTORY / f"{name}.json").read_text())["pipeline"]
+    card = {
+        "name": name, "description": description, "pipeline": pipeline,
+        "training": {**config, "timesteps": walls[-1]["to_steps"],
+                     "selected_timesteps": selected,
+                     "wall_seconds": sum(w["wall_seconds"] for w in walls),
+                     "machine": walls[-1]["machine"],
+                     "torch_threads": walls[-1]["torch_threads"], "runs": walls},
+        "commands": [train_command or "(training command not recorded)",
+                     f"python -m agents.ship {name} {run_dir.as_posix()}"],
+        "evaluate_command": f"python -m agents.ship {name} --evaluate-only",
+    }
+    (DIRECTORY / f"{name}.json").write_text(json.dumps(card, indent=1) + "\n")
+    card["evaluation"] = evaluation(name)
+    card["check"] = {"command": f"python -m agents.ship {name} --evaluate-only --quick",
+                     "evaluation": evaluation(name, quick=True)}
+    (DIRECTORY / f"{name}.json").write_text(json.dumps(card, indent=1) + "\n")
+    (DIRECTORY / f"{name}.md").write_text(card_markdown(name, card))
+    curve = run_dir / "tracking.npz"
+    if curve.exists():  # the learning curve, for scripts/learning_curves.py
+        data = np.load(curve)
+        np.savez(DIRECTORY / f"{name}_curve.npz", timesteps=data["timesteps"],
+                 settled_rms=data["settled_rms"], runaways=data["runaways"])
+    return card
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m agents.ship", description=__doc__.split("\n\n")[0])
+    p.add_argument("name")
+    p.add_argument("run_dir", nargs="?")
+    p.add_argument("--which", default="best", choices=("best", "final"))
+    p.add_argument("--description", default="")
+    p.add_argument("--train-command", default="")
+    p.add_argument("--evaluate-only", action="store_true")
+    p.add_argument("--quick", action="store_true", help="with --evaluate-only: the short check")
+    args = p.parse_args(argv)
+    if args.evaluate_only:
+        print(json.dumps(evaluation(args.name, quick=args.quick), indent=1))
+        return 0
+    if args.run_dir is None:
+        p.error("run_dir is required unless --evaluate-only")
+    card = ship(args.name, args.run_dir, args.description, args.train_command, args.which)
+    print(card_markdown(args.name, card))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
