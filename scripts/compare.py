@@ -51,6 +51,8 @@ from agents.evaluation import (
     resolve_task,
 )
 from rowbot_env import metrics as M
+from scripts.agent_study import PLANT_CHOICES, learning_curves, plant_records, plant_table, \
+    user_agents
 
 # ------------------------------------------------------------------- controllers
 MRAC_GAINS = ("k_u", "l_u", "k_omega", "l_omega")
@@ -175,6 +177,12 @@ def build_parser(controllers: Sequence[str], tasks: Sequence[str]) -> argparse.A
                         metavar="METRES",
                         help="half-width of the tolerance band (default: 0.025 m, the nozzle "
                              "margin of the row-crop task)")
+    parser.add_argument("--agent", action="append", default=[], metavar="PATH.zip",
+                        help="add your own SB3 model to the study (repeatable). Loading it "
+                             "unpickles it, which can run code: name only files you trust")
+    parser.add_argument("--plants", default="nominal", choices=PLANT_CHOICES,
+                        help="nominal (the task's robot, over --seeds; default) or a fixed "
+                             "set of randomised plants (held_out: 60, the test set)")
     parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     return parser
@@ -360,6 +368,13 @@ def machine() -> str:
 def main(argv: Sequence[str] | None = None) -> int:
     started = time.perf_counter()
     agents, agents_note = learned_agents()
+    pre = argparse.ArgumentParser(add_help=False)
+    pre.add_argument("--agent", action="append", default=[])
+    try:
+        users = user_agents(pre.parse_known_args(argv)[0].agent)
+    except ValueError as err:
+        build_parser([], []).error(str(err))
+    agents.update({n: Controller(n, n, f, description="user's agent") for n, f in users.items()})
     controllers = {**BASELINES, **agents}
     settings, args = parse_settings(argv, controllers)
     labels = {name: c.label for name, c in controllers.items()}
@@ -377,8 +392,17 @@ def main(argv: Sequence[str] | None = None) -> int:
                                 refresh=False)
             bar.update(1)
 
-        records = evaluate(policies, settings.tasks, settings.dynamics, settings.seeds,
-                           settings.duration, tolerance=settings.tolerance, progress=progress)
+        if args.plants == "nominal":
+            records = evaluate(policies, settings.tasks, settings.dynamics, settings.seeds,
+                               settings.duration, tolerance=settings.tolerance,
+                               progress=progress)
+        else:  # one run per plant of the set; --seeds and --dynamics do not apply
+            from agents.plants import plant_set
+
+            n_runs = len(settings.tasks) * len(policies) * len(plant_set(args.plants))
+            bar.reset(total=n_runs)
+            records = plant_records(policies, settings.tasks, args.plants, settings.duration,
+                                    settings.tolerance, progress)
     for r in records:
         add_theta_metrics(r)
     rows = aggregate(records)
@@ -391,6 +415,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                 + f"; tolerance band ±{100 * settings.tolerance:g} cm. Mean ± std over seeds "
                 "(settled median: the median over seeds; the findings compare it).",
                 "", agents_note, "", markdown_table(rows, labels)]
+    if args.plants != "nominal":
+        sections[2] = (f"Plant set {args.plants!r} (agents.plants.plant_set): "
+                       f"{len({r.config['plant'] for r in records})} randomised plants, each "
+                       "with its own start; run length "
+                       + (f"{settings.duration:g} s." if settings.duration else "two laps."))
+        sections += ["", f"Per plant set ({args.plants}):", "", plant_table(records, labels)]
     thetas = theta_table(records, labels)
     if thetas:
         sections += ["", "Final θ̂ of the adaptive controllers:", "", thetas]
@@ -412,7 +442,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         "findings": findings, "metrics": {k: {"unit": u, "formula": f}
                                           for k, (u, f) in M.METRIC_INFO.items()},
     }, indent=1, default=str) + "\n")
-    figures = write_figures(records, settings, labels, out) if settings.figures else []
+    figures = write_figures(records, settings, labels, out) \
+        if settings.figures and args.plants == "nominal" else []
+    if settings.figures and agents:
+        figures += learning_curves(out)
 
     print(report)
     print("Wrote " + ", ".join(str(p) for p in

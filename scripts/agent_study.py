@@ -1,0 +1,145 @@
+"""The learned agents in the study: user agents, plant sets and learning curves.
+
+Used by ``rowbot-compare`` (:mod:`scripts.compare`):
+
+* :func:`user_agents`: ``--agent PATH.zip`` (repeatable) as controllers, loaded with
+  ``agents.load(path, trust=True)``: naming the file on the command line is the user's
+  explicit choice to trust it;
+* :func:`plant_records` and :func:`plant_table`: ``--plants held_out`` (or
+  ``validation``) runs every controller on a fixed set of randomised plants
+  (:mod:`agents.plants`) instead of the nominal robot, and tabulates per policy and
+  dynamics the median settled error, the time in the band, the runaways and the command
+  total variation;
+* :func:`learning_curve`: one figure per shipped agent, the median settled error on the
+  validation plants against training steps (from ``agents/pretrained/<name>_curve.npz``,
+  written from the run's ``tracking.npz``), the baselines on the same plants as
+  horizontal lines. Also ``python -m scripts.agent_study --out DIR``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+if __package__ in (None, ""):  # run as a file
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import numpy as np
+
+from agents.plants import PLANT_SETS, evaluate_plants, plant_summary
+
+PLANT_CHOICES = ("nominal", *PLANT_SETS)
+
+
+def user_agents(paths: Sequence[str]) -> dict[str, Callable[[Any], Any]]:
+    """Policy factories for the user's own SB3 zips, by file stem (``ValueError`` for a
+    missing file or a clash of names)."""
+    import agents
+
+    found: dict[str, Callable[[Any], Any]] = {}
+    for path in paths:
+        p = Path(path)
+        if not p.is_file() or p.suffix != ".zip":
+            raise ValueError(f"--agent must name an existing SB3 .zip file, got {path!r}")
+        name = f"user:{p.stem}"
+        if name in found:
+            raise ValueError(f"two --agent files are named {p.stem!r}; rename one")
+        found[name] = lambda env, p=p: agents.load(str(p), env, trust=True)
+    return found
+
+
+def plant_records(policies: Mapping[str, Any], tasks: Sequence[str], plants: str,
+                  duration: float | None, tolerance: float,
+                  progress: Callable[[Any], None] | None = None) -> list[Any]:
+    """Every policy on every plant of the set ``plants``, for each task."""
+    records = []
+    for task in tasks:
+        records += evaluate_plants(policies, plants, task, duration, tolerance, progress)
+    return records
+
+
+def plant_table(records: Sequence[Any], labels: Mapping[str, str]) -> str:
+    """Markdown: per policy and dynamics, the plant-set metrics of
+    :func:`agents.plants.plant_summary`."""
+    lines = ["| dynamics | controller | plants | settled median [cm] | in ±2.5 cm [%] | "
+             "runaways | TV median | RMS median [cm] |", "|" + "---|" * 8]
+    rows = sorted(plant_summary(records), key=lambda r: (r["dynamics"] == "all", r["dynamics"]))
+    for r in rows:
+        lines.append(f"| {r['dynamics']} | {labels.get(r['policy'], r['policy'])} | {r['n']} | "
+                     f"{100 * r['settled_median']:.3f} | {100 * r['within_tol']:.1f} | "
+                     f"{r['runaways']} | {r['tv_median']:.1f} | {100 * r['rms_median']:.2f} |")
+    return "\n".join(lines)
+
+
+def baseline_levels(names: Sequence[str] = ("kinematic", "dynamic", "adaptive_dynamic",
+                                             "mrac")) -> dict[str, float]:
+    """Median settled error of each baseline on the validation plants (the curves' set)."""
+    import baselines
+
+    policies = {n: (lambda env, n=n: baselines.make(n, env)) for n in names}
+    rows = plant_summary(evaluate_plants(policies, "validation"))
+    return {r["policy"]: r["settled_median"] for r in rows if r["dynamics"] == "all"}
+
+
+def learning_curve(name: str, out: Path, levels: Mapping[str, float]) -> Path | None:
+    """The learning-curve figure of the shipped agent ``name`` (``None`` without a curve)."""
+    from agents.pretrained import DIRECTORY
+
+    path = DIRECTORY / f"{name}_curve.npz"
+    if not path.exists():
+        return None
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    data = np.load(path)
+    steps = data["timesteps"]
+    median = np.median(data["settled_rms"], axis=1)
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.semilogy(steps, 100 * median, "o-", color="k", label=f"{name} (median)")
+    runaway = data["runaways"] > 0
+    if runaway.any():
+        ax.semilogy(steps[runaway], 100 * median[runaway], "x", color="r", ms=9,
+                    label="evaluation with runaways")
+    for (baseline, level), color in zip(levels.items(), plt.cm.tab10.colors):
+        ax.axhline(100 * level, ls="--", color=color, label=baseline)
+    ax.set_xlabel("training steps")
+    ax.set_ylabel("median settled RMS error [cm]")
+    ax.set_title(f"{name}: validation plants ({len(data['settled_rms'][0])})")
+    ax.legend(fontsize=8)
+    ax.grid(True, which="both", alpha=0.3)
+    fig.tight_layout()
+    out.mkdir(parents=True, exist_ok=True)
+    target = out / f"learning_{name}.png"
+    fig.savefig(target, dpi=110)
+    plt.close(fig)
+    return target
+
+
+def learning_curves(out: Path) -> list[Path]:
+    """One learning-curve figure per shipped agent in ``out``."""
+    from agents.pretrained import available
+
+    names = available()
+    if not names:
+        return []
+    levels = baseline_levels()
+    return [p for p in (learning_curve(n, out, levels) for n in names) if p is not None]
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m scripts.agent_study",
+                                description="learning-curve figures of the shipped agents")
+    p.add_argument("--out", default="results", help="output folder (default results/)")
+    args = p.parse_args(argv)
+    for path in learning_curves(Path(args.out)):
+        print(f"Wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
