@@ -1,0 +1,249 @@
+"""Learned agents: training (rowbot-train, RL Zoo), resume, residual wrapper, plant sets,
+loading and the shipped agents' model cards. Kept short: a few hundred steps per run."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+import agents  # noqa: E402
+import baselines  # noqa: E402
+import rowbot_env  # noqa: E402
+from agents import plants, pretrained  # noqa: E402
+from agents.train import load_hyperparams, parse_override, train  # noqa: E402
+from agents.wrappers import ResidualWrapper  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+SHORT = {"env_kwargs": {"max_episode_steps": 40}, "policy_kwargs": {"net_arch": [16]},
+         "batch_size": 32}
+"""Short episodes, so that a few hundred steps hold several (and validations are quick),
+and a tiny network."""
+
+
+def small(**extra):
+    return {**SHORT, **extra}
+
+
+# ------------------------------------------------------------------------- plants
+def test_plant_sets_are_fixed_disjoint_and_balanced():
+    held, val = plants.plant_set("held_out"), plants.plant_set("validation")
+    assert len(held) >= 50 and held == plants.plant_set("held_out")
+    seeds = [p.seed for p in held] + [p.seed for p in val]
+    assert len(set(seeds)) == len(seeds) and min(seeds) >= plants.MAX_TRAINING_SEED
+    assert {p.dynamics for p in held} == {"slow", "fast"}
+    assert sum(p.dynamics == "slow" for p in held) == len(held) // 2
+    with pytest.raises(ValueError, match="unknown plant set 'nope'.*held_out"):
+        plants.plant_set("nope")
+
+
+def test_random_plant_is_seeded_and_rejects_held_out_seeds():
+    def draws(seed):
+        env = plants.RandomPlant(gym.make(rowbot_env.FIGURE_EIGHT_ID))
+        first = env.reset(seed=seed)[1]["plant"]
+        return first, env.reset()[1]["plant"], env.unwrapped.config["theta"]
+
+    a, b = draws(3), draws(3)
+    assert a == b and a[0] != a[1] and tuple(a[2]) == tuple(a[1]["theta"])
+    env = plants.RandomPlant(gym.make(rowbot_env.FIGURE_EIGHT_ID))
+    with pytest.raises(ValueError, match="training seed"):
+        env.reset(seed=plants.MAX_TRAINING_SEED)
+    with pytest.raises(ValueError, match="spread"):
+        plants.RandomPlant(gym.make(rowbot_env.FIGURE_EIGHT_ID), spread=-1)
+
+
+# ----------------------------------------------------------------------- residual
+def test_residual_zero_action_is_the_baseline():
+    env = ResidualWrapper(gym.make(rowbot_env.FIGURE_EIGHT_ID, dynamics="slow"),
+                          baseline="adaptive_dynamic")
+    ref_env = gym.make(rowbot_env.FIGURE_EIGHT_ID, dynamics="slow")
+    controller = baselines.make("adaptive_dynamic", ref_env)
+    obs, _ = env.reset(seed=1)
+    ref_obs, _ = ref_env.reset(seed=1)
+    assert obs.shape == (ref_obs.size + 2,) and env.observation_space.contains(obs) is not None
+    for k in range(30):
+        command, _ = controller.predict(ref_obs, episode_start=k == 0)
+        obs, *_, info = env.step(np.zeros(2))
+        ref_obs, *_ = ref_env.step(command)
+        np.testing.assert_allclose(info["command"], command, atol=1e-6)
+    np.testing.assert_allclose(obs[:-2], ref_obs)
+    with pytest.raises(ValueError, match="baseline must be one of"):
+        ResidualWrapper(gym.make(rowbot_env.FIGURE_EIGHT_ID), baseline="pid")
+    with pytest.raises(ValueError, match="scale"):
+        ResidualWrapper(gym.make(rowbot_env.FIGURE_EIGHT_ID), scale=(0.1, -1))
+
+
+# ------------------------------------------------------------------------- config
+def test_config_errors_name_the_key():
+    with pytest.raises(ValueError, match=r"unknown key\(s\) \['learning_starts'\]"):
+        load_hyperparams(ROOT / "agents/configs/ppo.yml", rowbot_env.FIGURE_EIGHT_ID, "ppo",
+                         {"learning_starts": 10})
+    with pytest.raises(ValueError, match="has no entry for 'RowBot/Nope-v0'"):
+        load_hyperparams(ROOT / "agents/configs/ppo.yml", "RowBot/Nope-v0", "ppo")
+    assert parse_override("learning_rate:3e-4") == ("learning_rate", 3e-4)
+    assert parse_override("net:[64, 64]") == ("net", [64, 64])
+    with pytest.raises(ValueError, match="key:value"):
+        parse_override("n_envs=4")
+
+
+# ----------------------------------------------------------------------- training
+@pytest.mark.parametrize("algo,conf", [("ppo", "ppo"), ("sac", "sac"), ("td3", "td3"),
+                                       ("sac", "residual_sac")])
+def test_smoke_training(tmp_path, algo, conf):
+    extra = {"n_steps": 64, "n_envs": 2, "n_epochs": 1} if algo == "ppo" \
+        else {"learning_starts": 100, "n_envs": 2}
+    result = train(algo, conf_file=ROOT / f"agents/configs/{conf}.yml",
+                   overrides=small(**extra), n_timesteps=400, log_folder=tmp_path,
+                   eval_freq=200, save_freq=200)
+    run = result.run_dir
+    assert result.model.num_timesteps >= 400
+    assert (run / "best_model.zip").exists() and (run / "tracking.npz").exists()
+    assert (run / "best_vecnormalize.pkl").exists()
+    assert not list(run.rglob("*.tmp.*"))
+    if algo != "ppo":
+        assert len(list((run / "checkpoints").glob("*replay_buffer*"))) == 1
+
+
+def test_native_vector_env_without_wrappers(tmp_path):
+    result = train("ppo", overrides=small(env_wrapper=None, n_steps=32, n_envs=4, n_epochs=1),
+                   n_timesteps=128, log_folder=tmp_path, eval_freq=0, save_freq=0)
+    assert type(result.model.get_env().unwrapped).__name__ == "SB3VecEnv"
+
+
+class Interrupt(Exception):
+    pass
+
+
+def test_interrupted_run_resumes_from_its_last_checkpoint(tmp_path):
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class Stop(BaseCallback):
+        def _on_step(self):
+            if self.num_timesteps >= 700:
+                raise Interrupt
+            return True
+
+    kw = dict(overrides=small(learning_starts=50, n_envs=1), log_folder=tmp_path,
+              eval_freq=300, save_freq=250)
+    with pytest.raises(Interrupt):
+        train("sac", n_timesteps=1000, callbacks=[Stop()], **kw)
+    result = train("sac", n_timesteps=1000, **kw)
+    assert result.resumed_from == 500
+    assert result.model.num_timesteps == 1000
+    walls = json.loads((result.run_dir / "wall.json").read_text())
+    assert [w["from_steps"] for w in walls] == [0, 500]
+    curve = np.load(result.run_dir / "tracking.npz")["timesteps"]
+    assert curve.tolist() == sorted(set(curve.tolist())) and curve[0] == 300
+    with pytest.raises(FileExistsError, match="holds checkpoints"):
+        train("sac", n_timesteps=1000, resume=False, **kw)
+    with pytest.raises(ValueError, match="other settings"):
+        train("sac", n_timesteps=1000, **{**kw, "overrides": small(learning_starts=60,
+                                                                   n_envs=1)})
+
+
+def test_rl_zoo_trains_with_our_config(tmp_path):
+    cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", "sac", "--env",
+           rowbot_env.FIGURE_EIGHT_ID, "--gym-packages", "rowbot_env", "--conf-file",
+           str(ROOT / "agents/configs/sac.yml"), "-n", "300", "--eval-freq", "-1",
+           "-f", str(tmp_path), "--seed", "0"]
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": "1"}
+    done = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert list(tmp_path.rglob("RowBot*FigureEight-v0.zip"))
+
+
+# -------------------------------------------------------------------- load, ship
+def test_save_load_round_trip_and_agent_policy(tmp_path):
+    from agents.policy import export, load_model
+
+    result = train("sac", conf_file=ROOT / "agents/configs/residual_sac.yml",
+                   overrides=small(learning_starts=50, n_envs=1, frame_stack=2),
+                   n_timesteps=300, log_folder=tmp_path, eval_freq=150, save_freq=0)
+    model = result.model
+    model.save(tmp_path / "copy.zip")
+    again = load_model(tmp_path / "copy.zip")
+    x = np.random.default_rng(0).normal(size=(16, model.observation_space.shape[0]))
+    np.testing.assert_array_equal(model.predict(x.astype(np.float32), deterministic=True)[0],
+                                  again.predict(x.astype(np.float32), deterministic=True)[0])
+    agent = export(result.run_dir, tmp_path / "ship", "mine")
+    assert agent.residual is not None and agent.stack == 2
+    with pytest.raises(PermissionError, match="trust=True"):
+        agents.load(str(tmp_path / "ship" / "mine.zip"))
+    mine = agents.load(str(tmp_path / "ship" / "mine.zip"), trust=True)
+    env = gym.make(rowbot_env.FIGURE_EIGHT_ID)
+    obs, _ = env.reset(seed=0)
+    for k in range(20):
+        a, _ = agent.predict(obs[None], episode_start=np.array([k == 0]))
+        b, _ = mine.predict(obs, episode_start=k == 0)
+        np.testing.assert_array_equal(a[0], b)
+        obs, *_ = env.step(b)
+    with pytest.raises(ValueError, match="unknown agent 'nope'"):
+        agents.load("nope")
+
+
+@pytest.mark.parametrize("name", pretrained.available())
+def test_shipped_agent_matches_its_sb3_model(name):
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecFrameStack, VecNormalize
+
+    agent = pretrained.load(name)
+    card = pretrained.card(name)
+    assert {"pipeline", "training", "evaluation", "commands", "check"} <= set(card)
+    assert (pretrained.DIRECTORY / f"{name}.md").exists()
+    assert (pretrained.DIRECTORY / f"{name}.zip").stat().st_size < 2_000_000
+    # record the raw observations of a run of the agent, then compare with SB3's pipeline
+    env = gym.make(card["pipeline"]["env_id"], dynamics="slow")
+    obs, _ = env.reset(seed=5)
+    recorded = [obs]
+    for k in range(60):
+        action, _ = agent.predict(obs, episode_start=k == 0)
+        obs, *_ = env.step(action)
+        recorded.append(obs)
+    pipe = card["pipeline"]
+
+    def make():
+        e = gym.make(pipe["env_id"], dynamics="slow")
+        return ResidualWrapper(e, **pipe["residual"]) if pipe["residual"] else e
+
+    venv = DummyVecEnv([make])
+    if pipe["frame_stack"] and pipe["frame_stack"] > 1:
+        venv = VecFrameStack(venv, pipe["frame_stack"])
+    if agent.norm is not None:
+        venv = VecNormalize(venv, training=False, norm_reward=False,
+                            clip_obs=float(agent.norm["clip_obs"]),
+                            epsilon=float(agent.norm["epsilon"]))
+        venv.obs_rms.mean, venv.obs_rms.var = agent.norm["mean"], agent.norm["var"]
+    venv.seed(5)
+    x = venv.reset()
+    fresh = pretrained.load(name)
+    for k in range(60):
+        sb3_action, _ = agent.model.predict(x, deterministic=True)
+        command, _ = fresh.predict(recorded[k], episode_start=k == 0)
+        if pipe["residual"]:
+            inner = venv
+            while not isinstance(inner, DummyVecEnv):
+                inner = inner.venv
+            sb3_command = inner.envs[0].residual.command(inner.envs[0]._base, sb3_action)[0]
+        else:
+            sb3_command = np.clip(sb3_action[0], env.action_space.low, env.action_space.high)
+        np.testing.assert_allclose(command, sb3_command, atol=1e-5)
+        x, *_ = venv.step(sb3_action)
+
+
+def test_model_card_check_is_regenerated_by_its_command():
+    names = pretrained.available()
+    if not names:
+        pytest.skip("no shipped agent")
+    from agents.ship import evaluation
+
+    card = pretrained.card(names[0])
+    assert card["check"]["command"].endswith("--evaluate-only --quick")
+    again = json.loads(json.dumps(evaluation(names[0], quick=True)))
+    assert again == card["check"]["evaluation"]
