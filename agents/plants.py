@@ -8,7 +8,8 @@ around the paper's robot and the published sets of :data:`rowbot_env.THETA_PRESE
 Three disjoint uses, with disjoint seeds:
 
 * **training**: :class:`RandomPlant` draws a new plant at every ``reset`` from a generator
-  seeded by the first ``reset(seed=s)``, with ``s`` < :data:`MAX_TRAINING_SEED`;
+  seeded by the first ``reset(seed=s)``; the start seeds it draws are below
+  :data:`MAX_TRAINING_SEED` whatever ``s``;
 * **validation** (checkpoint selection): the fixed set ``plant_set("validation")``;
 * **held-out test**: the fixed set ``plant_set("held_out")`` (60 plants), whose start
   seeds are >= :data:`MAX_TRAINING_SEED` and never used in training or validation.
@@ -199,9 +200,6 @@ class RandomPlant(gym.Wrapper):
             self._next += self._stride
         else:
             if seed is not None:
-                if not 0 <= int(seed) < MAX_TRAINING_SEED:
-                    raise ValueError(f"a training seed must be in [0, {MAX_TRAINING_SEED}) "
-                                     f"(the fixed plant sets use the seeds above), got {seed}")
                 self._rng = np.random.default_rng([int(seed), 0x91A47])
             elif self._rng is None:
                 self._rng = np.random.default_rng()

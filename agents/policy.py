@@ -121,11 +121,29 @@ class AgentPolicy:
         obs = np.asarray(observation)
         single = obs.ndim == 1
         x, base = self.features(obs[None] if single else obs, episode_start)
-        action, _ = self.model.predict(x, deterministic=deterministic)
-        action = np.asarray(action, dtype=np.float32).reshape(-1, 2)
+        action = self._act(x, deterministic)
         if self.residual is not None:
             action = self.residual.command(base, action)
         return (action[0] if single else action), state
+
+    def _act(self, x: np.ndarray, deterministic: bool) -> np.ndarray:
+        """``model.predict(x, deterministic)`` for a flat Box, without its per-call
+        ``set_training_mode`` and checks (a third of the time of a step): the same
+        ``_predict``, then the same unscaling (squashed policies) or clipping."""
+        import torch
+
+        policy = self.model.policy
+        if policy.training:
+            policy.set_training_mode(False)
+        with torch.no_grad():
+            action = policy._predict(torch.as_tensor(x, device=policy.device),
+                                     deterministic=deterministic).cpu().numpy()
+        action = action.reshape(-1, *self.model.action_space.shape)
+        if policy.squash_output:
+            action = policy.unscale_action(action)
+        else:
+            action = np.clip(action, self.model.action_space.low, self.model.action_space.high)
+        return np.asarray(action, dtype=np.float32).reshape(-1, 2)
 
     def __repr__(self) -> str:
         return f"AgentPolicy({self.name!r}, {self.pipeline['algo']}, residual=" \
@@ -153,12 +171,22 @@ def _algo_of(path: Path, algo: str | None) -> str:
     raise ValueError(f"cannot tell the algorithm of {path}; pass algo='ppo'|'sac'|'td3'")
 
 
-def load_model(path: str | Path, algo: str | None = None) -> Any:
-    """The SB3 model in ``path`` (CPU). Unpickles: only for trusted files."""
+_MODELS: dict[tuple[str, float, str], Any] = {}
+
+
+def load_model(path: str | Path, algo: str | None = None, cache: bool = False) -> Any:
+    """The SB3 model in ``path`` (CPU). Unpickles: only for trusted files. ``cache``:
+    reuse the model loaded from the same unchanged file (policies only read it)."""
     from agents.train import algo_class
 
-    path = Path(path)
-    return algo_class(_algo_of(path, algo)).load(path, device="cpu")
+    path = Path(path).resolve()
+    key = (str(path), path.stat().st_mtime, algo or "")
+    if cache and key in _MODELS:
+        return _MODELS[key]
+    model = algo_class(_algo_of(path, algo)).load(path, device="cpu")
+    if cache:
+        _MODELS[key] = model
+    return model
 
 
 def load_shipped(directory: str | Path, name: str, env: Any = None) -> AgentPolicy:
@@ -168,7 +196,7 @@ def load_shipped(directory: str | Path, name: str, env: Any = None) -> AgentPoli
     pipeline = card["pipeline"]
     npz = directory / f"{name}.npz"
     normalization = dict(np.load(npz)) if npz.exists() else None
-    model = load_model(directory / f"{name}.zip", pipeline["algo"])
+    model = load_model(directory / f"{name}.zip", pipeline["algo"], cache=True)
     if env is None and pipeline["residual"] is not None:
         import gymnasium as gym
 

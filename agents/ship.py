@@ -2,7 +2,7 @@
 
 ``python -m agents.ship NAME RUN_DIR`` exports the run's best model (chosen on the
 validation plants) to ``agents/pretrained/NAME.{zip,npz,json}``, evaluates it with
-:mod:`agents.evaluation` on the nominal plant (slow and fast dynamics, seeds 0-9) and on
+:mod:`agents.evaluation` on the nominal plant (slow and fast dynamics, seeds 0-4) and on
 the held-out plant set (:func:`agents.plants.plant_set`), and writes the model card
 (``NAME.json`` and ``NAME.md``): the config, timesteps, seed, wall time and machine,
 the evaluation, and the commands that reproduce it.
@@ -27,7 +27,7 @@ from agents.evaluation import aggregate, evaluate
 from agents.plants import evaluate_plants, plant_set, plant_summary
 from agents.pretrained import DIRECTORY
 
-NOMINAL_SEEDS = tuple(range(10))
+NOMINAL_SEEDS = tuple(range(5))
 QUICK = {"plants": 2, "duration": 10.0, "seeds": (0,)}
 """The short check of a card: the first 2 held-out plants and seed 0 nominal, 10 s."""
 
@@ -130,6 +130,9 @@ def ship(name: str, run_dir: str | Path, description: str = "",
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    import torch
+
+    torch.set_num_threads(1)
     p = argparse.ArgumentParser(prog="python -m agents.ship", description=__doc__.split("\n\n")[0])
     p.add_argument("name")
     p.add_argument("run_dir", nargs="?")

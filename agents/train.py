@@ -39,6 +39,7 @@ import json
 import math
 import platform
 import re
+import signal
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -422,7 +423,7 @@ def train(algo: str, env_id: str = rowbot_env.FIGURE_EIGHT_ID, *,
     if progress:
         cbs.append(ProgressBarCallback())
     cbs.extend(callbacks)
-    started = time.perf_counter()
+    started, cpu_started = time.perf_counter(), time.process_time()
     try:
         if total > start_steps:
             model.learn(total - start_steps, callback=CallbackList(cbs),
@@ -432,7 +433,9 @@ def train(algo: str, env_id: str = rowbot_env.FIGURE_EIGHT_ID, *,
         log = run_dir / "wall.json"
         history = json.loads(log.read_text()) if log.exists() else []
         history.append({"from_steps": start_steps, "to_steps": int(model.num_timesteps),
-                        "wall_seconds": round(wall, 1), "machine": machine(),
+                        "wall_seconds": round(wall, 1),
+                        "cpu_seconds": round(time.process_time() - cpu_started, 1),
+                        "machine": machine(),
                         "torch_threads": torch_threads})
         log.write_text(json.dumps(history, indent=1) + "\n")
     model.save(run_dir / "final_model.zip")
@@ -470,6 +473,8 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    # a kill (SIGTERM) unwinds like Ctrl-C, so the run's wall time is still recorded
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(128 + signal.SIGTERM))
     try:
         overrides = dict(parse_override(item) for item in args.hyperparams)
         result = train(args.algo, args.env, conf_file=args.conf_file, overrides=overrides,

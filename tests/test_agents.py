@@ -45,7 +45,7 @@ def test_plant_sets_are_fixed_disjoint_and_balanced():
         plants.plant_set("nope")
 
 
-def test_random_plant_is_seeded_and_rejects_held_out_seeds():
+def test_random_plant_is_seeded_and_trains_below_the_held_out_seeds():
     def draws(seed):
         env = plants.RandomPlant(gym.make(rowbot_env.FIGURE_EIGHT_ID))
         first = env.reset(seed=seed)[1]["plant"]
@@ -54,8 +54,8 @@ def test_random_plant_is_seeded_and_rejects_held_out_seeds():
     a, b = draws(3), draws(3)
     assert a == b and a[0] != a[1] and tuple(a[2]) == tuple(a[1]["theta"])
     env = plants.RandomPlant(gym.make(rowbot_env.FIGURE_EIGHT_ID))
-    with pytest.raises(ValueError, match="training seed"):
-        env.reset(seed=plants.MAX_TRAINING_SEED)
+    env.reset(seed=2**32 - 1)  # RL Zoo's random seeds are this large
+    assert all(env.reset()[1]["plant"]["seed"] < plants.MAX_TRAINING_SEED for _ in range(20))
     with pytest.raises(ValueError, match="spread"):
         plants.RandomPlant(gym.make(rowbot_env.FIGURE_EIGHT_ID), spread=-1)
 
