@@ -33,6 +33,7 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import copy
 import importlib
 import inspect
 import json
@@ -272,7 +273,7 @@ def action_noise(params: Mapping[str, Any], n_actions: int) -> Any:
 def algo_kwargs(params: Mapping[str, Any]) -> dict[str, Any]:
     """The algorithm's keywords of a config: Zoo's schedules (``lin_3e-4``) as callables,
     ``policy_kwargs`` evaluated, ``train_freq`` lists as tuples."""
-    kwargs = {k: v for k, v in params.items() if k not in ZOO_KEYS}
+    kwargs = {k: copy.deepcopy(v) for k, v in params.items() if k not in ZOO_KEYS}
     for key in ("learning_rate", "clip_range", "clip_range_vf"):
         value = kwargs.get(key)
         if isinstance(value, str):
@@ -281,7 +282,8 @@ def algo_kwargs(params: Mapping[str, Any]) -> dict[str, Any]:
                 raise ValueError(f"{key} must be a number or 'lin_<start>', got {value!r}")
             kwargs[key] = (lambda s: lambda progress: progress * s)(float(start))
     if "policy_kwargs" in params:
-        kwargs["policy_kwargs"] = _eval_string("policy_kwargs", params["policy_kwargs"])
+        kwargs["policy_kwargs"] = copy.deepcopy(_eval_string("policy_kwargs",
+                                                             params["policy_kwargs"]))
     if isinstance(kwargs.get("train_freq"), list):
         kwargs["train_freq"] = tuple(kwargs["train_freq"])
     return kwargs

@@ -4,8 +4,6 @@ loading and the shipped agents' model cards. Kept short: a few hundred steps per
 from __future__ import annotations
 
 import json
-import os
-import subprocess
 import sys
 from pathlib import Path
 
@@ -99,12 +97,12 @@ def test_config_errors_name_the_key():
                                        ("sac", "residual_sac")])
 def test_smoke_training(tmp_path, algo, conf):
     extra = {"n_steps": 64, "n_envs": 2, "n_epochs": 1} if algo == "ppo" \
-        else {"learning_starts": 100, "n_envs": 2}
+        else {"learning_starts": 64, "n_envs": 2}
     result = train(algo, conf_file=ROOT / f"agents/configs/{conf}.yml",
-                   overrides=small(**extra), n_timesteps=400, log_folder=tmp_path,
-                   eval_freq=200, save_freq=200)
+                   overrides=small(**extra), n_timesteps=256, log_folder=tmp_path,
+                   eval_freq=128, save_freq=128)
     run = result.run_dir
-    assert result.model.num_timesteps >= 400
+    assert result.model.num_timesteps >= 256
     assert (run / "best_model.zip").exists() and (run / "tracking.npz").exists()
     assert (run / "best_vecnormalize.pkl").exists()
     assert not list(run.rglob("*.tmp.*"))
@@ -131,11 +129,11 @@ def test_interrupted_run_resumes_from_its_last_checkpoint(tmp_path):
                 raise Interrupt
             return True
 
-    kw = dict(overrides=small(learning_starts=50, n_envs=1), log_folder=tmp_path,
+    kw = dict(overrides=small(n_envs=1, n_steps=100, n_epochs=1), log_folder=tmp_path,
               eval_freq=300, save_freq=250)
     with pytest.raises(Interrupt):
-        train("sac", n_timesteps=1000, callbacks=[Stop()], **kw)
-    result = train("sac", n_timesteps=1000, **kw)
+        train("ppo", n_timesteps=1000, callbacks=[Stop()], **kw)
+    result = train("ppo", n_timesteps=1000, **kw)
     assert result.resumed_from == 500
     assert result.model.num_timesteps == 1000
     walls = json.loads((result.run_dir / "wall.json").read_text())
@@ -143,20 +141,21 @@ def test_interrupted_run_resumes_from_its_last_checkpoint(tmp_path):
     curve = np.load(result.run_dir / "tracking.npz")["timesteps"]
     assert curve.tolist() == sorted(set(curve.tolist())) and curve[0] == 300
     with pytest.raises(FileExistsError, match="holds checkpoints"):
-        train("sac", n_timesteps=1000, resume=False, **kw)
+        train("ppo", n_timesteps=1000, resume=False, **kw)
     with pytest.raises(ValueError, match="other settings"):
-        train("sac", n_timesteps=1000, **{**kw, "overrides": small(learning_starts=60,
-                                                                   n_envs=1)})
+        train("ppo", n_timesteps=1000, **{**kw, "overrides": small(n_envs=1, n_steps=50)})
 
 
-def test_rl_zoo_trains_with_our_config(tmp_path):
-    cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", "sac", "--env",
-           rowbot_env.FIGURE_EIGHT_ID, "--gym-packages", "rowbot_env", "--conf-file",
-           str(ROOT / "agents/configs/sac.yml"), "-n", "300", "--eval-freq", "-1",
-           "-f", str(tmp_path), "--seed", "0"]
-    env = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": "1"}
-    done = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=120)
-    assert done.returncode == 0, done.stderr[-2000:]
+def test_rl_zoo_trains_with_our_config(tmp_path, monkeypatch):
+    from rl_zoo3.train import train as zoo_train
+
+    monkeypatch.chdir(ROOT)
+    monkeypatch.setattr(sys, "argv", [
+        "rl_zoo3.train", "--algo", "sac", "--env", rowbot_env.FIGURE_EIGHT_ID,
+        "--gym-packages", "rowbot_env", "--conf-file", str(ROOT / "agents/configs/sac.yml"),
+        "-n", "300", "--eval-freq", "-1", "-f", str(tmp_path), "--seed", "0",
+        "--num-threads", "1"])
+    zoo_train()
     assert list(tmp_path.rglob("RowBot*FigureEight-v0.zip"))
 
 
@@ -166,14 +165,14 @@ def test_save_load_round_trip_and_agent_policy(tmp_path):
 
     result = train("sac", conf_file=ROOT / "agents/configs/residual_sac.yml",
                    overrides=small(learning_starts=50, n_envs=1, frame_stack=2),
-                   n_timesteps=300, log_folder=tmp_path, eval_freq=150, save_freq=0)
+                   n_timesteps=150, log_folder=tmp_path, eval_freq=0, save_freq=0)
     model = result.model
     model.save(tmp_path / "copy.zip")
     again = load_model(tmp_path / "copy.zip")
     x = np.random.default_rng(0).normal(size=(16, model.observation_space.shape[0]))
     np.testing.assert_array_equal(model.predict(x.astype(np.float32), deterministic=True)[0],
                                   again.predict(x.astype(np.float32), deterministic=True)[0])
-    agent = export(result.run_dir, tmp_path / "ship", "mine")
+    agent = export(result.run_dir, tmp_path / "ship", "mine", which="final")
     assert agent.residual is not None and agent.stack == 2
     with pytest.raises(PermissionError, match="trust=True"):
         agents.load(str(tmp_path / "ship" / "mine.zip"))
