@@ -421,12 +421,13 @@ def main(argv: Sequence[str] | None = None) -> int:
                        "with its own start; run length "
                        + (f"{settings.duration:g} s." if settings.duration else "two laps."))
         sections += ["", f"Per plant set ({args.plants}):", "", plant_table(records, labels)]
-    thetas = theta_table(records, labels)
+    nominal = args.plants == "nominal"  # θ̂ and the paper's findings are about one robot
+    thetas = theta_table(records, labels) if nominal else ""
     if thetas:
         sections += ["", "Final θ̂ of the adaptive controllers:", "", thetas]
     findings: dict[str, list[dict[str, Any]]] = {}
-    sections += ["", "## Findings", ""]
-    for task in settings.tasks:
+    sections += ["", "## Findings", ""] if nominal else []
+    for task in settings.tasks if nominal else []:
         task_rows = [r for r in rows if r["task"] == task]
         found = check_findings(task_rows, ROLES)
         findings[task] = [asdict(f) for f in found]
