@@ -5,7 +5,8 @@ The N robots run in one batched core (``gym.make_vec(..., vectorization_mode=
 :func:`agents.sb3_vec.make_sb3_vec_env` (SAME_STEP autoreset) and ``VecMonitor``
 (episode returns in the log).
 Saves the model as ``<out>/ppo_<task>.zip`` and the settings and the final evaluation
-as ``<out>/ppo_<task>.json``. A modest baseline agent: tuned agents are a later issue.
+as ``<out>/ppo_<task>.json``. A minimal example: ``rowbot-train`` (:mod:`agents.train`)
+is the full training command (configs, checkpoints, resume, validation plants).
 
 Usage: ``python scripts/train.py --quick`` (seconds), ``python scripts/train.py
 --timesteps 200000 --n-envs 16 --seed 0 --out results/agents``.
