@@ -120,11 +120,11 @@ def learning_curve(name: str, out: Path, levels: Mapping[str, float]) -> Path | 
     return target
 
 
-def learning_curves(out: Path) -> list[Path]:
-    """One learning-curve figure per shipped agent in ``out``."""
+def learning_curves(out: Path, names: Sequence[str] | None = None) -> list[Path]:
+    """One learning-curve figure per shipped agent (of ``names``, default all) in ``out``."""
     from agents.pretrained import available
 
-    names = available()
+    names = [n for n in (available() if names is None else names) if n in available()]
     if not names:
         return []
     levels = baseline_levels()

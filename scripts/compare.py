@@ -445,8 +445,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     }, indent=1, default=str) + "\n")
     figures = write_figures(records, settings, labels, out) \
         if settings.figures and args.plants == "nominal" else []
-    if settings.figures and agents:
-        figures += learning_curves(out)
+    if settings.figures and set(agents) & set(settings.controllers):
+        figures += learning_curves(out, [n for n in settings.controllers if n in agents])
 
     print(report)
     print("Wrote " + ", ".join(str(p) for p in

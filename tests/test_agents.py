@@ -4,6 +4,8 @@ loading and the shipped agents' model cards. Kept short: a few hundred steps per
 from __future__ import annotations
 
 import json
+import os
+import subprocess
 import sys
 from pathlib import Path
 
@@ -146,16 +148,15 @@ def test_interrupted_run_resumes_from_its_last_checkpoint(tmp_path):
         train("ppo", n_timesteps=1000, **{**kw, "overrides": small(n_envs=1, n_steps=50)})
 
 
-def test_rl_zoo_trains_with_our_config(tmp_path, monkeypatch):
-    from rl_zoo3.train import train as zoo_train
-
-    monkeypatch.chdir(ROOT)
-    monkeypatch.setattr(sys, "argv", [
-        "rl_zoo3.train", "--algo", "sac", "--env", rowbot_env.FIGURE_EIGHT_ID,
-        "--gym-packages", "rowbot_env", "--conf-file", str(ROOT / "agents/configs/sac.yml"),
-        "-n", "300", "--eval-freq", "-1", "-f", str(tmp_path), "--seed", "0",
-        "--num-threads", "1"])
-    zoo_train()
+def test_rl_zoo_trains_with_our_config(tmp_path):
+    # a subprocess: RL Zoo patches gymnasium's TimeLimit when imported
+    cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", "sac", "--env",
+           rowbot_env.FIGURE_EIGHT_ID, "--gym-packages", "rowbot_env", "--conf-file",
+           str(ROOT / "agents/configs/sac.yml"), "-n", "300", "--eval-freq", "-1",
+           "-f", str(tmp_path), "--seed", "0", "--num-threads", "1"]
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    done = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
     assert list(tmp_path.rglob("RowBot*FigureEight-v0.zip"))
 
 
@@ -246,3 +247,22 @@ def test_model_card_check_is_regenerated_by_its_command():
     assert card["check"]["command"].endswith("--evaluate-only --quick")
     again = json.loads(json.dumps(evaluation(names[0], quick=True)))
     assert again == card["check"]["evaluation"]
+
+
+def test_compare_runs_shipped_and_user_agents_on_a_plant_set(tmp_path, capsys):
+    from scripts import compare
+
+    names = pretrained.available()
+    if not names:
+        pytest.skip("no shipped agent")
+    mine = tmp_path / "mine.zip"
+    mine.write_bytes((pretrained.DIRECTORY / "ppo.zip").read_bytes())
+    assert compare.main(["--plants", "validation", "--duration", "2", "--no-figures",
+                         "--no-progress", "--out", str(tmp_path / "out"), "--agent", str(mine),
+                         "--controllers", "adaptive_dynamic", names[0], "user:mine"]) == 0
+    table = (tmp_path / "out" / "table.md").read_text()
+    assert "Per plant set (validation)" in table and "| all | user:mine | 12 |" in table
+    assert f"| all | {names[0]} | 12 |" in table
+    with pytest.raises(SystemExit):
+        compare.main(["--agent", str(tmp_path / "missing.zip"), "--out", str(tmp_path)])
+    assert "--agent must name an existing SB3 .zip" in capsys.readouterr().err

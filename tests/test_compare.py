@@ -200,10 +200,15 @@ def test_findings_not_reproduced_and_not_checked():
 
 
 # ------------------------------------------------------------------------- command
+BASELINES_ONLY = ("--controllers", "kinematic", "dynamic", "dynamic_true_theta",
+                  "adaptive_dynamic", "mrac")
+"""The paper's controllers only (the shipped agents are tested in test_agents.py)."""
+
+
 @pytest.fixture(scope="module")
 def quick(tmp_path_factory):
     out = tmp_path_factory.mktemp("quick")
-    assert compare.main(["--quick", "--out", str(out), "--no-progress"]) == 0
+    assert compare.main(["--quick", "--out", str(out), "--no-progress", *BASELINES_ONLY]) == 0
     return out
 
 
@@ -228,7 +233,7 @@ def test_quick_writes_tables_and_findings(quick, capsys):
     for label in ("kinematic", "dynamic (θ̂0)", "dynamic (true θ)", "adaptive dynamic", "MRAC"):
         assert f"| {label} |" in table
     assert "## Findings" in table and table.count("**") >= 10
-    assert "Learned agents: none" in table
+    assert "Learned agents: " in table
     data = json.loads((quick / "results.json").read_text())
     assert len(data["rows"]) == 10 and len(data["runs"]) == 20
     assert data["settings"]["seeds"] == [0, 1] and data["settings"]["duration"] == 10.0
@@ -238,7 +243,8 @@ def test_quick_writes_tables_and_findings(quick, capsys):
 
 
 def test_quick_is_deterministic(quick, tmp_path):
-    assert compare.main(["--quick", "--out", str(tmp_path), "--no-progress"]) == 0
+    assert compare.main(["--quick", "--out", str(tmp_path), "--no-progress",
+                         *BASELINES_ONLY]) == 0
     for name in ("table.md", "table.csv", "runs.csv", "results.json", *FIGURES):
         assert (tmp_path / name).read_bytes() == (quick / name).read_bytes(), name
 
