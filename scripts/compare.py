@@ -12,6 +12,12 @@ and the fast dynamics, over several seeds, all through one evaluation harness
   (θ̂ of the adaptive dynamic controller, true θ dashed), ``fig5_<task>.png`` (MRAC
   gains), ``fig7_<task>.png`` (commands of MRAC and adaptive dynamic).
 
+``--plants held_out`` (or ``validation``) runs every controller on a fixed set of
+randomised plants instead (:mod:`agents.plants`; one table per plant set, no θ̂ table or
+findings), and ``--agent PATH.zip`` (repeatable) adds a user's own SB3 model, loaded
+because the user named it. With shipped agents in the run, ``learning_<name>.png`` is
+each one's learning curve (:mod:`scripts.agent_study`).
+
 It prints the table and a "Findings" section: each of the paper's findings checked
 against the table. Everything but the wall time is deterministic: the same command gives
 the same table.

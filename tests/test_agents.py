@@ -266,3 +266,14 @@ def test_compare_runs_shipped_and_user_agents_on_a_plant_set(tmp_path, capsys):
     with pytest.raises(SystemExit):
         compare.main(["--agent", str(tmp_path / "missing.zip"), "--out", str(tmp_path)])
     assert "--agent must name an existing SB3 .zip" in capsys.readouterr().err
+
+
+def test_training_is_determined_by_its_seed(tmp_path):
+    def params(run):
+        result = train("ppo", overrides=small(n_steps=64, n_envs=2, n_epochs=1),
+                       n_timesteps=128, seed=3, log_folder=tmp_path / run, eval_freq=0,
+                       save_freq=0)
+        return [p.detach().numpy().copy() for p in result.model.policy.parameters()]
+
+    for a, b in zip(params("a"), params("b")):
+        np.testing.assert_array_equal(a, b)
