@@ -16,6 +16,12 @@ default field to the route's end (:data:`STUDY_PLANS`). Writes to ``--out`` (def
   eight; ``field_row_crop.png`` (paths and missed weeds) and ``lateral_row_crop.png``
   (lateral error along each row) for the row crop (:mod:`scripts.figures_rowcrop`).
 
+``--plants held_out`` (or ``validation``) runs every controller on a fixed set of
+randomised plants instead (:mod:`agents.plants`; one table per plant set, no θ̂ table or
+findings), and ``--agent PATH.zip`` (repeatable) adds a user's own SB3 model, loaded
+because the user named it. With shipped agents in the run, ``learning_<name>.png`` is
+each one's learning curve (:mod:`scripts.agent_study`).
+
 It prints the tables and a "Findings" section: each of the paper's findings checked
 against the figure eight's table, and the row-crop task's bars (findings 7-9) against
 its table. Everything but the wall time is deterministic: the same command gives
@@ -57,6 +63,8 @@ from agents.evaluation import (
 )
 from rowbot_env import metrics as M
 from scripts.outputs import publish, staged_dir
+from scripts.agent_study import PLANT_CHOICES, learning_curves, plant_records, plant_table, \
+    user_agents
 
 # ------------------------------------------------------------------- controllers
 MRAC_GAINS = ("k_u", "l_u", "k_omega", "l_omega")
@@ -88,6 +96,7 @@ class Controller:
     factory: Callable[[Any], Any]
     recorders: Mapping[str, Callable[[Any], Any]] = field(default_factory=dict)
     description: str = ""
+    tasks: tuple[str, ...] | None = None  # the tasks it runs on (None: every task)
 
     def spec(self) -> PolicySpec:
         return PolicySpec(self.name, self.factory, self.recorders)
@@ -137,11 +146,34 @@ def learned_agents() -> tuple[dict[str, Controller], str]:
         entries = dict(found)
     else:
         entries = {n: (lambda env, n=n: pretrained.load(n, env=env)) for n in found}
-    agents = {name: Controller(name, name, policy, description="learned agent")
+    agents = {name: Controller(name, name, policy, description="learned agent",
+                               tasks=_agent_tasks(pretrained, name))
               for name, policy in entries.items()}
     if not agents:
         return {}, "Learned agents: none shipped (agents.pretrained.available() is empty)."
     return agents, f"Learned agents: {', '.join(agents)} (from agents.pretrained.available())."
+
+
+def _agent_tasks(pretrained: Any, name: str) -> tuple[str, ...] | None:
+    """The task a shipped agent was trained on (its card's ``env_id``): an agent sees
+    only the observation of that task."""
+    card = getattr(pretrained, "card", None)
+    if card is None:
+        return None
+    return (resolve_task(card(name)["pipeline"]["env_id"])[0],)
+
+
+def _tasks_of_size(obs_dim: int) -> tuple[str, ...]:
+    """The tasks whose (default) observation has ``obs_dim`` entries."""
+    import gymnasium as gym
+
+    return tuple(name for name, env_id in available_tasks().items()
+                 if gym.make(env_id).observation_space.shape == (obs_dim,))
+
+
+def runs_on(controller: Controller, task: str) -> bool:
+    """Whether ``controller`` is run on ``task``."""
+    return controller.tasks is None or task in controller.tasks
 
 
 # ---------------------------------------------------------------------- settings
@@ -233,6 +265,12 @@ def build_parser(controllers: Sequence[str], tasks: Sequence[str]) -> argparse.A
     parser.add_argument("--delay", type=int, default=0, metavar="PERIODS",
                         help="actuator delay in control periods (agents.wrappers.ActionDelay; "
                              "default 0)")
+    parser.add_argument("--agent", action="append", default=[], metavar="PATH.zip",
+                        help="add your own SB3 model to the study (repeatable). Loading it "
+                             "unpickles it, which can run code: name only files you trust")
+    parser.add_argument("--plants", default="nominal", choices=PLANT_CHOICES,
+                        help="nominal (the task's robot, over --seeds; default) or a fixed "
+                             "set of randomised plants (held_out: 60, the test set)")
     parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     return parser
@@ -556,6 +594,15 @@ def machine() -> str:
 def main(argv: Sequence[str] | None = None) -> int:
     started = time.perf_counter()
     agents, agents_note = learned_agents()
+    pre = argparse.ArgumentParser(add_help=False)
+    pre.add_argument("--agent", action="append", default=[])
+    try:
+        users = user_agents(pre.parse_known_args(argv)[0].agent)
+    except ValueError as err:
+        build_parser([], []).error(str(err))
+    for n, f in users.items():  # a user's agent runs on the tasks of its observation size
+        agents[n] = Controller(n, n, f, description="user's agent",
+                               tasks=_tasks_of_size(f(None).obs_dim))
     controllers = {**BASELINES, **agents}
     settings, args = parse_settings(argv, controllers)
     labels = {name: c.label for name, c in controllers.items()}
@@ -563,8 +610,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     out = staged_dir(final)  # written whole, then renamed onto --out (scripts.outputs)
 
     policies = {name: controllers[name].spec() for name in settings.controllers}
-    n_runs = sum(len(settings.plan(t).dynamics) * len(policies) * len(settings.plan(t).seeds)
-                 for t in settings.tasks)
+
+    def task_policies(task: str) -> dict[str, Any]:
+        return {n: p for n, p in policies.items() if runs_on(controllers[n], task)}
+
+    n_runs = sum(len(settings.plan(t).dynamics) * len(task_policies(t))
+                 * len(settings.plan(t).seeds) for t in settings.tasks)
     from tqdm import tqdm
 
     with tqdm(total=n_runs, desc="runs", unit="run", file=sys.stderr,
@@ -574,13 +625,25 @@ def main(argv: Sequence[str] | None = None) -> int:
                                 refresh=False)
             bar.update(1)
 
-        records = []
-        for task in settings.tasks:
-            plan = settings.plan(task)
-            records += evaluate(policies, [task], plan.dynamics, plan.seeds, plan.duration,
-                                env_kwargs=settings.env_kwargs(task),
-                                tolerance=settings.tolerance, progress=progress,
-                                wrappers=settings.wrappers())
+        if args.plants == "nominal":
+            records = []
+            for task in settings.tasks:
+                plan = settings.plan(task)
+                records += evaluate(task_policies(task), [task], plan.dynamics, plan.seeds,
+                                    plan.duration,
+                                    env_kwargs=settings.env_kwargs(task),
+                                    tolerance=settings.tolerance, progress=progress,
+                                    wrappers=settings.wrappers())
+        else:  # one run per plant of the set; --seeds and --dynamics do not apply
+            from agents.plants import plant_set
+
+            n_runs = sum(len(task_policies(t)) for t in settings.tasks) * len(
+                plant_set(args.plants))
+            bar.reset(total=n_runs)
+            records = []
+            for task in settings.tasks:
+                records += plant_records(task_policies(task), [task], args.plants,
+                                         settings.duration, settings.tolerance, progress)
     for r in records:
         add_theta_metrics(r)
     rows = aggregate(records)
@@ -595,22 +658,32 @@ def main(argv: Sequence[str] | None = None) -> int:
                 + ". Mean ± std over seeds "
                 "(settled median: the median over seeds; the findings compare it).",
                 "", agents_note]
-    for task in settings.tasks:
-        recs = [r for r in records if r.task == task]
-        plan = settings.plan(task)
-        sections += ["", f"## {task}", "", f"Seeds {list(plan.seeds)}; dynamics "
-                     f"{list(plan.dynamics)}; run length {run_length(recs, plan)}"
-                     + (f"; environment {plan.env_kwargs}" if plan.env_kwargs else "")
-                     + (f"; --disturbance {NO_DISTURBANCE[task]}"
-                        if settings.disturbance and task in NO_DISTURBANCE else "") + ".",
-                     "", markdown_table([r for r in rows if r["task"] == task], labels,
-                                        TASK_COLUMNS.get(task, TABLE_COLUMNS))]
-        thetas = theta_table(recs, labels)
-        if thetas:
-            sections += ["", "Final θ̂ of the adaptive controllers:", "", thetas]
+    nominal = args.plants == "nominal"  # θ̂ and the paper's findings are about one robot
+    if nominal:
+        for task in settings.tasks:
+            recs = [r for r in records if r.task == task]
+            plan = settings.plan(task)
+            sections += ["", f"## {task}", "", f"Seeds {list(plan.seeds)}; dynamics "
+                         f"{list(plan.dynamics)}; run length {run_length(recs, plan)}"
+                         + (f"; environment {plan.env_kwargs}" if plan.env_kwargs else "")
+                         + (f"; --disturbance {NO_DISTURBANCE[task]}"
+                            if settings.disturbance and task in NO_DISTURBANCE else "") + ".",
+                         "", markdown_table([r for r in rows if r["task"] == task], labels,
+                                            TASK_COLUMNS.get(task, TABLE_COLUMNS))]
+            thetas = theta_table(recs, labels)
+            if thetas:
+                sections += ["", "Final θ̂ of the adaptive controllers:", "", thetas]
+    else:
+        sections[2] = (f"Plant set {args.plants!r} (agents.plants.plant_set): "
+                       f"{len({r.config['plant'] for r in records})} randomised plants, each "
+                       "with its own start; run length "
+                       + (f"{settings.duration:g} s. " if settings.duration else "two laps. ")
+                       + sections[2])
+        sections += ["", markdown_table(rows, labels), "",
+                     f"Per plant set ({args.plants}):", "", plant_table(records, labels)]
     findings: dict[str, list[dict[str, Any]]] = {}
-    sections += ["", "## Findings", ""]
-    for task in settings.tasks:
+    sections += ["", "## Findings", ""] if nominal else []
+    for task in settings.tasks if nominal else []:
         task_rows = [r for r in rows if r["task"] == task]
         found = check_task_findings(task, task_rows, ROLES)
         findings[task] = [asdict(f) for f in found]
@@ -626,7 +699,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         "findings": findings, "metrics": {k: {"unit": u, "formula": f} for k, (u, f) in
                                           {**M.METRIC_INFO, **M.ROWCROP_METRIC_INFO}.items()},
     }), indent=1, default=str, allow_nan=False) + "\n")
-    figures = write_figures(records, settings, labels, out) if settings.figures else []
+    figures = write_figures(records, settings, labels, out) \
+        if settings.figures and nominal else []
+    if settings.figures and set(agents) & set(settings.controllers):
+        figures += learning_curves(out, [n for n in settings.controllers if n in agents])
     publish(out, final)
 
     print(report)

@@ -233,10 +233,15 @@ def test_finding_6_the_conclusion():
 
 
 # ------------------------------------------------------------------------- command
+BASELINES_ONLY = ("--controllers", "kinematic", "dynamic", "dynamic_true_theta",
+                  "adaptive_dynamic", "mrac", "pure_pursuit")
+"""The paper's controllers only (the shipped agents are tested in test_agents.py)."""
+
+
 @pytest.fixture(scope="module")
 def quick(tmp_path_factory):
     out = tmp_path_factory.mktemp("quick")
-    assert compare.main(["--quick", "--out", str(out), "--no-progress"]) == 0
+    assert compare.main(["--quick", "--out", str(out), "--no-progress", *BASELINES_ONLY]) == 0
     return out
 
 
@@ -262,7 +267,7 @@ def test_quick_writes_tables_and_findings(quick, capsys):
                   "pure pursuit"):
         assert table.count(f"| {label} |") >= 3, label  # figure eight x 2 + row crop
     assert "## Findings" in table and table.count("**") >= 18
-    assert "Learned agents: none" in table
+    assert "Learned agents: " in table
     assert ("| treated [%] | missed | of which not reached | lateral RMS [cm] | lateral p95 "
             "[cm] |") in table
     data = json.loads((quick / "results.json").read_text())
@@ -286,7 +291,8 @@ def test_quick_writes_tables_and_findings(quick, capsys):
 
 
 def test_quick_is_deterministic(quick, tmp_path):
-    assert compare.main(["--quick", "--out", str(tmp_path), "--no-progress"]) == 0
+    assert compare.main(["--quick", "--out", str(tmp_path), "--no-progress",
+                         *BASELINES_ONLY]) == 0
     for name in ("table.md", "table.csv", "runs.csv", "results.json", *FIGURES):
         assert (tmp_path / name).read_bytes() == (quick / name).read_bytes(), name
 
