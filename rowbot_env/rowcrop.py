@@ -46,6 +46,7 @@ true state in ``info`` never carries noise.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -92,10 +93,16 @@ def theta_at_mass(mass_kg: Any) -> np.ndarray:
 def theta_scale(mass_kg: np.ndarray, mass_full_kg: float) -> np.ndarray:
     """``theta_eq2(m) / theta_eq2(m_full)`` per component ``(n, 6)``: eq. 2 is affine in
     the mass for theta1, theta2 and proportional for theta3, theta5, so two evaluations
-    give it for every mass."""
+    give it for every mass (:func:`_scale_line`, computed once per full mass)."""
+    intercept, slope = _scale_line(float(mass_full_kg))
+    return intercept + slope * np.asarray(mass_kg)[:, None]
+
+
+@functools.lru_cache(maxsize=8)
+def _scale_line(mass_full_kg: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(intercept, slope)`` of ``theta_eq2(m) / theta_eq2(m_full)`` in the mass."""
     full, empty = theta_at_mass([mass_full_kg, 0.0])
-    slope = (full - empty) / mass_full_kg
-    return (empty + slope * np.asarray(mass_kg)[:, None]) / full
+    return empty / full, (full - empty) / mass_full_kg / full
 
 
 def rowcrop_config() -> dict[str, Any]:
