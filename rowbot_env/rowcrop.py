@@ -254,7 +254,9 @@ class RowCropState:
     def plant_block(self, time_s: np.ndarray, rngs: list[np.random.Generator | None],
                     heading: np.ndarray, current: np.ndarray) -> np.ndarray:
         """The ``(13, N)`` plant of the next period (:meth:`rowbot_env.dynamics.Plant.write`):
-        theta at the current mass, and delta of eq. 3 with one draw of the drift, the
+        theta at the mass at the period's end (``time_s + dt``: the step's ``info`` then
+        reports the plant that ran with the ``mass_kg`` at its time, and the last step of
+        the route runs with the empty tank), and delta of eq. 3 with one draw of the drift, the
         slip and the bumps per robot whose generator is given (``heading`` ``(2, N)`` cos,
         sin psi); robots without a generator (reset at this step) keep ``current``."""
         spec, dt = self.spec, self.dt
@@ -263,7 +265,7 @@ class RowCropState:
         if not active.any():
             return block
         idx = np.flatnonzero(active)
-        mass = self.mass_kg(time_s[idx])
+        mass = self.mass_kg(time_s[idx] + dt)
         block[0:6, idx] = (self.base_theta[idx] * theta_scale(mass, spec.mass_full_kg)).T
         decay = math.exp(-dt / spec.drift_time_s)
         spread = math.sqrt(1.0 - decay * decay)
