@@ -194,6 +194,12 @@ def build_spec(cfg: dict[str, Any], limits: Any) -> RowCropSpec:
     if values["nozzle_width"] >= field.min_spacing:
         raise ValueError(f"nozzle_width (the nozzle array, {values['nozzle_width']!r} m) must "
                          f"be below the row spacing {field.min_spacing:.4g} m")
+    if values["weed_band_width"] >= field.min_spacing:
+        raise ValueError(f"weed_band_width must be below the row spacing "
+                         f"{field.min_spacing:.4g} m, got {values['weed_band_width']!r}")
+    if 2.0 * values["crop_half_width"] >= field.min_spacing:
+        raise ValueError(f"crop_half_width must be below half the row spacing "
+                         f"{field.min_spacing / 2:.4g} m, got {values['crop_half_width']!r}")
     return RowCropSpec(field, route, {**values, "field_seed": seed, "turn": cfg["turn"]})
 
 
