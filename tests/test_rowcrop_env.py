@@ -196,6 +196,25 @@ def test_clean_task_is_tracking_the_route_on_the_figure_eight_env(clean):
     assert max(i["tracking_error"] for i in run["infos"][1:]) < 0.01
 
 
+@pytest.mark.parametrize("kwargs", [
+    pytest.param({"disturbance": (0.02, -0.05, 0.0, 0.1, -0.2)}, id="disturbance"),
+    pytest.param({"disturbance_range": ((0.0, -0.1, 0.0, 0.0, -0.3), (0.05, 0.0, 0.0, 0.2, 0.0))},
+                 id="disturbance_range"),
+])
+def test_the_tracking_disturbance_keywords_act_as_on_the_figure_eight(kwargs):
+    env = gym.make(ROW_CROP_ID, field=TINY, **OFF, **kwargs)
+    fig = gym.make(FIGURE_EIGHT_ID, trajectory=env.unwrapped.route, dynamics="slow", **kwargs)
+    start = route_start(env)
+    actions = [np.array([0.3, 0.2 * np.sin(0.1 * k)]) for k in range(40)]
+    a = drive(env, None, start, seed=4, actions=actions)
+    b = drive(fig, None, start, seed=4, actions=actions)
+    for x, y in zip(a["infos"], b["infos"]):
+        np.testing.assert_allclose(x["plant"]["disturbance"], y["plant"]["disturbance"],
+                                   rtol=0, atol=1e-15)
+        np.testing.assert_allclose(x["state"], y["state"], rtol=0, atol=1e-9)
+    assert np.any(a["infos"][-1]["plant"]["disturbance"] != 0.0)
+
+
 # ------------------------------------------------------------- noise: obs only
 def test_gnss_noise_reaches_the_observation_only(real):
     env, run = real
