@@ -21,6 +21,7 @@ from rowbot_env.observation import Field, ObservationLayout
 from rowbot_env.render import draw_field_scene
 from rowbot_env.route import DriveLimits
 from rowbot_env.rowcrop import RowCropState, build_spec, rowcrop_config
+from rowbot_env.validation import float_vector
 
 ROWCROP_FIELDS = (
     Field("row_lateral_error", 1, "m",
@@ -290,7 +291,8 @@ class RowCropEnv(TaskAttributes, gym.Env[np.ndarray, np.ndarray]):
               ) -> tuple[np.ndarray, dict[str, Any]]:
         options = check_reset_options(options, ("state",))
         if "state" in options:
-            options = {"state": np.asarray(options["state"], dtype=np.float64)[None]}
+            # checked as the figure eight does: 5 finite numbers, not the inner (1, 5)
+            options = {"state": np.array([float_vector("options['state']", options["state"], 5)])}
         obs, info = self._vector.reset(seed=None if seed is None else [seed], options=options)
         self._np_random = self._vector._rng(0)  # the generator of this episode (gym.Env)
         self._np_random_seed = self._vector._seeds[0]
