@@ -338,6 +338,18 @@ def test_bad_configuration_is_a_clear_error_at_make(kwargs, error, match):
         gym.make_vec(ROW_CROP_ID, num_envs=2, vectorization_mode="vector_entry_point", **kwargs)
 
 
+@pytest.mark.parametrize("state, match", [
+    ([0.0, 0.0, 0.0], r"options\['state'\] must be 5 finite numbers \(shape \(5,\)\), got shape \(3,\)"),
+    ([[0.0, 0.0, 0.0, 0.0, 0.0]], r"options\['state'\] must be 5 finite numbers \(shape \(5,\)\)"),
+    ([float("nan"), 0.0, 0.0, 0.0, 0.0], r"options\['state'\] must be 5 finite numbers"),
+    ("start", r"options\['state'\] must be 5 finite numbers"),
+])
+def test_bad_start_state_is_named_as_on_the_figure_eight(state, match):
+    env = gym.make(ROW_CROP_ID, field=TINY).unwrapped
+    with pytest.raises(ValueError, match=match):
+        env.reset(options={"state": state})
+
+
 # --------------------------------------------------------------------- accounting
 def test_centred_clean_drive_treats_every_weed_without_crop_damage(clean):
     env, _, run = clean
