@@ -87,7 +87,7 @@ def drive(env, controller, start=None, seed=0, actions=None):
     last (terminated, truncated)."""
     obs, info = env.reset(seed=seed, options=None if start is None else {"state": start})
     task = getattr(env.unwrapped, "rowcrop", None)
-    out = {"actions": [], "obs": [obs], "infos": [info], "gnss": []}
+    out = {"actions": [], "obs": [obs], "infos": [info], "rewards": [], "gnss": []}
 
     def record_gnss():
         if task is not None:
@@ -100,8 +100,9 @@ def drive(env, controller, start=None, seed=0, actions=None):
             action, _ = controller.predict(obs, episode_start=np.array([k == 0]))
         else:
             action = actions[k]
-        obs, _, terminated, truncated, info = env.step(action)
+        obs, reward, terminated, truncated, info = env.step(action)
         out["actions"].append(action)
+        out["rewards"].append(reward)
         out["obs"].append(obs)
         out["infos"].append(info)
         record_gnss()
@@ -194,6 +195,17 @@ def test_clean_task_is_tracking_the_route_on_the_figure_eight_env(clean):
     np.testing.assert_allclose(np.array(run["actions"]), np.array(other["actions"][:steps - 1]),
                                rtol=0, atol=1e-9)
     assert max(i["tracking_error"] for i in run["infos"][1:]) < 0.01
+    # the reward: the figure eight's plus reward_weed_weight (1) per weed treated
+    treated = np.diff([i["weeds_treated"] for i in run["infos"]])
+    np.testing.assert_allclose(np.array(run["rewards"]) - other["rewards"][:steps - 1], treated,
+                               rtol=0, atol=1e-9)
+    # the appended fields: the row's lateral error (0 in the headland) and spraying
+    layout = u.observation_layout
+    for obs, info in zip(run["obs"], run["infos"]):
+        assert obs[layout["spraying"]][0] == info["spraying"] == float(info["row"] >= 0)
+        assert obs[layout["row_lateral_error"]][0] == np.float32(info["lateral_error"])
+        if not info["spraying"]:
+            assert info["lateral_error"] == 0.0
 
 
 @pytest.mark.parametrize("kwargs", [
@@ -228,6 +240,15 @@ def test_gnss_noise_reaches_the_observation_only(real):
         # the measured position is the true one plus the GNSS error of that step
         np.testing.assert_allclose(run["obs"][k][pos], replay["obs"][k][pos] - run["gnss"][k][:2],
                                    atol=2e-6)
+        # the row's lateral error: measured (noisy) in the observation, true in info
+        lateral = run["obs"][k][layout["row_lateral_error"]][0]
+        if a["row"] >= 0:
+            route = env.unwrapped.route
+            left = route.row_direction(int(a["row"])) * route.field.normal  # of the driver
+            assert lateral == pytest.approx(a["lateral_error"] + run["gnss"][k][:2] @ left,
+                                            abs=1e-6)
+        else:
+            assert lateral == 0.0
     assert not np.array_equal(np.array(run["obs"]), np.array(replay["obs"]))
     assert np.all(np.array(replay["gnss"]) == 0.0)
     # spread: 16 robots for 6 s against the same robots without GNSS errors
