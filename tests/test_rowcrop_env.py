@@ -406,6 +406,33 @@ def test_drive_offset_past_half_the_array_misses_the_first_row(clean):
     assert all(abs(i["lateral_error"]) > 0.125 for i in shifted["infos"][:leaving] if i["row"] == 0)
 
 
+def test_a_robot_behind_the_route_leaves_the_row_ends_unreached(clean):
+    _, start, run = clean
+    env = gym.make(ROW_CROP_ID, field=SMALL, **OFF)
+    # the clean drive's commands one second late, open loop: the same path, 0.5 m behind
+    # in the rows, so the last 0.5 m of each row comes after the route (and the nozzles)
+    # have left it: those weeds are neither treated nor passed (the study's "unreached")
+    late = 20
+    behind = drive(env, None, start, actions=[np.zeros(2)] * late + run["actions"])
+    nozzles = env.unwrapped.rowcrop.nozzles
+    last = behind["infos"][-1]
+    assert behind["end"] == (True, False) and len(behind["actions"]) == len(run["actions"])
+    assert max(i["tracking_error"] for i in behind["infos"]) == pytest.approx(0.5, abs=0.02)
+    valid = nozzles.valid[0]
+    along = env.unwrapped.route.field.to_field(nozzles.xy[0][valid])[:, 0]
+    row, passed, treated = nozzles.row[0][valid], nozzles.passed[0][valid], nozzles.treated[0][valid]
+    length = SMALL["length"]
+    late_ends = ((row == 0) & (along > length - 0.45)) | ((row == 1) & (along < 0.45))
+    early = ((row == 0) & (along < length - 0.55)) | ((row == 1) & (along > 0.55))
+    assert late_ends.sum() >= 1
+    assert not passed[late_ends].any() and not treated[late_ends].any()
+    assert treated[early].all()
+    assert last["weeds_passed"] == passed.sum() < last["weeds_total"]
+    assert last["weeds_treated"] == treated.sum() and last["weeds_missed"] == 0
+    for a, b in zip(behind["infos"], behind["infos"][1:]):
+        assert b["weeds_passed"] >= a["weeds_passed"] and b["weeds_treated"] >= a["weeds_treated"]
+
+
 # ---------------------------------------------------------------------- rendering
 def colours(frame):
     return {tuple(c) for c in frame.reshape(-1, 3)}
