@@ -15,6 +15,7 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
 from rowbot_env.config import DYNAMICS_PRESETS, figure_eight_config, resolve_config
+from rowbot_env.core import check_action
 from rowbot_env.envs.tracking import TaskAttributes, check_render_mode, check_reset_options
 from rowbot_env.envs.vector import TrackingVectorEnv
 from rowbot_env.observation import Field, ObservationLayout
@@ -299,8 +300,9 @@ class RowCropEnv(TaskAttributes, gym.Env[np.ndarray, np.ndarray]):
         return obs[0], _first(info)
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        # checked as the figure eight does (shape (2,)), not as the inner (1, 2) batch
         obs, reward, terminated, truncated, info = self._vector.step(
-            np.asarray(action)[None] if isinstance(action, np.ndarray) else [action])
+            check_action(action, (2,))[None])
         return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), _first(info)
 
     def render(self) -> np.ndarray | None:
