@@ -371,6 +371,20 @@ def test_bad_start_state_is_named_as_on_the_figure_eight(state, match):
         env.reset(options={"state": state})
 
 
+@pytest.mark.parametrize("action, match", [
+    ([float("nan"), 0.0], r"action must be finite numbers"),
+    ([0.1, 0.2, 0.3], r"action must have shape \(2,\) \(\[u_ref m/s, omega_ref rad/s\]\), "
+                      r"got shape \(3,\)"),
+    ([[0.1, 0.2]], r"action must have shape \(2,\)"),
+    ("go", r"action must be numbers"),
+])
+def test_bad_action_is_named_as_on_the_figure_eight(action, match):
+    env = gym.make(ROW_CROP_ID, field=TINY).unwrapped
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=match):
+        env.step(action)
+
+
 # --------------------------------------------------------------------- accounting
 def test_centred_clean_drive_treats_every_weed_without_crop_damage(clean):
     env, _, run = clean
