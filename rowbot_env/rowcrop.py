@@ -36,7 +36,9 @@ each a one-period pulse of standard deviation ``bump_u_std``, ``bump_omega_std``
 delta_x, delta_y are a lateral slip velocity of the same drift kind (``slip_std``) in the
 body frame, turned into the world frame, plus the downhill slip of a lateral slope
 (``slope_rad``, off by default: a slip of ``slope_slip_m_s_per_rad`` m/s per radian
-along the field's lateral axis).
+along the field's lateral axis, downhill to the right of the rows' direction, -normal).
+These add to the episode's own delta (the tracking keywords ``disturbance`` and
+``disturbance_range``, zero by default).
 
 **RTK-GNSS.** The observation's position (h) carries a Gauss-Markov error of standard
 deviation ``gnss_position_std`` per axis (about 1 cm: u-blox ZED-F9P, 0.01 m + 1 ppm
@@ -124,7 +126,7 @@ def rowcrop_config() -> dict[str, Any]:
         "bump_rate_hz": 0.2,  # [1/s] bumps (clods, ruts)
         "bump_u_std": 0.3,  # [m/s^2] bump pulse on delta_u, one period
         "bump_omega_std": 1.0,  # [rad/s^2] bump pulse on delta_omega
-        "slope_rad": 0.0,  # lateral slope of the field (0: flat)
+        "slope_rad": 0.0,  # [rad] lateral slope, falling to the right of the rows (0: flat)
         "slope_slip_m_s_per_rad": 0.2,  # [m/s per rad] downhill slip on a slope
         "gnss_position_std": 0.01,  # [m] RTK-GNSS position error per axis
         "gnss_heading_std": 0.005,  # [rad] heading error
