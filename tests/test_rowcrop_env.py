@@ -227,6 +227,20 @@ def test_the_tracking_disturbance_keywords_act_as_on_the_figure_eight(kwargs):
     assert np.any(a["infos"][-1]["plant"]["disturbance"] != 0.0)
 
 
+def test_a_slope_moves_h_downhill_at_the_configured_slip(clean):
+    _, start, run = clean
+    env = gym.make(ROW_CROP_ID, field=SMALL, slope_rad=0.1, **OFF)
+    sloped = drive(env, None, start, actions=run["actions"][:200])
+    # eq. 1 does not depend on the position: the same commands give the same path, moved
+    # by the slip velocity 0.2 m/s/rad * 0.1 rad to the right of the rows (-normal)
+    down = -env.unwrapped.route.field.normal * 0.2 * 0.1
+    for a, b in zip(sloped["infos"], run["infos"]):
+        np.testing.assert_allclose(a["state"][:2] - b["state"][:2], down * a["time"], atol=1e-9)
+        np.testing.assert_array_equal(a["state"][2:], b["state"][2:])
+        if a["time"] > 0.0:  # the slip of the step (the reset info: the configured plant)
+            np.testing.assert_allclose(a["plant"]["disturbance"][:2], down, rtol=0, atol=1e-15)
+
+
 # ------------------------------------------------------------- noise: obs only
 def test_gnss_noise_reaches_the_observation_only(real):
     env, run = real
