@@ -263,6 +263,18 @@ def test_gnss_noise_reaches_the_observation_only(real):
                                             abs=1e-6)
         else:
             assert lateral == 0.0
+    # the preview: the route ahead in the body frame of the measured pose
+    u, preview = env.unwrapped, layout["preview_body"]
+    steps, pdt = u.config["preview_steps"], u.config["preview_dt"]
+    for k in (0, 100, 300):
+        info, n = run["infos"][k], run["gnss"][k]
+        x, y = info["state"][:2] + n[:2]
+        psi = info["state"][2] + n[2]
+        ahead = np.array([u.route.sample(info["time"] + pdt * (j + 1))[0] for j in range(steps)])
+        c, s = np.cos(psi), np.sin(psi)
+        body = np.stack([c * (ahead[:, 0] - x) + s * (ahead[:, 1] - y),
+                         -s * (ahead[:, 0] - x) + c * (ahead[:, 1] - y)], -1)
+        np.testing.assert_allclose(run["obs"][k][preview].reshape(-1, 2), body, atol=1e-5)
     assert not np.array_equal(np.array(run["obs"]), np.array(replay["obs"]))
     assert np.all(np.array(replay["gnss"]) == 0.0)
     # spread: 16 robots for 6 s against the same robots without GNSS errors
