@@ -473,6 +473,26 @@ def test_a_robot_behind_the_route_leaves_the_row_ends_unreached(clean):
         assert b["weeds_passed"] >= a["weeds_passed"] and b["weeds_treated"] >= a["weeds_treated"]
 
 
+def test_episode_length_follows_the_route_and_leaving_the_field_terminates():
+    from rowbot_env.envs.rowcrop import END_MARGIN_STEPS
+
+    for field in (None, SMALL, TINY, {"n_rows": 3, "length": 5.0, "spacing": 0.9}):
+        u = gym.make(ROW_CROP_ID, field=field).unwrapped
+        expected = int(np.ceil(u.route.duration_s / u.dt - 1e-9)) + END_MARGIN_STEPS
+        assert u.task.episode_steps == expected, field
+    env = gym.make(ROW_CROP_ID, field=TINY, max_error=50.0, **OFF)
+    u = env.unwrapped
+    normal = u.route.field.normal
+    inside = route_start(env, lateral=0.9)  # within field_margin (1 m) of row 0
+    env.reset(options={"state": inside})
+    assert env.step(np.zeros(2))[2] is False
+    outside = route_start(env, lateral=-1.1)
+    env.reset(options={"state": outside})
+    _, _, terminated, truncated, info = env.step(np.zeros(2))
+    assert terminated and not truncated and info["tracking_error"] < 50.0
+    assert (info["state"][:2] - u.route.sample(0.0)[0]) @ normal == pytest.approx(-1.1)
+
+
 # ---------------------------------------------------------------------- rendering
 def colours(frame):
     return {tuple(c) for c in frame.reshape(-1, 3)}
