@@ -319,6 +319,16 @@ def test_same_seed_same_field_weeds_noise_and_episode_bit_for_bit():
     assert not np.array_equal(a[4], c[4]) and not np.array_equal(a[3], c[3])
 
 
+def test_configuration_round_trips_through_make_and_make_vec():
+    u = gym.make(ROW_CROP_ID, field=SMALL, slope_rad=0.05, field_seed=None).unwrapped
+    cfg = u.config
+    assert cfg["field"] == SMALL and cfg["slope_rad"] == 0.05 and "trajectory" not in cfg
+    assert gym.make(ROW_CROP_ID, **cfg).unwrapped.config == cfg
+    venv = gym.make_vec(ROW_CROP_ID, num_envs=2, vectorization_mode="vector_entry_point", **cfg)
+    assert venv.unwrapped.config == cfg
+    assert venv.unwrapped.route.duration_s == u.route.duration_s
+
+
 @pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP],
                          ids=lambda m: m.value)
 def test_vector_env_equals_single_envs_across_terminations(mode):
