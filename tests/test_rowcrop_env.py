@@ -177,6 +177,24 @@ def test_mass_falls_linearly_and_theta_follows_eq2(real):
     assert (theta[3], theta[5]) == (PAPER_THETA[3], PAPER_THETA[5])
 
 
+def test_a_heavier_robot_and_tank_scale_theta_from_the_configured_plant():
+    env = gym.make(ROW_CROP_ID, field=TINY, mass_full_kg=300.0, tank_kg=100.0,
+                   theta="pioneer3dx", max_error=100.0)
+    u = env.unwrapped
+    base = np.array(rowbot_env.THETA_PRESETS["pioneer3dx"])
+    _, info = env.reset(seed=1)
+    np.testing.assert_array_equal(info["plant"]["theta"], base)
+    terminated = False
+    while not terminated:
+        *_, terminated, truncated, info = env.step(np.zeros(2))
+        assert not truncated
+        mass = 300.0 - 100.0 * min(info["time"] / u.route.duration_s, 1.0)
+        assert info["mass_kg"] == pytest.approx(mass, abs=1e-9)
+        np.testing.assert_allclose(info["plant"]["theta"],
+                                   base * theta_eq2(mass) / theta_eq2(300.0), rtol=1e-12)
+    assert info["mass_kg"] == pytest.approx(200.0)
+
+
 # ----------------------------------------------------------- clean = route tracking
 def test_clean_task_is_tracking_the_route_on_the_figure_eight_env(clean):
     env, start, run = clean
