@@ -383,6 +383,33 @@ def test_vector_env_equals_single_envs_across_terminations(mode):
     assert ends["route"] >= 1 and ends["error"] >= 1, ends
 
 
+def test_sb3_adapter_equals_sb3_dummy_vec_env_of_single_envs():
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from agents.sb3_vec import make_sb3_vec_env
+
+    kwargs = {"field": TINY, "max_error": 0.3}
+    ours = make_sb3_vec_env(ROW_CROP_ID, 2, **kwargs)
+    theirs = DummyVecEnv([lambda: gym.make(ROW_CROP_ID, **kwargs) for _ in range(2)])
+    assert ours.seed(3) == theirs.seed(3)
+    np.testing.assert_array_equal(ours.reset(), theirs.reset())
+    rng = np.random.default_rng(0)
+    dones = 0
+    for _ in range(200):
+        action = (np.array([0.45, 0.0]) + rng.normal(0.0, [0.1, 0.5], (2, 2))).astype(np.float32)
+        obs, rew, done, infos = ours.step(action)
+        obs2, rew2, done2, infos2 = theirs.step(action)
+        np.testing.assert_allclose(obs, obs2, rtol=0, atol=1e-6)
+        np.testing.assert_allclose(rew, rew2, rtol=0, atol=1e-6)
+        np.testing.assert_array_equal(done, done2)
+        for i in np.flatnonzero(done):
+            np.testing.assert_allclose(infos[i]["terminal_observation"],
+                                       infos2[i]["terminal_observation"], rtol=0, atol=1e-6)
+            assert infos[i]["weeds_treated"] == infos2[i]["weeds_treated"]
+        dones += int(done.sum())
+    assert dones >= 1
+
+
 # ------------------------------------------------------------------------- errors
 @pytest.mark.parametrize("kwargs, error, match", [
     ({"field": {"n_rows": 0}}, ValueError, r"n_rows must be an integer >= 1, got 0"),
