@@ -239,8 +239,9 @@ def test_the_tracking_disturbance_keywords_act_as_on_the_figure_eight(kwargs):
     a = drive(env, None, start, seed=4, actions=actions)
     b = drive(fig, None, start, seed=4, actions=actions)
     for x, y in zip(a["infos"], b["infos"]):
-        np.testing.assert_allclose(x["plant"]["disturbance"], y["plant"]["disturbance"],
-                                   rtol=0, atol=1e-15)
+        # the figure eight reports its plant only when randomised
+        delta = y["plant"]["disturbance"] if "plant" in y else kwargs["disturbance"]
+        np.testing.assert_allclose(x["plant"]["disturbance"], delta, rtol=0, atol=1e-15)
         np.testing.assert_allclose(x["state"], y["state"], rtol=0, atol=1e-9)
     assert np.any(a["infos"][-1]["plant"]["disturbance"] != 0.0)
 
