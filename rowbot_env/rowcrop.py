@@ -36,7 +36,9 @@ each a one-period pulse of standard deviation ``bump_u_std``, ``bump_omega_std``
 delta_x, delta_y are a lateral slip velocity of the same drift kind (``slip_std``) in the
 body frame, turned into the world frame, plus the downhill slip of a lateral slope
 (``slope_rad``, off by default: a slip of ``slope_slip_m_s_per_rad`` m/s per radian
-along the field's lateral axis).
+along the field's lateral axis, downhill to the right of the rows' direction, -normal).
+These add to the episode's own delta (the tracking keywords ``disturbance`` and
+``disturbance_range``, zero by default).
 
 **RTK-GNSS.** The observation's position (h) carries a Gauss-Markov error of standard
 deviation ``gnss_position_std`` per axis (about 1 cm: u-blox ZED-F9P, 0.01 m + 1 ppm
@@ -131,7 +133,7 @@ def rowcrop_config() -> dict[str, Any]:
         "bump_rate_hz": 0.2,  # [1/s] bumps (clods, ruts)
         "bump_u_std": 0.3,  # [m/s^2] bump pulse on delta_u, one period
         "bump_omega_std": 1.0,  # [rad/s^2] bump pulse on delta_omega
-        "slope_rad": 0.0,  # lateral slope of the field (0: flat)
+        "slope_rad": 0.0,  # [rad] lateral slope, falling to the right of the rows (0: flat)
         "slope_slip_m_s_per_rad": 0.2,  # [m/s per rad] downhill slip on a slope
         "gnss_position_std": 0.01,  # [m] RTK-GNSS position error per axis
         "gnss_heading_std": 0.005,  # [rad] heading error
@@ -201,6 +203,12 @@ def build_spec(cfg: dict[str, Any], limits: Any) -> RowCropSpec:
     if values["nozzle_width"] >= field.min_spacing:
         raise ValueError(f"nozzle_width (the nozzle array, {values['nozzle_width']!r} m) must "
                          f"be below the row spacing {field.min_spacing:.4g} m")
+    if values["weed_band_width"] >= field.min_spacing:
+        raise ValueError(f"weed_band_width must be below the row spacing "
+                         f"{field.min_spacing:.4g} m, got {values['weed_band_width']!r}")
+    if 2.0 * values["crop_half_width"] >= field.min_spacing:
+        raise ValueError(f"crop_half_width must be below half the row spacing "
+                         f"{field.min_spacing / 2:.4g} m, got {values['crop_half_width']!r}")
     return RowCropSpec(field, route, {**values, "field_seed": seed, "turn": cfg["turn"]})
 
 
@@ -261,7 +269,9 @@ class RowCropState:
     def plant_block(self, time_s: np.ndarray, rngs: list[np.random.Generator | None],
                     heading: np.ndarray, current: np.ndarray) -> np.ndarray:
         """The ``(13, N)`` plant of the next period (:meth:`rowbot_env.dynamics.Plant.write`):
-        theta at the current mass, and delta of eq. 3 with one draw of the drift, the
+        theta at the mass at the period's end (``time_s + dt``: the step's ``info`` then
+        reports the plant that ran with the ``mass_kg`` at its time, and the last step of
+        the route runs with the empty tank), and delta of eq. 3 with one draw of the drift, the
         slip and the bumps per robot whose generator is given (``heading`` ``(2, N)`` cos,
         sin psi); robots without a generator (reset at this step) keep ``current``."""
         spec, dt = self.spec, self.dt
@@ -270,7 +280,7 @@ class RowCropState:
         if not active.any():
             return block
         idx = np.flatnonzero(active)
-        mass = self.mass_kg(time_s[idx])
+        mass = self.mass_kg(time_s[idx] + dt)
         block[0:6, idx] = (self.base_theta[idx] * theta_scale(mass, spec.mass_full_kg)).T
         decay = math.exp(-dt / spec.drift_time_s)
         spread = math.sqrt(1.0 - decay * decay)

@@ -15,12 +15,14 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
 from rowbot_env.config import DYNAMICS_PRESETS, figure_eight_config, resolve_config
+from rowbot_env.core import check_action
 from rowbot_env.envs.tracking import TaskAttributes, check_render_mode, check_reset_options
 from rowbot_env.envs.vector import TrackingVectorEnv
 from rowbot_env.observation import Field, ObservationLayout
 from rowbot_env.render import draw_field_scene
 from rowbot_env.route import DriveLimits
 from rowbot_env.rowcrop import RowCropState, build_spec, rowcrop_config
+from rowbot_env.validation import float_vector
 
 ROWCROP_FIELDS = (
     Field("row_lateral_error", 1, "m",
@@ -290,15 +292,17 @@ class RowCropEnv(TaskAttributes, gym.Env[np.ndarray, np.ndarray]):
               ) -> tuple[np.ndarray, dict[str, Any]]:
         options = check_reset_options(options, ("state",))
         if "state" in options:
-            options = {"state": np.asarray(options["state"], dtype=np.float64)[None]}
+            # checked as the figure eight does: 5 finite numbers, not the inner (1, 5)
+            options = {"state": np.array([float_vector("options['state']", options["state"], 5)])}
         obs, info = self._vector.reset(seed=None if seed is None else [seed], options=options)
         self._np_random = self._vector._rng(0)  # the generator of this episode (gym.Env)
         self._np_random_seed = self._vector._seeds[0]
         return obs[0], _first(info)
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        # checked as the figure eight does (shape (2,)), not as the inner (1, 2) batch
         obs, reward, terminated, truncated, info = self._vector.step(
-            np.asarray(action)[None] if isinstance(action, np.ndarray) else [action])
+            check_action(action, (2,))[None])
         return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), _first(info)
 
     def render(self) -> np.ndarray | None:
