@@ -233,9 +233,6 @@ class RowCropState:
         self.damage = CropDamage(spec.field, n, spec.track_width, a, spec.crop_half_width)
         self.base_theta = np.tile([1.0, 0.4, 0.2, 1.1, 0.2, 0.9], (n, 1))
         self.base_delta = np.zeros((n, 5))  # the episode's own delta (configured or drawn)
-        # The route's row at every control step t = k dt (it depends on time only).
-        steps = np.arange(math.ceil(spec.route.duration_s / dt) + 2)
-        self._row_at_step = spec.route.row_of(steps * dt)
         self.drift = np.zeros((n, 3))  # OU states: delta_u, delta_omega, lateral slip
         self.gnss = np.zeros((n, 3))  # Gauss-Markov errors: x, y [m], psi [rad]
         self.prev_pose = np.zeros((n, 3))  # h, psi at the last step
@@ -311,15 +308,16 @@ class RowCropState:
         used = np.clip(np.asarray(time_s, dtype=np.float64) / self.duration_s, 0.0, 1.0)
         return spec.mass_full_kg - spec.tank_kg * used
 
-    def row(self, steps: np.ndarray) -> np.ndarray:
-        """The route's row after ``steps`` control steps (-1 in the headland)."""
-        return self._row_at_step[np.minimum(steps, len(self._row_at_step) - 1)]
+    def row(self, xy: np.ndarray) -> np.ndarray:
+        """The row whose strip holds the points ``xy`` ``(N, 2)`` (the robot is "in a
+        row"), -1 in the headland (:meth:`rowbot_env.field.CropField.row_at`)."""
+        return self.spec.field.row_at(xy)
 
-    def lateral(self, steps: np.ndarray, xy: np.ndarray) -> np.ndarray:
-        """Signed offset [m] of ``xy`` ``(N, 2)`` from the centre line of the route's row
-        after ``steps``, left of the driving direction positive; 0 in the headland
-        (:meth:`rowbot_env.route.RowRoute.lateral_error` on the tabulated rows)."""
-        row = self.row(steps)
+    def lateral(self, xy: np.ndarray, row: np.ndarray | None = None) -> np.ndarray:
+        """Signed offset [m] of ``xy`` ``(N, 2)`` from the centre line of the row it is
+        in, left of the route's driving direction in that row positive; 0 in the
+        headland."""
+        row = self.row(xy) if row is None else row
         safe = np.maximum(row, 0)
         route = self.spec.route
         error = route.field.lateral_offset(safe, xy) * route.row_direction(safe)
@@ -327,12 +325,14 @@ class RowCropState:
 
     def account(self, steps: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Treated weeds and crop-damage events of the step just made (true states
-        ``(N, 5)``, ``steps`` after the step): ``(treated (N,), damage (N,))``. The row
-        sprayed over the step is the route's at its start, else at its end (neither row
-        end is lost to a step straddling it; :meth:`RowRoute.spray_row`)."""
+        ``(N, 5)``, ``steps`` after the step): ``(treated (N,), damage (N,))``. The
+        nozzles spray while the robot is in a row (its h in the row's strip), off in the
+        headland: the row sprayed over the step is the one h is in at the step's start,
+        else at its end (neither row end is lost to a step straddling it)."""
+        del steps  # spraying follows where the robot is, not the route's schedule
         pose = state[:, :3]
-        before = self.row(np.maximum(steps - 1, 0))
-        row = np.where(before >= 0, before, self.row(steps))
+        before = self.row(self.prev_pose[:, :2])
+        row = np.where(before >= 0, before, self.row(pose[:, :2]))
         treated = self.nozzles.update(self.prev_pose[:, :2], self.prev_pose[:, 2],
                                       pose[:, :2], pose[:, 2], row)
         damage = self.damage.update(pose[:, :2], pose[:, 2])
@@ -352,8 +352,8 @@ class RowCropState:
     def update_info(self, steps: np.ndarray, state: np.ndarray) -> None:
         """The task's numbers of ``info`` (true state, never the noisy measurement)."""
         counts = self.nozzles.counts()
-        row = self.row(steps)
-        lateral = self.lateral(steps, state[:, :2])
+        row = self.row(state[:, :2])
+        lateral = self.lateral(state[:, :2], row)
         info = self.info
         info["weeds_total"] = counts["total"].astype(np.float64)
         info["weeds_passed"] = counts["passed"].astype(np.float64)

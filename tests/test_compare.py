@@ -661,25 +661,18 @@ def test_row_crop_figures_label_every_panel_and_name_hidden_curves(monkeypatch, 
     plt.close("all")
 
 
-def test_kinematic_misses_explanation_it_lags_behind_the_route_at_the_row_ends():
-    """README/docs, row crop: the kinematic controller's untreated weeds are those at the
-    row ends that its nozzle array never reached: h lags 15-70 cm behind the route
-    (eq. 8 ignores the robot's lag, finding 1) and spraying stops when the route leaves
-    the row. Every weed it did not reach lies beyond where h was at that moment (less the
-    array's half-width), and more than half of its untreated weeds are such."""
-    from scripts.figures_rowcrop import along_row
-
-    rec = E.run_episode(_baseline_factory("kinematic"), "row_crop", seed=0,
-                        env_kwargs=QUICK_FIELD)
+def test_kinematic_misses_explanation_its_lateral_error_passes_the_margin():
+    """README/docs, row crop: the kinematic controller's untreated weeds are weeds its
+    array passed (none is left unreached: the nozzles spray where the robot is, so its
+    lag behind the route costs nothing at the row ends) but off by more than the margin:
+    its lateral error's 95th percentile passes the ±2.5 cm margin (array half-width 7.5
+    cm less the weed band's 5 cm). A wider array treats them all: the misses are lateral."""
+    rec = E.run_episode(_baseline_factory("kinematic"), "row_crop", seed=1)
     data = rec.task_data
-    unreached = data["weeds_xy"][~data["weeds_passed"]]
-    assert len(unreached) > 0.5 * np.sum(~data["weeds_treated"]) > 0
-    for row, (entry, exit_) in enumerate(data["row_lines"]):
-        direction = (exit_ - entry) / np.linalg.norm(exit_ - entry)
-        normal = np.array([-direction[1], direction[0]])
-        length = float(np.linalg.norm(exit_ - entry))
-        s_end = along_row(rec, row)[0][-1]  # where h is when the route leaves the row
-        assert length - s_end > 0.1  # h lags (measured 0.51 and 0.19 m here; 0.15-0.71 m
-        # at the exits of the default field)
-        mine = unreached[np.abs((unreached - entry) @ normal) < 0.2]
-        assert np.all((mine - entry) @ direction > s_end - 0.075)
+    untreated = ~data["weeds_treated"]
+    assert untreated.sum() > 0 and np.all(data["weeds_passed"])  # missed, none unreached
+    assert rec.metrics["lateral_p95"] > 0.025
+    wide = E.run_episode(_baseline_factory("kinematic"), "row_crop", seed=1,
+                         env_kwargs={"nozzle_width": 0.25})
+    assert np.all(wide.task_data["weeds_treated"])
+

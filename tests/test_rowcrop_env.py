@@ -275,12 +275,13 @@ def test_gnss_noise_reaches_the_observation_only(real):
                                    atol=2e-6)
         # the row's lateral error: measured (noisy) in the observation, true in info
         lateral = run["obs"][k][layout["row_lateral_error"]][0]
-        if a["row"] >= 0:
-            route = env.unwrapped.route
+        route = env.unwrapped.route
+        measured = np.asarray(a["state"][:2]) + run["gnss"][k][:2]
+        if a["row"] >= 0 and route.field.row_at(measured) == a["row"]:
             left = route.row_direction(int(a["row"])) * route.field.normal  # of the driver
             assert lateral == pytest.approx(a["lateral_error"] + run["gnss"][k][:2] @ left,
                                             abs=1e-6)
-        else:
+        elif route.field.row_at(measured) < 0:  # the measured h is in the headland
             assert lateral == 0.0
     # the preview: the route ahead in the body frame of the measured pose
     u, preview = env.unwrapped, layout["preview_body"]
@@ -502,12 +503,12 @@ def test_drive_offset_past_half_the_array_misses_the_first_row(clean):
     assert all(abs(i["lateral_error"]) > 0.125 for i in shifted["infos"][:leaving] if i["row"] == 0)
 
 
-def test_a_robot_behind_the_route_leaves_the_row_ends_unreached(clean):
+def test_a_robot_behind_the_route_still_sprays_the_row_ends(clean):
     _, start, run = clean
     env = gym.make(ROW_CROP_ID, field=SMALL, **OFF)
-    # the clean drive's commands one second late, open loop: the same path, 0.5 m behind
-    # in the rows, so the last 0.5 m of each row comes after the route (and the nozzles)
-    # have left it: those weeds are neither treated nor passed (the study's "unreached")
+    # the clean drive's commands one second late, open loop: the same path, 0.5 m behind.
+    # The nozzles spray where the robot is (its h in a row's strip), not on the route's
+    # schedule, so the first row's end is still treated after the route has turned.
     late = 20
     behind = drive(env, None, start, actions=[np.zeros(2)] * late + run["actions"])
     nozzles = env.unwrapped.rowcrop.nozzles
@@ -518,13 +519,10 @@ def test_a_robot_behind_the_route_leaves_the_row_ends_unreached(clean):
     along = env.unwrapped.route.field.to_field(nozzles.xy[0][valid])[:, 0]
     row, passed, treated = nozzles.row[0][valid], nozzles.passed[0][valid], nozzles.treated[0][valid]
     length = SMALL["length"]
-    late_ends = ((row == 0) & (along > length - 0.45)) | ((row == 1) & (along < 0.45))
-    early = ((row == 0) & (along < length - 0.55)) | ((row == 1) & (along > 0.55))
-    assert late_ends.sum() >= 1
-    assert not passed[late_ends].any() and not treated[late_ends].any()
-    assert treated[early].all()
-    assert last["weeds_passed"] == passed.sum() < last["weeds_total"]
-    assert last["weeds_treated"] == treated.sum() and last["weeds_missed"] == 0
+    late_first = (row == 0) & (along > length - 0.45)  # the route had left row 0 by then
+    assert late_first.sum() >= 1 and treated[late_first].all()
+    assert np.array_equal(passed, treated)  # on the clean path every passed weed is hit
+    assert last["weeds_passed"] == passed.sum() and last["weeds_missed"] == 0
     for a, b in zip(behind["infos"], behind["infos"][1:]):
         assert b["weeds_passed"] >= a["weeds_passed"] and b["weeds_treated"] >= a["weeds_treated"]
 

@@ -26,9 +26,9 @@ from rowbot_env.validation import float_vector
 
 ROWCROP_FIELDS = (
     Field("row_lateral_error", 1, "m",
-          "measured lateral offset of h from the current row's centre line, left of the "
-          "driving direction positive (0 in the headland)"),
-    Field("spraying", 1, "-", "1 while the route is inside a row (nozzles on), else 0"),
+          "measured lateral offset of h from the centre line of the row it is in, left of "
+          "the driving direction positive (0 in the headland)"),
+    Field("spraying", 1, "-", "1 while the measured h is in a row (nozzles on), else 0"),
 )
 """The fields the row-crop observation adds after the tracking layout."""
 END_MARGIN_STEPS = 20
@@ -153,9 +153,9 @@ class RowCropVectorEnv(TrackingVectorEnv):
             out[:, preview.start + 1:preview.stop:2] = cdp * py - sdp * px
         state = self.core.state_array()
         measured = state[:, :2] + error[:, :2]
-        steps = self.core.steps
-        out[:, layout["row_lateral_error"]] = task.lateral(steps, measured)[:, None]
-        out[:, layout["spraying"]] = (task.row(steps) >= 0)[:, None]
+        row = task.row(measured)
+        out[:, layout["row_lateral_error"]] = task.lateral(measured, row)[:, None]
+        out[:, layout["spraying"]] = (row >= 0)[:, None]
         return out
 
     def _task_info(self, info: dict[str, Any]) -> dict[str, Any]:
