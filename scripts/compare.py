@@ -237,8 +237,8 @@ def build_parser(controllers: Sequence[str], tasks: Sequence[str]) -> argparse.A
                         help=f"small setting for smoke tests: figure eight seeds "
                              f"{list(QUICK_SEEDS)}, {QUICK_DURATION_S:g} s per run; row crop "
                              f"seed {QUICK_SEEDS[0]} on a {QUICK_FIELD['n_rows']}-row field of "
-                             f"{QUICK_FIELD['length']:g} m (explicit --seeds/--duration/"
-                             f"--dynamics still win)")
+                             f"{QUICK_FIELD['length']:g} m, the baselines only (explicit "
+                             f"--seeds/--duration/--dynamics/--controllers still win)")
     parser.add_argument("--tasks", nargs="+", metavar="TASK",
                         help="tasks to run (default: every registered task)")
     parser.add_argument("--controllers", nargs="+", metavar="NAME",
@@ -277,9 +277,9 @@ def build_parser(controllers: Sequence[str], tasks: Sequence[str]) -> argparse.A
 
 
 def _pick(parser: argparse.ArgumentParser, kind: str, asked: Sequence[str] | None,
-          valid: Sequence[str]) -> list[str]:
+          valid: Sequence[str], default: Sequence[str] | None = None) -> list[str]:
     if not asked:
-        return list(valid)
+        return list(valid if default is None else default)
     unknown = [a for a in asked if a not in valid]
     if unknown:
         parser.error(f"unknown {kind} {', '.join(map(repr, unknown))}; valid {kind}: "
@@ -369,7 +369,10 @@ def parse_settings(argv: Sequence[str] | None, controllers: Mapping[str, Control
             env_kwargs=dict(base.env_kwargs))
     settings = Settings(
         tasks=task_names,
-        controllers=_pick(parser, "controllers", args.controllers, list(controllers)),
+        # --quick is a smoke run of the baselines: the learned agents (torch, more runs)
+        # only when named with --controllers
+        controllers=_pick(parser, "controllers", args.controllers, list(controllers),
+                          [n for n in controllers if not (args.quick and n not in BASELINES)]),
         dynamics=list(dict.fromkeys(dynamics)),
         seeds=list(dict.fromkeys(seeds)),
         duration=duration,
@@ -605,6 +608,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                                tasks=_tasks_of_size(f(None).obs_dim))
     controllers = {**BASELINES, **agents}
     settings, args = parse_settings(argv, controllers)
+    if agents and not set(agents) & set(settings.controllers):
+        agents_note += " Not in this run (--quick runs the baselines; name agents with --controllers)."
     labels = {name: c.label for name, c in controllers.items()}
     final = Path(settings.out)
     out = staged_dir(final)  # written whole, then renamed onto --out (scripts.outputs)
