@@ -205,9 +205,6 @@ seeds the default study took 129 s on 2 shared cores (70 s of CPU), with 2 it st
 bars are about it."""
 QUICK_FIELD = {"n_rows": 2, "length": 2.0}
 """The row-crop field of ``--quick``: 2 rows of 2 m (a 22.8 s route), driven to its end."""
-NO_DISTURBANCE = {"row_crop": "not applied: RowBot/RowCrop-v0 sets δ of eq. 3 from its own "
-                              "realities (drift, slip, bumps) and ignores a disturbance keyword"}
-"""Tasks that do not take ``--disturbance``, and what the report says instead."""
 STUDY_PLANS: dict[str, TaskPlan] = {
     # the task's own dynamics (the paper's robot with its motor controller, "slow")
     "row_crop": TaskPlan(dynamics=("slow",), seeds=ROWCROP_SEEDS),
@@ -308,7 +305,7 @@ class Settings:
     def env_kwargs(self, task: str | None = None) -> dict[str, Any]:
         plan = self.plans.get(task) if task is not None else None
         kwargs = dict(plan.env_kwargs) if plan is not None else {}
-        if self.disturbance is None or task in NO_DISTURBANCE:
+        if self.disturbance is None:  # the row crop adds its realities on top of it
             return kwargs
         return {**kwargs, "disturbance": self.disturbance}
 
@@ -671,8 +668,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             sections += ["", f"## {task}", "", f"Seeds {list(plan.seeds)}; dynamics "
                          f"{list(plan.dynamics)}; run length {run_length(recs, plan)}"
                          + (f"; environment {plan.env_kwargs}" if plan.env_kwargs else "")
-                         + (f"; --disturbance {NO_DISTURBANCE[task]}"
-                            if settings.disturbance and task in NO_DISTURBANCE else "") + ".",
+                         + ".",
                          "", markdown_table([r for r in rows if r["task"] == task], labels,
                                             TASK_COLUMNS.get(task, TABLE_COLUMNS))]
             thetas = theta_table(recs, labels)

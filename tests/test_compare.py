@@ -425,13 +425,12 @@ def test_disturbance_and_delay_reach_every_run(tmp_path):
     assert data["settings"]["delay"] == 2 and data["settings"]["disturbance"][0] == 0.01
     report = (tmp_path / "table.md").read_text()
     assert "actuator delay 2 period(s)" in report
-    # RowCrop-v0 ignores a disturbance keyword (its realities set δ): said, not passed
-    assert "--disturbance not applied: RowBot/RowCrop-v0 sets δ" in report
+    # RowCrop-v0 takes the disturbance too (its realities add to it)
     crop = [r for r in data["runs"] if r["task"] == "row_crop"]
-    assert crop and "disturbance" not in compare.Settings(
+    assert crop and compare.Settings(
         tasks=["row_crop"], controllers=[], dynamics=[], seeds=[], duration=None,
         tolerance=0.025, out="", figures=False, quick=False,
-        disturbance=(0.01, 0, 0, 0, 0)).env_kwargs("row_crop")
+        disturbance=(0.01, 0, 0, 0, 0)).env_kwargs("row_crop")["disturbance"][0] == 0.01
 
 
 def test_figures_show_what_the_findings_rest_on(monkeypatch, tmp_path):
