@@ -323,13 +323,12 @@ class RowCropState:
         error = route.field.lateral_offset(safe, xy) * route.row_direction(safe)
         return np.where(row >= 0, error, 0.0)
 
-    def account(self, steps: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def account(self, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Treated weeds and crop-damage events of the step just made (true states
-        ``(N, 5)``, ``steps`` after the step): ``(treated (N,), damage (N,))``. The
+        ``(N, 5)`` after the step): ``(treated (N,), damage (N,))``. The
         nozzles spray while the robot is in a row (its h in the row's strip), off in the
         headland: the row sprayed over the step is the one h is in at the step's start,
         else at its end (neither row end is lost to a step straddling it)."""
-        del steps  # spraying follows where the robot is, not the route's schedule
         pose = state[:, :3]
         before = self.row(self.prev_pose[:, :2])
         row = np.where(before >= 0, before, self.row(pose[:, :2]))

@@ -120,7 +120,7 @@ class RowCropVectorEnv(TrackingVectorEnv):
             stepped[resets] = False
         state = core.state_array()
         time = core.time
-        treated, damage = task.account(core.steps, state)
+        treated, damage = task.account(state)
         task.measure(self._rngs_of(stepped))
         task.update_info(core.steps, state)
         spec = self.field_spec
