@@ -247,13 +247,22 @@ class EnvRecipe:
         from stable_baselines3.common.monitor import Monitor
         from stable_baselines3.common.vec_env import DummyVecEnv
 
+        from stable_baselines3.common.vec_env import VecMonitor
+
         n = PLANT_SETS["validation"]["n"]
+        # the wrapper chain mirrors the training env's, which SB3's
+        # sync_envs_normalization walks in step: VecMonitor over the native vector env,
+        # or a Monitor in each env of make_vec_env's DummyVecEnv
+        native = not self.wrappers
 
         def maker(i: int) -> Callable[[], gym.Env]:
-            return lambda: wrap(Monitor(gym.make(self.env_id, **self.env_kwargs)),
-                                validation_specs(self.wrappers, i, n))
+            def make() -> gym.Env:
+                env = gym.make(self.env_id, **self.env_kwargs)
+                return wrap(env if native else Monitor(env), validation_specs(self.wrappers, i, n))
+            return make
 
-        return self._vec_wrappers(DummyVecEnv([maker(i) for i in range(n)]), False, None), n
+        venv = DummyVecEnv([maker(i) for i in range(n)])
+        return self._vec_wrappers(VecMonitor(venv) if native else venv, False, None), n
 
 
 def action_noise(params: Mapping[str, Any], n_actions: int) -> Any:

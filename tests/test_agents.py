@@ -114,8 +114,10 @@ def test_smoke_training(tmp_path, algo, conf):
 
 def test_native_vector_env_without_wrappers(tmp_path):
     result = train("ppo", overrides=small(env_wrapper=None, n_steps=32, n_envs=4, n_epochs=1),
-                   n_timesteps=128, log_folder=tmp_path, eval_freq=0, save_freq=0)
+                   n_timesteps=128, log_folder=tmp_path, eval_freq=64, save_freq=64)
     assert type(result.model.get_env().unwrapped).__name__ == "SB3VecEnv"
+    # the validation env's wrappers mirror the training env's (SB3 syncs VecNormalize)
+    assert (result.run_dir / "best_model.zip").exists()
 
 
 class Interrupt(Exception):

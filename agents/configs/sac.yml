@@ -15,3 +15,18 @@ RowBot/FigureEight-v0:
   tau: 0.02
   train_freq: 1
   gradient_steps: 1
+# SAC on the row crop (see ppo.yml's row-crop entry): the direct command is the action.
+RowBot/RowCrop-v0:
+  n_envs: 4
+  n_timesteps: 60000
+  policy: MlpPolicy
+  policy_kwargs: "dict(net_arch=[128, 128])"
+  normalize: "dict(norm_obs=True, norm_reward=False)"
+  learning_rate: 0.0007
+  buffer_size: 300000
+  batch_size: 256
+  learning_starts: 4000
+  gamma: 0.98
+  tau: 0.02
+  train_freq: 1
+  gradient_steps: 1
