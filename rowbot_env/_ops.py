@@ -12,9 +12,25 @@ only the back-end differs. (The integrator of eq. 1 binds its back-ends in
 from __future__ import annotations
 
 import math
+import types
+from collections.abc import Callable
 from types import SimpleNamespace
+from typing import Any
 
 import numpy as np
+
+
+def bind(function: Callable, name: str, home: dict[str, Any], **names: Any) -> Callable:
+    """A copy of ``function`` whose global ``names`` mean other functions (a back-end:
+    ``cos`` as ``np.cos``, say), published as ``name`` in the module namespace ``home``
+    (its ``globals()``), so that it pickles by reference. This is how a formula written
+    once runs on floats, on arrays and compiled by Numba."""
+    bound = types.FunctionType(function.__code__, {**function.__globals__, **names},
+                               name, function.__defaults__, function.__closure__)
+    bound.__qualname__ = name
+    bound.__doc__ = function.__doc__
+    home[name] = bound
+    return bound
 
 
 def _clip_scalar(value: float, low: float, high: float) -> float:

@@ -40,13 +40,18 @@ from rowbot_env.dynamics import (
     RUNAWAY_POSITION_M,
     RUNAWAY_SPEED_M_S,
     RUNAWAY_YAW_RATE_RAD_S,
+    STEP_ROWS,
     Integrator,
+    NumbaIntegrator,
+    fused_kernel,
     healthy,
     make_integrator,
     rk4,
 )
 from rowbot_env.config import TaskConfig
 from rowbot_env.observation import ObservationLayout
+from rowbot_env.outputs import reward as reward_of
+from rowbot_env.outputs import reward_numpy, tracking_outputs, tracking_outputs_numpy
 from rowbot_env.trajectories import Trajectory
 from rowbot_env.validation import float_vector, real_array
 
@@ -80,9 +85,9 @@ class ReferenceTable:
 
     ``scalar``: :meth:`row` of one step gives ``6 + 2 K`` floats, evaluated with the
     trajectory's ``evaluate_scalar`` (the single environment's numbers, bit for bit).
-    Otherwise :meth:`rows` of an array of steps gives the reference ``(6, n)`` and the
-    preview points ``(K, n)`` as complex numbers ``x + i y``, from ``evaluate`` on NumPy
-    arrays, filled in blocks.
+    Otherwise :meth:`rows` of an array of steps gives the ``(6 + 2K, n)`` block, from
+    ``evaluate`` on NumPy arrays, filled in blocks into :attr:`table` ``(L, 6 + 2K)``
+    (row n: step n), which the compiled vector step reads directly.
     """
 
     def __init__(self, trajectory: Trajectory, dt: float, offsets: Sequence[float],
@@ -93,8 +98,7 @@ class ReferenceTable:
         self.width = 6 + 2 * len(self.offsets)
         self.max_steps = SCALAR_TABLE_MAX_STEPS if scalar else TABLE_MAX_STEPS
         self._flat = array("d")  # scalar: row n at [n * width, (n + 1) * width)
-        self._reference = np.empty((6, 0))
-        self._preview = np.empty((len(self.offsets), 0), dtype=np.complex128)
+        self.table = np.empty((0, self.width))  # batched: row n is step n
 
     def row(self, step: int) -> Sequence[float]:
         width = self.width
@@ -107,23 +111,28 @@ class ReferenceTable:
             flat.extend(row)
         return row
 
-    def _compute(self, steps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _compute(self, steps: np.ndarray) -> np.ndarray:
         t = steps * self.dt  # the same product as TrackingCore.time
         row = reference_row(self.trajectory, t, self.offsets, scalar=False)
-        row = np.stack([np.broadcast_to(np.asarray(v, dtype=np.float64), t.shape) for v in row])
-        return row[:6], row[6::2] + 1j * row[7::2]
+        return np.stack([np.broadcast_to(np.asarray(v, dtype=np.float64), t.shape) for v in row])
 
-    def rows(self, steps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        top = int(steps.max()) + 1 if steps.size else 0
-        size = self._reference.shape[1]
-        if top > size:
-            if top > self.max_steps:
-                return self._compute(steps)
-            new_size = min(self.max_steps, max(top, 2 * size, 1024))
-            reference, preview = self._compute(np.arange(size, new_size))
-            self._reference = np.concatenate([self._reference, reference], axis=1)
-            self._preview = np.concatenate([self._preview, preview], axis=1)
-        return np.take(self._reference, steps, axis=1), np.take(self._preview, steps, axis=1)
+    def covers(self, top: int) -> bool:
+        """Make :attr:`table` hold steps ``0..top``; False if ``top`` is past
+        :attr:`max_steps` (those steps are evaluated directly by :meth:`rows`)."""
+        size = len(self.table)
+        if top < size:
+            return True
+        if top >= self.max_steps:
+            return False
+        new_size = min(self.max_steps, max(top + 1, 2 * size, 1024))
+        self.table = np.concatenate([self.table, self._compute(np.arange(size, new_size)).T])
+        return True
+
+    def rows(self, steps: np.ndarray) -> np.ndarray:
+        """The ``(6 + 2K, n)`` rows of the robots at ``steps``."""
+        if steps.size and not self.covers(int(steps.max())):
+            return self._compute(steps)
+        return np.take(self.table, steps, axis=0).T
 
 
 RUNAWAY_LIMITS = {"position_m": RUNAWAY_POSITION_M, "speed_m_s": RUNAWAY_SPEED_M_S,
@@ -168,6 +177,9 @@ class TrackingCore:
         changed (:meth:`set_plant`, :meth:`write_plant`, e.g. by the row-crop task)."""
         self._plant_changed()
         self.integrator: Integrator | None = None if scalar else make_integrator(integrator)
+        # the compiled step with its outputs, when the batch runs on Numba
+        self._fused = fused_kernel() if isinstance(self.integrator, NumbaIntegrator) else None
+        self._integrate_all = np.ones(self.num_envs, dtype=np.bool_)
         self.layout = ObservationLayout(config.preview_steps)
         self._preview_offsets = tuple(k * config.preview_dt
                                       for k in range(1, config.preview_steps + 1))
@@ -180,6 +192,7 @@ class TrackingCore:
                               const(0.5 * config.reward_effort_weight / (omega_max * omega_max)))
         self._worst_reward = -config.reward_effort_weight  # tracking term 0, full effort
         self._neg_error_scale = const(-config.reward_error_scale)  # e / -s == -e / s
+        self._neg_error_scale_f = float(self._neg_error_scale)  # the kernel's
         self._max_error = config.max_error
         self._table = ReferenceTable(self.trajectory, self.dt, self._preview_offsets, scalar)
         self._start: tuple[np.ndarray, np.ndarray] | None = None  # mean, std of x, y, psi
@@ -347,6 +360,8 @@ class TrackingCore:
         block = np.empty((2, self.num_envs))  # the same numbers as ops.clip per row
         np.maximum(command, self._command_low, out=block)
         np.minimum(block, self._command_high, out=block)
+        if self._fused is not None and self._step_fused(block, reset):
+            return
         self.command = tuple(block)
         with np.errstate(all="ignore"):  # a runaway robot is flagged, not warned about
             result = self.integrator.step(self._state_block, self._heading, block,
@@ -362,6 +377,46 @@ class TrackingCore:
         self._store(self._outputs(self.state, self.command, self.steps, result[5:7],
                                   result[7] > 0.0))
 
+    def _step_fused(self, block: np.ndarray, reset: tuple[np.ndarray, Any] | None) -> bool:
+        """The batched step of :meth:`step` in one compiled call
+        (:func:`rowbot_env.dynamics.fused_kernel`: RK4 and outputs per robot, the same
+        sources and numbers as the integrator followed by :meth:`_outputs`); False
+        (nothing done) if a robot is past the reference table."""
+        steps = self.steps + 1
+        state, integrate = self._state_block, self._integrate_all
+        if reset is not None:
+            index, starts = reset
+            starts = np.asarray(starts, dtype=np.float64).reshape(-1, 5)
+            state = state.copy()
+            state[:, index] = starts.T
+            block[:, index] = 0.0
+            steps[index] = 0
+            integrate = integrate.copy()
+            integrate[index] = False
+        table = self._table
+        if not table.covers(int(steps.max())):
+            return False
+        n = self.num_envs
+        plant = self.plant
+        out_state = np.empty((STEP_ROWS, n))
+        obs = np.empty((n, self.layout.size), dtype=np.float32)
+        reference = np.empty((6, n))
+        error, exponent = np.empty(n), np.empty(n)
+        self._fused(state, self._heading, block, plant.coefficients, plant.a,
+                    plant.substep_s, plant.substeps, integrate, steps, table.table,
+                    self._neg_error_scale_f, _SAFE, out_state, obs, reference, error, exponent)
+        self.command = tuple(block)
+        self._set_state(out_state[:5])
+        self.steps = steps
+        self._heading = out_state[5:7]
+        self._rows, self._obs = reference, obs
+        self.tracking_error = error
+        self.reward = reward_numpy(exponent, block[0], block[1], *self._effort_scale)
+        self.diverged = diverged = out_state[7] > 0.0
+        if diverged.any():
+            self.reward[diverged] = self._worst_reward
+        return True
+
     def _outputs(self, state: Sequence[Any], command: Sequence[Any], steps: Any,
                  heading: Any = None, diverged: Any = None) -> tuple:
         """Reference, observation components, tracking error, reward and divergence flag
@@ -370,15 +425,17 @@ class TrackingCore:
         integrator gave them). A diverged robot's outputs are those of its state
         clipped to finite values, its reward the worst a step can give.
 
-        The preview points go to the body frame one by one on floats for one robot
-        (:func:`to_body_frame`), as one ``(K, n)`` complex block for a batch
-        (:func:`to_body_frame_complex`: 2 NumPy calls instead of 8 per point)."""
+        The numbers come from :func:`rowbot_env.outputs.tracking_outputs` (on floats
+        for one robot, on arrays for a batch; the compiled vector step runs the same
+        source, :meth:`_step_fused`)."""
         ops = self.ops
         if self.scalar:
             diverged = not healthy(*state)
             if diverged:
                 state = tuple(0.0 if v != v else min(max(v, -_SAFE), _SAFE) for v in state)
             rows = self._table.row(steps)
+            out: Any = [0.0] * self.layout.size
+            observe = tracking_outputs
         else:
             if diverged is None:
                 with np.errstate(invalid="ignore"):
@@ -386,40 +443,31 @@ class TrackingCore:
             if diverged.any():
                 state = tuple(np.clip(np.nan_to_num(state), -_SAFE, _SAFE))
                 heading = None
-            rows, previews = self._table.rows(steps)
-        x, y, psi, _, _ = state
-        ex, ey = rows[0] - x, rows[1] - y
+            rows = self._table.rows(steps)
+            out = np.empty((self.layout.size, len(steps)), dtype=np.float32)
+            observe = tracking_outputs_numpy
+        x, y, psi, u, w = state
         c, s = ops.cos_sin(psi) if heading is None else heading
-        comps = [ex, ey, c, s, state[3], state[4], rows[2], rows[3], rows[4], rows[5],
-                 command[0], command[1]]
-        if self.scalar:
-            for k in range(6, len(rows), 2):
-                comps.extend(to_body_frame(c, s, rows[k] - x, rows[k + 1] - y))
-        elif len(previews):
-            comps.append(to_body_frame_complex(previews, ops.complex(x, y), ops.complex(c, -s)))
-        tracking_error = ops.hypot(ex, ey)
         cu, cw = command
-        reward = (ops.exp(tracking_error / self._neg_error_scale)
-                  - self._effort_scale[0] * cu * cu - self._effort_scale[1] * cw * cw)
+        tracking_error, exponent = observe(x, y, c, s, u, w, cu, cw, rows, out,
+                                           self._neg_error_scale)
+        reward = (reward_of if self.scalar else reward_numpy)(exponent, cu, cw,
+                                                              *self._effort_scale)
         if self.scalar:
             if diverged:
                 reward = self._worst_reward
         elif diverged.any():
             reward[diverged] = self._worst_reward
-        return rows, comps, tracking_error, reward, diverged, (c, s)
+        return rows, out, tracking_error, reward, diverged, (c, s)
 
     def _store(self, outputs: tuple, index: Any = None) -> None:
-        rows, comps, tracking_error, reward, diverged, heading = outputs
+        rows, obs, tracking_error, reward, diverged, heading = outputs
         if self.scalar:
             self._heading = heading
-            self._rows, self._obs_components = rows, comps
+            self._rows, self._obs_components = rows, obs
             self.tracking_error, self.reward, self.diverged = tracking_error, reward, diverged
             return
-        obs = np.empty((self.layout.size, len(tracking_error)), dtype=np.float32)
-        for k in range(12):
-            obs[k] = comps[k]
-        if len(comps) > 12:  # the body-frame preview, interleaved x_1, y_1, x_2, ...
-            obs[12::2], obs[13::2] = comps[12].real, comps[12].imag
+        rows = rows[:6]  # the reference, for info
         if index is None:
             self._heading = np.asarray(heading)
             self._rows, self._obs = rows, obs.T
@@ -514,19 +562,6 @@ def info_dict(time: Any, tracking_error: Any, columns: np.ndarray,
             "disturbance": values[..., 21:26],
         }
     return info
-
-
-def to_body_frame(c: Any, s: Any, dx: Any, dy: Any) -> tuple[Any, Any]:
-    """World-frame offsets ``(dx, dy)`` in the body frame (x forward, y to the left) of a
-    robot with heading ``cos psi = c``, ``sin psi = s``."""
-    return c * dx + s * dy, c * dy - s * dx
-
-
-def to_body_frame_complex(points: Any, h: Any, rotation: Any) -> Any:
-    """:func:`to_body_frame` on complex numbers: world points ``x + i y`` relative to the
-    robot's point ``h``, with ``rotation = cos psi - i sin psi``; the real part of
-    ``(points - h) rotation`` is ``c dx + s dy``, the imaginary part ``c dy - s dx``."""
-    return (points - h) * rotation
 
 
 def check_action(action: Any, shape: tuple[int, ...], name: str = "action") -> np.ndarray:

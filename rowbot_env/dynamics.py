@@ -30,13 +30,13 @@ omega_ref]`` [m/s, rad/s], held over the control period (zero-order hold).
 from __future__ import annotations
 
 import math
-import types
 import warnings
 from collections.abc import Callable
 from typing import Any, Protocol
 
 import numpy as np
 
+from rowbot_env._ops import bind
 from rowbot_env.validation import positive_float
 
 SUBSTEP_FRACTION = 0.25
@@ -151,14 +151,8 @@ cos, sin = math.cos, math.sin  # the scalar back-end's meaning of the names abov
 
 
 def _bind(function: Callable, name: str, **names: Any) -> Callable:
-    """A copy of ``function`` whose global ``names`` mean other functions (a back-end),
-    published as this module's attribute ``name`` (so it pickles by reference)."""
-    bound = types.FunctionType(function.__code__, {**function.__globals__, **names},
-                               name, function.__defaults__, function.__closure__)
-    bound.__qualname__ = name
-    bound.__doc__ = function.__doc__
-    globals()[name] = bound
-    return bound
+    """:func:`rowbot_env._ops.bind` publishing in this module."""
+    return bind(function, name, globals(), **names)
 
 
 def _np_clip(value: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
@@ -397,17 +391,25 @@ class NumbaIntegrator:
 _NUMBA: dict[str, Any] = {}
 
 
+def _numba_parts() -> tuple[Callable, Callable, Callable]:
+    """``(jit, rk4, healthy)`` compiled by Numba (``ImportError`` without it)."""
+    parts = _NUMBA.get("parts")
+    if parts is None:
+        import numba
+
+        jit = numba.njit(cache=False, fastmath=False, error_model="numpy")
+        rk4_nb = jit(_bind(rk4, "_rk4_numba_source", cos=math.cos, sin=math.sin,
+                           rates=jit(_bind(rates, "_rates_numba_source", clip=jit(clip)))))
+        _NUMBA["parts"] = parts = (jit, rk4_nb, jit(healthy))
+    return parts
+
+
 def _numba_kernel() -> Callable:
     """The compiled batch loop (built on first use; ``ImportError`` without Numba)."""
     kernel = _NUMBA.get("kernel")
     if kernel is not None:
         return kernel
-    import numba
-
-    jit = numba.njit(cache=False, fastmath=False, error_model="numpy")
-    rk4_nb = jit(_bind(rk4, "_rk4_numba_source", cos=math.cos, sin=math.sin,
-                       rates=jit(_bind(rates, "_rates_numba_source", clip=jit(clip)))))
-    healthy_nb = jit(healthy)
+    jit, rk4_nb, healthy_nb = _numba_parts()
 
     def batch(state, heading, command, coef, a, h, n, out):  # pragma: no cover (compiled)
         for i in range(state.shape[1]):
@@ -422,6 +424,70 @@ def _numba_kernel() -> Callable:
             out[7, i] = 0.0 if healthy_nb(x, y, psi, u, w) else 1.0
 
     _NUMBA["kernel"] = kernel = jit(batch)
+    return kernel
+
+
+def fused_kernel() -> Callable:
+    """One compiled loop over the robots that steps each (:func:`rk4`, as
+    :class:`NumbaIntegrator`) and evaluates its outputs
+    (:func:`rowbot_env.outputs.tracking_outputs`, the single source of the observation
+    and the reward) while the robot's numbers are in registers: one call per vector
+    step instead of some forty NumPy calls. Built on first use (``ImportError`` without
+    Numba).
+
+    ``kernel(state, heading, command, coef, a, h, n, integrate, steps, table,
+    neg_error_scale, safe, out_state, obs, reference, error, exponent)``: robot i is integrated from ``state[:, i]`` (heading ``(cos psi, sin
+    psi) = heading[:, i]``) under ``command[:, i]`` if
+    ``integrate[i]`` (else it stays: a robot reset at this step); ``out_state`` gets the
+    :data:`STEP_ROWS` rows of :meth:`Integrator.step`; its outputs read row
+    ``steps[i]`` of the reference ``table`` ``(L, 6 + 2K)``: ``obs[i]`` (float32),
+    ``reference[:, i]`` (the 6 reference values), ``error[i]`` and ``exponent[i]`` (of
+    :func:`rowbot_env.outputs.reward`). A diverged robot's outputs are those of its
+    state with NaN as 0 and clipped to ``[-safe, safe]``."""
+    kernel = _NUMBA.get("fused")
+    if kernel is not None:
+        return kernel
+    from rowbot_env import outputs
+
+    jit, rk4_nb, healthy_nb = _numba_parts()
+    observe = jit(_bind(outputs.tracking_outputs, "_tracking_outputs_numba_source",
+                        hypot=jit(_bind(outputs.sqrt_hypot, "_sqrt_hypot_numba_source",
+                                        sqrt=math.sqrt))))
+
+    def bounded(v, safe):  # pragma: no cover (compiled): NaN as 0, within [-safe, safe]
+        return 0.0 if v != v else (-safe if v < -safe else (safe if v > safe else v))
+
+    bounded_nb = jit(bounded)
+
+    def fused(state, heading, command, coef, a, h, n, integrate, steps, table,  # pragma: no cover
+              neg_error_scale, safe, out_state, obs, reference, error, exponent):
+        for i in range(state.shape[1]):
+            x, y, psi, u, w = state[0, i], state[1, i], state[2, i], state[3, i], state[4, i]
+            cu, cw = command[0, i], command[1, i]
+            if integrate[i]:
+                x, y, psi, u, w = rk4_nb(
+                    x, y, psi, u, w, heading[0, i], heading[1, i], cu, cw,
+                    coef[0, i], coef[1, i], coef[2, i], coef[3, i], coef[4, i], coef[5, i],
+                    coef[6, i], coef[7, i], coef[8, i], coef[9, i], coef[10, i],
+                    coef[11, i], a, h[i], n[i])
+            out_state[0, i], out_state[1, i], out_state[2, i] = x, y, psi
+            out_state[3, i], out_state[4, i] = u, w
+            ok = healthy_nb(x, y, psi, u, w)
+            if not ok:
+                x, y, psi = bounded_nb(x, safe), bounded_nb(y, safe), bounded_nb(psi, safe)
+                u, w = bounded_nb(u, safe), bounded_nb(w, safe)
+            c = math.cos(psi)
+            s = math.sin(psi)
+            out_state[5, i] = c
+            out_state[6, i] = s
+            out_state[7, i] = 0.0 if ok else 1.0
+            row = table[steps[i]]
+            for k in range(6):
+                reference[k, i] = row[k]
+            error[i], exponent[i] = observe(x, y, c, s, u, w, cu, cw, row, obs[i],
+                                            neg_error_scale)
+
+    _NUMBA["fused"] = kernel = jit(fused)
     return kernel
 
 

@@ -152,3 +152,24 @@ def test_rendering_a_diverged_robot_draws_the_scene_without_it():
     assert info["diverged"].tolist() == [True, False]
     frames = venv.render()
     assert [f.shape for f in frames] == [(500, 500, 3)] * 2
+
+
+def test_numba_and_numpy_agree_on_a_diverging_robot():
+    # The compiled step bounds a diverged robot's outputs itself (NaN as 0, clipped):
+    # the same numbers as the NumPy path, step for step, through the autoreset.
+    venvs = [gym.make_vec(FIGURE_EIGHT_ID, num_envs=3, vectorization_mode="vector_entry_point",
+                          integrator=name, **RUNAWAY) for name in ("numba", "numpy")]
+    starts = np.array([[0, 0, 0, 0, 0], [0, 0, 0, 1e200, 1e200], [1e7, 0, 0, 0, 0]], float)
+    for v in venvs:
+        v.reset(seed=0, options={"state": starts})
+    diverged = 0
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        for _ in range(30):
+            (o1, r1, t1, _, i1), (o2, r2, t2, _, i2) = (v.step([RUNAWAY_ACTION] * 3)
+                                                        for v in venvs)
+            assert np.array_equal(o1, o2) and np.array_equal(r1, r2)
+            assert np.array_equal(t1, t2) and np.array_equal(i1["diverged"], i2["diverged"])
+            assert_finite_outputs(o1, r1)
+            diverged += int(i1["diverged"].sum())
+    assert diverged >= 3

@@ -315,10 +315,19 @@ def test_numba_and_numpy_integrators_give_the_same_bits(dt):
     assert np.all(np.isfinite(a)) and not a[7].any()
 
 
-def test_numba_and_numpy_vector_envs_give_the_same_numbers():
+@pytest.mark.parametrize("mode", [AutoresetMode.SAME_STEP, AutoresetMode.NEXT_STEP])
+@pytest.mark.parametrize("table_steps", [None, 7], ids=["tabulated", "past the table"])
+def test_numba_and_numpy_vector_envs_give_the_same_numbers(mode, table_steps):
+    # Numba runs the step and its outputs as one compiled call (the fused kernel, also
+    # with next-step resets inside it); NumPy the integrator and then the outputs. Past
+    # the reference table the Numba env falls back to the unfused path.
     kwargs = {**SHORT, **RANDOMISED, "theta_spread": 0.3}
-    envs = [native(6, AutoresetMode.SAME_STEP, integrator=name, **kwargs)
-            for name in ("numba", "numpy")]
+    envs = [native(6, mode, integrator=name, **kwargs) for name in ("numba", "numpy")]
+    assert envs[0].unwrapped.core._fused is not None and envs[1].unwrapped.core._fused is None
+    tables = [e.unwrapped.core._table for e in envs]
+    if table_steps is not None:
+        for table in tables:
+            table.max_steps, table.table = table_steps, table.table[:table_steps]
     assert [e.unwrapped.integrator for e in envs] == ["numba", "numpy"]
     outs = [e.reset(seed=5) for e in envs]
     assert np.array_equal(outs[0][0], outs[1][0])
@@ -328,6 +337,8 @@ def test_numba_and_numpy_vector_envs_give_the_same_numbers():
         assert np.array_equal(t1, t2) and np.array_equal(u1, u2)
         assert np.array_equal(i1["state"], i2["state"])
         assert_same_plant(plant_of(i1), plant_of(i2))
+    if table_steps is not None:  # the steps past the table ran unfused, never tabulated
+        assert [len(t.table) for t in tables] == [table_steps] * 2
 
 
 def test_the_integrator_writes_no_file(tmp_path):
