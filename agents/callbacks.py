@@ -106,7 +106,9 @@ class TrackingEvalCallback(EvalCallback):
         if "tracking_error" in info:
             self._errors.setdefault(i, []).append(float(info["tracking_error"]))
         if locals_["done"]:
-            runaway = not info.get("TimeLimit.truncated", False)
+            # a run that ended early; a task that ends by success (the row crop's
+            # route done: info["is_success"]) is no runaway
+            runaway = not (info.get("TimeLimit.truncated", False) or info.get("is_success", False))
             self._episodes.append((settled_rms(self._errors.pop(i, [])), runaway))
 
     def _on_step(self) -> bool:

@@ -237,6 +237,7 @@ class RowCropState:
         self.gnss = np.zeros((n, 3))  # Gauss-Markov errors: x, y [m], psi [rad]
         self.prev_pose = np.zeros((n, 3))  # h, psi at the last step
         self.info = {k: np.zeros(n) for k in INFO_KEYS}
+        self.info["is_success"] = np.zeros(n, dtype=bool)  # set by the environment's step
         self.duration_s = spec.route.duration_s
 
     # ------------------------------------------------------------------ episodes

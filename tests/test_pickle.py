@@ -176,3 +176,28 @@ def test_sb3_subproc_vec_env_with_spawn_runs_the_id_with_its_module():
         assert [info["diverged"] for info in infos] == [False, False]
     finally:
         venv.close()
+
+
+def test_sb3_subproc_vec_env_with_spawn_runs_the_plain_id_from_a_script(tmp_path):
+    # A spawned worker re-imports the main script, so a script that imports rowbot_env
+    # at its top registers the ids there too: the plain id works (the README says so).
+    import subprocess
+    import sys
+
+    script = tmp_path / "train_script.py"
+    script.write_text(
+        "import numpy as np\n"
+        "import rowbot_env  # registers RowBot/... in every spawned worker too\n"
+        "from stable_baselines3.common.env_util import make_vec_env\n"
+        "from stable_baselines3.common.vec_env import SubprocVecEnv\n"
+        "if __name__ == '__main__':\n"
+        "    venv = make_vec_env('RowBot/FigureEight-v0', 2, seed=0, vec_env_cls=SubprocVecEnv,\n"
+        "                        vec_env_kwargs={'start_method': 'spawn'})\n"
+        "    obs = venv.reset()\n"
+        "    obs, *_ = venv.step(np.zeros((2, 2)))\n"
+        "    print('shape', obs.shape, bool(np.isfinite(obs).all()))\n"
+        "    venv.close()\n")
+    out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                         timeout=300, cwd=tmp_path)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "shape (2, 22) True" in out.stdout

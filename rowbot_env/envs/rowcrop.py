@@ -103,6 +103,8 @@ class RowCropVectorEnv(TrackingVectorEnv):
         self.rowcrop.reset(index, [self._rng(i) for i in index], core.state_array()[index],
                            core.plant.theta[index], core.plant.disturbance[index])
         self.rowcrop.update_info(core.steps, core.state_array())
+        self.rowcrop.info["is_success"] = self.rowcrop.info["is_success"].copy()
+        self.rowcrop.info["is_success"][index] = False
 
     def _task_before_step(self, pending: np.ndarray | None) -> None:
         core = self.core
@@ -125,7 +127,11 @@ class RowCropVectorEnv(TrackingVectorEnv):
         task.update_info(core.steps, state)
         spec = self.field_spec
         reward = spec.reward_weed_weight * treated - spec.reward_damage_weight * damage
-        done = (time >= task.duration_s) | task.outside(state)
+        outside = task.outside(state)
+        done = (time >= task.duration_s) | outside
+        # the field done: the route's end reached on the field, not ended by the core
+        success = (time >= task.duration_s) & ~outside & ~core.terminated() & stepped
+        task.info["is_success"] = success
         return reward, done
 
     def _task_observation(self, obs: np.ndarray) -> np.ndarray:
@@ -235,7 +241,8 @@ class RowCropEnv(TaskAttributes, gym.Env[np.ndarray, np.ndarray]):
     and ``weeds_total``, ``weeds_passed``, ``weeds_treated``, ``weeds_missed``,
     ``crop_damage`` (events so far), ``row`` (-1 in the headland), ``lateral_error``
     (true signed offset from the row centre in a row, 0 in the headland), ``spraying``,
-    ``mass_kg``.
+    ``mass_kg`` and ``is_success`` (True at the step that ends the route on the field;
+    the key Stable-Baselines3's ``EvalCallback`` reads for its success rate).
 
     ## Arguments
 
