@@ -43,6 +43,7 @@ from rowbot_env.dynamics import (
     STEP_ROWS,
     Integrator,
     NumbaIntegrator,
+    compiled_plant_write,
     fused_kernel,
     healthy,
     make_integrator,
@@ -178,7 +179,10 @@ class TrackingCore:
         self._plant_changed()
         self.integrator: Integrator | None = None if scalar else make_integrator(integrator)
         # the compiled step with its outputs, when the batch runs on Numba
-        self._fused = fused_kernel() if isinstance(self.integrator, NumbaIntegrator) else None
+        self._fused = isinstance(self.integrator, NumbaIntegrator)
+        if self._fused:
+            fused_kernel(), compiled_plant_write()  # built here, looked up at each step
+            self.plant.compiled_writes = True
         self._integrate_all = np.ones(self.num_envs, dtype=np.bool_)
         self.layout = ObservationLayout(config.preview_steps)
         self._preview_offsets = tuple(k * config.preview_dt
@@ -286,7 +290,10 @@ class TrackingCore:
         mean, std = self._start
         starts = np.zeros((len(rngs), 5))
         if len(rngs):
-            starts[:, :3] = mean + std * np.array([rng.standard_normal(3) for rng in rngs])
+            draws = np.empty((len(rngs), 3))
+            for i, rng in enumerate(rngs):
+                rng.standard_normal(out=draws[i])  # the numbers of standard_normal(3)
+            starts[:, :3] = mean + std * draws
         return starts
 
     def reset(self, starts: Sequence[Sequence[float]], index: Any = None,
@@ -360,7 +367,7 @@ class TrackingCore:
         block = np.empty((2, self.num_envs))  # the same numbers as ops.clip per row
         np.maximum(command, self._command_low, out=block)
         np.minimum(block, self._command_high, out=block)
-        if self._fused is not None and self._step_fused(block, reset):
+        if self._fused and self._step_fused(block, reset):
             return
         self.command = tuple(block)
         with np.errstate(all="ignore"):  # a runaway robot is flagged, not warned about
@@ -402,9 +409,10 @@ class TrackingCore:
         obs = np.empty((n, self.layout.size), dtype=np.float32)
         reference = np.empty((6, n))
         error, exponent = np.empty(n), np.empty(n)
-        self._fused(state, self._heading, block, plant.coefficients, plant.a,
-                    plant.substep_s, plant.substeps, integrate, steps, table.table,
-                    self._neg_error_scale_f, _SAFE, out_state, obs, reference, error, exponent)
+        fused_kernel()(state, self._heading, block, plant.coefficients, plant.a,
+                       plant.substep_s, plant.substeps, integrate, steps, table.table,
+                       self._neg_error_scale_f, _SAFE, out_state, obs, reference, error,
+                       exponent)
         self.command = tuple(block)
         self._set_state(out_state[:5])
         self.steps = steps

@@ -147,7 +147,20 @@ def healthy(x: Any, y: Any, psi: Any, u: Any, w: Any) -> Any:
             & (psi - psi == 0.0))
 
 
+def plant_coefficients(t1: Any, t2: Any, t3: Any, t4: Any, t5: Any, t6: Any,
+                       dt: float) -> tuple[Any, ...]:
+    """The first six :data:`COEFFICIENTS` of a robot with theta1..theta6 (eq. 1 divided
+    through by theta1 and theta2) and its RK4 sub-steps per control period ``dt``: ``(k_uw,
+    k_uu, k_wu, k_ww, 1/theta1, 1/theta2, n, h = dt / n)``, n of at most
+    ``SUBSTEP_FRACTION`` of the fastest time constant and at most ``MAX_SUBSTEP_S`` (as a
+    float). Written once for arrays (NumPy) and for one robot (Numba)."""
+    tau = minimum(t1 / t4, t2 / t6)
+    n = maximum(1.0, ceil(dt / minimum(SUBSTEP_FRACTION * tau, MAX_SUBSTEP_S) - 1e-9))
+    return t3 / t1, t4 / t1, -t5 / t2, t6 / t2, 1.0 / t1, 1.0 / t2, n, dt / n
+
+
 cos, sin = math.cos, math.sin  # the scalar back-end's meaning of the names above
+minimum, maximum, ceil = min, max, math.ceil
 
 
 def _bind(function: Callable, name: str, **names: Any) -> Callable:
@@ -161,6 +174,8 @@ def _np_clip(value: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray
 
 
 _rates_numpy = _bind(rates, "_rates_numpy", clip=_np_clip)
+_plant_coefficients_numpy = _bind(plant_coefficients, "_plant_coefficients_numpy",
+                                  minimum=np.minimum, maximum=np.maximum, ceil=np.ceil)
 _rk4_numpy = _bind(rk4, "_rk4_numpy", cos=np.cos, sin=np.sin, rates=_rates_numpy)
 
 
@@ -223,7 +238,6 @@ def coefficients_of(theta: np.ndarray, accel_limit: np.ndarray,
         delta[0], delta[1], delta[3], delta[4]))
 
 
-_SIGNS = np.array([[-1.0], [1.0]])  # k_wu = -theta5 / theta2, k_ww = theta6 / theta2
 _PASSED_ROWS = [6, 7, 8, 9, 11, 12]  # accel limits, delta x, y, u, omega (not delta psi)
 
 
@@ -253,6 +267,9 @@ class Plant:
         self.substeps = np.ones(n, dtype=np.int64)
         self.substep_s = np.full(n, self.dt)
         self._groups: list[tuple[int, np.ndarray | None]] | None = None
+        self.compiled_writes = False
+        """Whether :meth:`write` runs :func:`compiled_plant_write` (set by a core that
+        runs on Numba; the function is looked up per call, so a plant pickles as data)."""
         self.write(slice(None), self.columns)
 
     def _view(self, rows: slice) -> np.ndarray:
@@ -301,16 +318,18 @@ class Plant:
         """:meth:`set` without the checks, for parameters known valid (e.g. drawn from a
         checked :class:`rowbot_env.randomization.PlantDistribution`): ``block`` is
         ``(13, n)`` rows of theta, accel_limit, disturbance for the robots ``rows``."""
+        if self.compiled_writes and type(rows) is np.ndarray:
+            # one compiled loop over the robots (the same source, the same numbers)
+            if compiled_plant_write()(self.columns, self.coefficients, self.substeps,
+                                   self.substep_s, rows.astype(np.intp, copy=False),
+                                   np.ascontiguousarray(block), self.dt):
+                self._groups = None
+            return
         if block is not self.columns:
             self.columns[:, rows] = block
-        t1, t2, _, t4, _, t6 = block[0:6]
-        tau = np.minimum(t1 / t4, t2 / t6)
-        substeps = np.maximum(1, np.ceil(self.dt / np.minimum(SUBSTEP_FRACTION * tau,
-                                                              MAX_SUBSTEP_S) - 1e-9))
-        # the COEFFICIENTS rows in one assignment: k_uw, k_uu | k_wu, k_ww | 1/t1, 1/t2 | rest
-        self.coefficients[:, rows] = np.concatenate(
-            [block[2:4] / block[0], block[4:6] * _SIGNS / block[1], 1.0 / block[0:2],
-             block[_PASSED_ROWS]])
+        *k, substeps, _ = _plant_coefficients_numpy(*block[0:6], self.dt)
+        self.coefficients[0:6, rows] = k
+        self.coefficients[6:12, rows] = block[_PASSED_ROWS]
         if not np.array_equal(self.substeps[rows], substeps):
             self.substeps[rows] = substeps
             self.substep_s = self.dt / self.substeps
@@ -488,6 +507,41 @@ def fused_kernel() -> Callable:
                                             neg_error_scale)
 
     _NUMBA["fused"] = kernel = jit(fused)
+    return kernel
+
+
+def compiled_plant_write() -> Callable:
+    """:meth:`Plant.write` for index arrays as one compiled loop (:func:`plant_coefficients`
+    by Numba): ``write(columns, coefficients, substeps, substep_s, rows, block, dt) ->
+    bool``, True if a sub-step count changed. Built on first use (``ImportError``
+    without Numba)."""
+    kernel = _NUMBA.get("plant_write")
+    if kernel is not None:
+        return kernel
+    jit, _, _ = _numba_parts()
+    coefficients_nb = jit(_bind(plant_coefficients, "_plant_coefficients_numba_source",
+                                minimum=min, maximum=max, ceil=math.ceil))
+    passed = np.array(_PASSED_ROWS)
+
+    def write(columns, coefficients, substeps, substep_s, rows, block, dt):  # pragma: no cover
+        changed = False
+        for j in range(rows.shape[0]):
+            r = rows[j]
+            for k in range(13):
+                columns[k, r] = block[k, j]
+            k_uw, k_uu, k_wu, k_ww, i1, i2, n, h = coefficients_nb(
+                block[0, j], block[1, j], block[2, j], block[3, j], block[4, j], block[5, j], dt)
+            coefficients[0, r], coefficients[1, r], coefficients[2, r] = k_uw, k_uu, k_wu
+            coefficients[3, r], coefficients[4, r], coefficients[5, r] = k_ww, i1, i2
+            for k in range(6):
+                coefficients[6 + k, r] = block[passed[k], j]
+            if substeps[r] != n:
+                substeps[r] = int(n)
+                changed = True
+            substep_s[r] = h
+        return changed
+
+    _NUMBA["plant_write"] = kernel = jit(write)
     return kernel
 
 

@@ -72,21 +72,22 @@ class PlantDistribution:
         accel_pick = np.zeros(n, dtype=np.intp)
         r_theta = np.empty((n, 6)) if spread > 0.0 else None
         r_delta = np.empty((n, 5)) if low is not None else None
+        pick_theta, pick_accel = len(thetas) > 1, len(accels) > 1
         for i, rng in enumerate(rngs):
-            if len(thetas) > 1:
+            if pick_theta:
                 theta_pick[i] = rng.integers(len(thetas))
             if r_theta is not None:
-                r_theta[i] = rng.random(6)
-            if len(accels) > 1:
+                rng.random(out=r_theta[i])  # the numbers of random(6)
+            if pick_accel:
                 accel_pick[i] = rng.integers(len(accels))
             if r_delta is not None:
-                r_delta[i] = rng.random(5)
+                rng.random(out=r_delta[i])
         block = np.empty((13, n))
-        theta = thetas[theta_pick]
+        theta = thetas[theta_pick] if pick_theta else thetas[0]
         if r_theta is not None:
             theta = theta * (1.0 + spread * (2.0 * r_theta - 1.0))
-        block[0:6] = theta.T
-        block[6:8] = accels[accel_pick].T
+        block[0:6] = theta.T if theta.ndim == 2 else theta[:, None]
+        block[6:8] = accels[accel_pick].T if pick_accel else accels[0][:, None]
         block[8:13] = 0.0 if r_delta is None else (
             low + (self.disturbance_high - low) * r_delta).T
         return block

@@ -323,7 +323,7 @@ def test_numba_and_numpy_vector_envs_give_the_same_numbers(mode, table_steps):
     # the reference table the Numba env falls back to the unfused path.
     kwargs = {**SHORT, **RANDOMISED, "theta_spread": 0.3}
     envs = [native(6, mode, integrator=name, **kwargs) for name in ("numba", "numpy")]
-    assert envs[0].unwrapped.core._fused is not None and envs[1].unwrapped.core._fused is None
+    assert envs[0].unwrapped.core._fused and not envs[1].unwrapped.core._fused
     tables = [e.unwrapped.core._table for e in envs]
     if table_steps is not None:
         for table in tables:
