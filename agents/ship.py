@@ -2,9 +2,12 @@
 
 ``python -m agents.ship NAME RUN_DIR`` exports the run's best model (chosen on the
 validation plants) to ``agents/pretrained/NAME.{zip,npz,json}``, evaluates it with
-:mod:`agents.evaluation` on the nominal plant (slow and fast dynamics, seeds 0-4) and on
-the held-out plant set (:func:`agents.plants.plant_set`), and writes the model card
-(``NAME.json`` and ``NAME.md``): the config, timesteps, seed, wall time and machine,
+:mod:`agents.evaluation` and writes the model card. A figure-eight agent is evaluated on
+the nominal plant (slow and fast dynamics, seeds 0-4) and on the held-out plant set
+(:func:`agents.plants.plant_set`); a row-crop agent on the default field (the task's
+slow dynamics, seeds 0-4; each seed draws its own realities: tank, drift, slip, bumps,
+RTK-GNSS errors, weeds), with the row-crop metrics. The card (``NAME.json`` and
+``NAME.md``) holds the config, timesteps, seed, wall time and machine,
 the evaluation, and the commands that reproduce it.
 
 ``python -m agents.ship NAME --evaluate-only [--quick]`` re-evaluates a shipped agent
@@ -30,12 +33,28 @@ from agents.pretrained import DIRECTORY
 NOMINAL_SEEDS = tuple(range(5))
 QUICK = {"plants": 2, "duration": 10.0, "seeds": (0,)}
 """The short check of a card: the first 2 held-out plants and seed 0 nominal, 10 s."""
+ROW_CROP_TASK = "row_crop"
+ROW_CROP_KEEP = ("dynamics", "n", "weeds_treated", "weeds_treated_std", "lateral_rms_median",
+                 "lateral_p95_median", "crop_damage", "finished", "failed",
+                 "smoothness_median")
+"""The row-crop card's columns (of :func:`agents.evaluation.aggregate`)."""
+
+
+def task_of(name: str, directory: Path = DIRECTORY) -> str:
+    """The task name (``figure_eight``, ``row_crop``) of the shipped agent ``name``, from
+    the environment id in its card's pipeline."""
+    from agents.evaluation import resolve_task
+
+    card = json.loads((directory / f"{name}.json").read_text())
+    return resolve_task(card["pipeline"]["env_id"])[0]
 
 
 def evaluation(name: str, quick: bool = False, directory: Path = DIRECTORY) -> dict[str, Any]:
-    """The card's evaluation of the agent ``name`` of ``directory``: ``nominal`` rows of
+    """The card's evaluation of the agent ``name`` of ``directory``; ``quick`` for the
+    short check. A figure-eight agent: ``nominal`` rows of
     :func:`agents.evaluation.aggregate` (slow, fast) and ``held_out`` rows of
-    :func:`agents.plants.plant_summary`; ``quick`` for the short check."""
+    :func:`agents.plants.plant_summary`. A row-crop agent: ``task`` and ``row_crop`` rows
+    (:data:`ROW_CROP_KEEP`) on the default field."""
     from agents.policy import load_shipped
 
     def factory(env: Any) -> Any:
@@ -43,6 +62,13 @@ def evaluation(name: str, quick: bool = False, directory: Path = DIRECTORY) -> d
 
     seeds = QUICK["seeds"] if quick else NOMINAL_SEEDS
     duration = QUICK["duration"] if quick else None
+    if task_of(name, directory) == ROW_CROP_TASK:
+        rows = aggregate(evaluate({name: factory}, tasks=(ROW_CROP_TASK,), dynamics=("slow",),
+                                  seeds=seeds, duration=duration))
+        return {"task": ROW_CROP_TASK,
+                "row_crop": [{k: r[k] for k in ROW_CROP_KEEP} for r in rows],
+                "setting": {"seeds": list(seeds), "duration_s": duration,
+                            "field": "the default field (rowbot_env.rowcrop_config())"}}
     plants = plant_set("held_out")[: QUICK["plants"]] if quick else "held_out"
     nominal = aggregate(evaluate({name: factory}, dynamics=("slow", "fast"), seeds=seeds,
                                  duration=duration))
@@ -72,7 +98,10 @@ def card_markdown(name: str, card: Mapping[str, Any]) -> str:
              "", "Reproduce:", "", "```bash", *card["commands"], "```", "",
              "Config (RL Baselines3 Zoo format):", "", "```json",
              json.dumps(t["hyperparams"], indent=1), "```", "",
-             "## Evaluation", "", "Nominal plant (paper θ), seeds "
+             "## Evaluation", ""]
+    if e.get("task") == ROW_CROP_TASK:
+        return "\n".join(lines + _rowcrop_lines(e))
+    lines += ["Nominal plant (paper θ), seeds "
              f"{e['setting']['nominal_seeds']}:", "",
              "| dynamics | settled median [cm] | in ±2.5 cm [%] | TV median | runaways |",
              "|---|---|---|---|---|"]
@@ -90,6 +119,22 @@ def card_markdown(name: str, card: Mapping[str, Any]) -> str:
                      f"{r['runaways']}/{r['n']} |")
     lines += ["", "Load only files you trust: an SB3 zip is unpickled when loaded.", ""]
     return "\n".join(lines)
+
+
+def _rowcrop_lines(e: Mapping[str, Any]) -> list[str]:
+    lines = [f"Row crop, {e['setting']['field']}, seeds {e['setting']['seeds']} (each seed "
+             "draws its own realities and weeds):", "",
+             "| dynamics | weeds treated [%] | lateral RMS median [cm] | lateral p95 median "
+             "[cm] | wheels in a row | finished | runaways | TV median |",
+             "|---|---|---|---|---|---|---|---|"]
+    for r in e["row_crop"]:
+        lines.append(f"| {r['dynamics']} | {100 * r['weeds_treated']:.1f} | "
+                     f"{_cm(r['lateral_rms_median'])} | {_cm(r['lateral_p95_median'])} | "
+                     f"{r['crop_damage']:.1f} | {round(r['finished'] * r['n'])}/{r['n']} | "
+                     f"{round(r['failed'] * r['n'])}/{r['n']} | {r['smoothness_median']:.1f} |")
+    return lines + ["", "A runaway is a run ended early (off the field or the error past "
+                    "max_error); a finished run drove the whole route.", "",
+                    "Load only files you trust: an SB3 zip is unpickled when loaded.", ""]
 
 
 def ship(name: str, run_dir: str | Path, description: str = "",

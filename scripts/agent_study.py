@@ -11,7 +11,7 @@ Used by ``rowbot-compare`` (:mod:`scripts.compare`):
   dynamics the median settled error, the time in the band, the runaways and the command
   total variation;
 * :func:`learning_curve`: one figure per shipped agent, the median settled error on the
-  validation plants against training steps (from ``agents/pretrained/<name>_curve.npz``,
+  validation plants of its task against training steps (from ``agents/pretrained/<name>_curve.npz``,
   written from the run's ``tracking.npz``), the baselines on the same plants as
   horizontal lines. Also ``python -m scripts.agent_study --out DIR``.
 """
@@ -75,17 +75,21 @@ def plant_table(records: Sequence[Any], labels: Mapping[str, str]) -> str:
 
 
 def baseline_levels(names: Sequence[str] = ("kinematic", "dynamic", "adaptive_dynamic",
-                                             "mrac")) -> dict[str, float]:
-    """Median settled error of each baseline on the validation plants (the curves' set)."""
+                                             "mrac"),
+                    task: str = "figure_eight") -> dict[str, float]:
+    """Median settled error of each baseline on the validation plants (the curves' set)
+    of ``task``."""
     import baselines
 
     policies = {n: (lambda env, n=n: baselines.make(n, env)) for n in names}
-    rows = plant_summary(evaluate_plants(policies, "validation"))
+    rows = plant_summary(evaluate_plants(policies, "validation", task))
     return {r["policy"]: r["settled_median"] for r in rows if r["dynamics"] == "all"}
 
 
-def learning_curve(name: str, out: Path, levels: Mapping[str, float]) -> Path | None:
-    """The learning-curve figure of the shipped agent ``name`` (``None`` without a curve)."""
+def learning_curve(name: str, out: Path, levels: Mapping[str, float],
+                   task: str = "figure_eight") -> Path | None:
+    """The learning-curve figure of the shipped agent ``name`` (``None`` without a curve),
+    trained on ``task``, with the baselines' ``levels`` on the same validation plants."""
     from agents.pretrained import DIRECTORY
 
     path = DIRECTORY / f"{name}_curve.npz"
@@ -109,7 +113,7 @@ def learning_curve(name: str, out: Path, levels: Mapping[str, float]) -> Path | 
         ax.axhline(100 * level, ls="--", color=color, label=baseline)
     ax.set_xlabel("training steps")
     ax.set_ylabel("median settled RMS error [cm]")
-    ax.set_title(f"{name}: validation plants ({len(data['settled_rms'][0])})")
+    ax.set_title(f"{name}: validation plants ({len(data['settled_rms'][0])}), {task}")
     ax.legend(fontsize=8)
     ax.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
@@ -127,8 +131,12 @@ def learning_curves(out: Path, names: Sequence[str] | None = None) -> list[Path]
     names = [n for n in (available() if names is None else names) if n in available()]
     if not names:
         return []
-    levels = baseline_levels()
-    return [p for p in (learning_curve(n, out, levels) for n in names) if p is not None]
+    from agents.ship import task_of
+
+    tasks = {n: task_of(n) for n in names}
+    levels = {t: baseline_levels(task=t) for t in sorted(set(tasks.values()))}
+    return [p for p in (learning_curve(n, out, levels[tasks[n]], tasks[n]) for n in names)
+            if p is not None]
 
 
 def main(argv: Sequence[str] | None = None) -> int:

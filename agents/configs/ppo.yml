@@ -23,7 +23,7 @@ RowBot/FigureEight-v0:
 # rowbot-train --algo ppo --env RowBot/RowCrop-v0
 RowBot/RowCrop-v0:
   n_envs: 8
-  n_timesteps: 400000
+  n_timesteps: 2000000
   policy: MlpPolicy
   policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.5)"
   normalize: "dict(norm_obs=True, norm_reward=False)"

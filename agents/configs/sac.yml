@@ -18,7 +18,7 @@ RowBot/FigureEight-v0:
 # SAC on the row crop (see ppo.yml's row-crop entry): the direct command is the action.
 RowBot/RowCrop-v0:
   n_envs: 4
-  n_timesteps: 60000
+  n_timesteps: 300000
   policy: MlpPolicy
   policy_kwargs: "dict(net_arch=[128, 128])"
   normalize: "dict(norm_obs=True, norm_reward=False)"
