@@ -279,3 +279,25 @@ def test_training_is_determined_by_its_seed(tmp_path):
 
     for a, b in zip(params("a"), params("b")):
         np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("name", ["ppo_rowcrop", "sac_rowcrop"])
+def test_direct_rowcrop_agents_fail_in_the_first_turn(name):
+    # What the README says of the direct row-crop agents: they track the first row
+    # (lateral RMS under 2 cm, every weed of it treated) and end in the first headland
+    # turn, beyond row 0's exit, long before the route's end.
+    if name not in pretrained.available():
+        pytest.skip(f"{name} is not shipped")
+    from agents.evaluation import run_episode
+
+    record = run_episode(lambda env: pretrained.load(name, env), "row_crop", seed=0,
+                         dynamics="slow", name=name)
+    data = record.task_data
+    assert record.terminated and record.metrics["failed"] == 1.0
+    assert record.time[-1] < 0.5 * data["route_end_s"]
+    row0_exit_x = data["row_lines"][0][1][0]
+    assert record.state[-1, 0] > row0_exit_x  # past the end of the first row
+    assert set(np.unique(data["row"][1:])) <= {-1, 0}  # never inside another row
+    assert record.metrics["lateral_rms_row0"] < 0.02
+    first_row = np.abs(data["weeds_xy"][:, 1] - data["row_lines"][0][0][1]) < 0.375
+    assert data["weeds_treated"][first_row].all() and not data["weeds_treated"][~first_row].any()
