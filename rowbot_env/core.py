@@ -550,25 +550,28 @@ def info_dict(time: Any, tracking_error: Any, columns: np.ndarray,
               diverged: Any) -> dict[str, Any]:
     """The info of :meth:`TrackingCore.info` from :meth:`TrackingCore.info_columns`: its
     arrays are views of ``columns`` (one allocation instead of eight)."""
-    values = columns.T  # (13 or 26,) or (n, 13 or 26)
+    if columns.ndim == 1:  # one robot: plain slices (the cheapest view)
+        v = columns
+        state, position, velocity, acceleration, command = (
+            v[0:5], v[5:7], v[7:9], v[9:11], v[11:13])
+        plant = (v[13:19], v[19:21], v[21:26]) if len(v) == INFO_ROWS else None
+    else:  # (13 or 26, n): views of the (n, 13 or 26) transpose
+        v = columns.T
+        state, position, velocity, acceleration, command = (
+            v[..., 0:5], v[..., 5:7], v[..., 7:9], v[..., 9:11], v[..., 11:13])
+        plant = ((v[..., 13:19], v[..., 19:21], v[..., 21:26]) if v.shape[1] == INFO_ROWS
+                 else None)
     info = {
         "time": time,
         "tracking_error": tracking_error,
-        "state": values[..., 0:5],
-        "reference": {
-            "position": values[..., 5:7],
-            "velocity": values[..., 7:9],
-            "acceleration": values[..., 9:11],
-        },
-        "command": values[..., 11:13],
+        "state": state,
+        "reference": {"position": position, "velocity": velocity,
+                      "acceleration": acceleration},
+        "command": command,
         "diverged": diverged,
     }
-    if values.shape[-1] == INFO_ROWS:
-        info["plant"] = {
-            "theta": values[..., 13:19],
-            "accel_limit": values[..., 19:21],
-            "disturbance": values[..., 21:26],
-        }
+    if plant is not None:
+        info["plant"] = {"theta": plant[0], "accel_limit": plant[1], "disturbance": plant[2]}
     return info
 
 
