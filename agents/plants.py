@@ -14,11 +14,12 @@ Three disjoint uses, with disjoint seeds:
 * **held-out test**: the fixed set ``plant_set("held_out")`` (60 plants), whose start
   seeds are >= :data:`MAX_TRAINING_SEED` and never used in training or validation.
 
-Until the core takes robot parameters at reset (the domain-randomisation issue),
 :class:`RandomPlant` rebuilds the environment under the wrapper chain for each plant
 through the public ``gym.make`` keywords (``theta``, ``dynamics``,
-``start_position_std``); a few microseconds per episode. It can be swapped for the core's
-reset option later without changing a plant set.
+``start_position_std``); a few microseconds per episode. The core's own randomisation
+keywords (``theta_spread``, ``theta_choices``, ...) draw from other distributions; the
+plant sets here keep their fixed definitions, so every shipped agent's validation and
+held-out numbers stay comparable.
 """
 
 from __future__ import annotations

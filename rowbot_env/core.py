@@ -4,16 +4,17 @@
 clock, the last applied command; it steps them with :class:`rowbot_env.model.RobotModel`,
 evaluates the reference, and builds the observation, the reward and the info. The
 single environment runs it with N = 1 on Python floats (back-end ``SCALAR``), the vector
-environment with N robots on NumPy arrays (back-end ``NUMPY``): the same source either
-way.
+environment with N robots on NumPy arrays (back-end ``NUMPY``) or compiled by Numba: the
+same source every way.
 
 Speed notes (see ``docs/throughput.md``):
 
 * one robot: everything stays Python floats until the observation and the info arrays
   are built, once per step; the model's parameters are closure constants.
-* a batch: the RK4 of eq. 1 runs compiled by Numba (:mod:`rowbot_env.dynamics`, the
-  same source and numbers as one robot's), or on NumPy without Numba; state and
-  command are ``(k, N)`` blocks whose rows the formulas see. The rest costs ~1 us per
+* a batch on Numba: one compiled call per step runs every robot's RK4 of eq. 1 and its
+  outputs (:func:`rowbot_env.dynamics.fused_kernel`; the observation written once in
+  :mod:`rowbot_env.outputs`, the same numbers as the NumPy path). On NumPy (no Numba),
+  the integrator and then :meth:`TrackingCore._outputs` on ``(k, N)`` blocks, ~1 us per
   NumPy call whatever N.
 * the robots' parameters are run-time arrays (:class:`rowbot_env.dynamics.Plant`): a
   new theta, acceleration limit or delta per robot at any step costs no compile.
