@@ -239,16 +239,19 @@ def test_shipped_agent_matches_its_sb3_model(name):
         x, *_ = venv.step(sb3_action)
 
 
-def test_model_card_check_is_regenerated_by_its_command():
-    names = pretrained.available()
-    if not names:
-        pytest.skip("no shipped agent")
-    from agents.ship import evaluation
+@pytest.mark.parametrize("task", ["figure_eight", "row_crop"])
+def test_model_card_check_is_regenerated_by_its_command(task):
+    from agents.ship import evaluation, task_of
 
+    names = [n for n in pretrained.available() if task_of(n) == task]
+    if not names:
+        pytest.skip(f"no shipped agent on {task}")
     card = pretrained.card(names[0])
     assert card["check"]["command"].endswith("--evaluate-only --quick")
     again = json.loads(json.dumps(evaluation(names[0], quick=True)))
     assert again == card["check"]["evaluation"]
+    if task == "row_crop":  # the row-crop card: weeds, lateral error, finished runs
+        assert again["task"] == "row_crop" and again["row_crop"][0]["n"] == 1
 
 
 def test_compare_runs_shipped_and_user_agents_on_a_plant_set(tmp_path, capsys):
@@ -301,3 +304,25 @@ def test_direct_rowcrop_agents_fail_in_the_first_turn(name):
     assert record.metrics["lateral_rms_row0"] < 0.02
     first_row = np.abs(data["weeds_xy"][:, 1] - data["row_lines"][0][0][1]) < 0.375
     assert data["weeds_treated"][first_row].all() and not data["weeds_treated"][~first_row].any()
+
+
+def test_time_out_of_the_band_is_the_start_transient_for_residual_and_adaptive():
+    # The README explains the held-out time-in-band miss (95.796 vs 95.798 %): the time
+    # out of the +-2.5 cm band is the start from rest, the same for the adaptive dynamic
+    # controller and its residual agent. Refuted if any sample leaves the band later,
+    # or if the two differ by more than one sample.
+    if "residual_ppo_adaptive" not in pretrained.available():
+        pytest.skip("residual_ppo_adaptive is not shipped")
+    import baselines
+    from agents.plants import evaluate_plants, plant_set
+
+    policies = {"adaptive": lambda env: baselines.make("adaptive_dynamic", env),
+                "residual": lambda env: agents.load("residual_ppo_adaptive", env)}
+    records = evaluate_plants(policies, plant_set("held_out")[:4])
+    counts: dict[str, list[int]] = {"adaptive": [], "residual": []}
+    for r in records:
+        out = np.abs(r.error[1:]) > 0.025
+        assert out.any()  # the start from rest is outside the band
+        assert r.time[1:][out].max() <= 3.0, (r.policy, r.dynamics)
+        counts[r.policy].append(int(out.sum()))
+    assert all(abs(a - b) <= 1 for a, b in zip(counts["adaptive"], counts["residual"]))
