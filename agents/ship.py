@@ -137,6 +137,39 @@ def _rowcrop_lines(e: Mapping[str, Any]) -> list[str]:
                     "Load only files you trust: an SB3 zip is unpickled when loaded.", ""]
 
 
+BASELINE_LEVEL_NAMES = ("kinematic", "dynamic", "adaptive_dynamic", "mrac")
+
+
+def baseline_levels(task: str = "figure_eight",
+                    names: Sequence[str] = BASELINE_LEVEL_NAMES) -> dict[str, float]:
+    """Median settled error [m] of each baseline on the validation plants of ``task``:
+    the horizontal lines of a learning curve (the set the curve's checkpoints were
+    evaluated on). About 4 s on the figure eight and 1 min on the row crop."""
+    import baselines
+
+    policies = {n: (lambda env, n=n: baselines.make(n, env)) for n in names}
+    rows = plant_summary(evaluate_plants(policies, "validation", task))
+    return {r["policy"]: r["settled_median"] for r in rows if r["dynamics"] == "all"}
+
+
+def write_curve_levels(names: Sequence[str], directory: Path = DIRECTORY) -> None:
+    """Store :func:`baseline_levels` of each agent's task in its ``<name>_curve.npz``
+    (``baseline_names``, ``baseline_levels``), computed once per task, so a study draws
+    the curves without rerunning the baselines."""
+    cache: dict[str, dict[str, float]] = {}
+    for name in names:
+        path = directory / f"{name}_curve.npz"
+        if not path.exists():
+            continue
+        task = task_of(name, directory)
+        if task not in cache:
+            cache[task] = baseline_levels(task)
+        data = dict(np.load(path))
+        data["baseline_names"] = np.array(list(cache[task]))
+        data["baseline_levels"] = np.array(list(cache[task].values()))
+        np.savez(path, **data)
+
+
 def ship(name: str, run_dir: str | Path, description: str = "",
          train_command: str = "", which: str = "best") -> dict[str, Any]:
     """Export ``run_dir``'s model as ``name`` and write its model card; returns the card."""
@@ -167,10 +200,11 @@ def ship(name: str, run_dir: str | Path, description: str = "",
     (DIRECTORY / f"{name}.json").write_text(json.dumps(card, indent=1) + "\n")
     (DIRECTORY / f"{name}.md").write_text(card_markdown(name, card))
     curve = run_dir / "tracking.npz"
-    if curve.exists():  # the learning curve, for scripts/learning_curves.py
+    if curve.exists():  # the learning curve, for scripts/agent_study.py
         data = np.load(curve)
         np.savez(DIRECTORY / f"{name}_curve.npz", timesteps=data["timesteps"],
                  settled_rms=data["settled_rms"], runaways=data["runaways"])
+        write_curve_levels([name])
     return card
 
 
@@ -185,8 +219,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--description", default="")
     p.add_argument("--train-command", default="")
     p.add_argument("--evaluate-only", action="store_true")
+    p.add_argument("--curve-levels", action="store_true",
+                   help="only (re)compute the baselines' levels stored in NAME's learning curve "
+                        "(NAME may be 'all')")
     p.add_argument("--quick", action="store_true", help="with --evaluate-only: the short check")
     args = p.parse_args(argv)
+    if args.curve_levels:
+        from agents.pretrained import available
+
+        write_curve_levels(available() if args.name == "all" else [args.name])
+        return 0
     if args.evaluate_only:
         print(json.dumps(evaluation(args.name, quick=args.quick), indent=1))
         return 0

@@ -13,7 +13,8 @@ Used by ``rowbot-compare`` (:mod:`scripts.compare`):
 * :func:`learning_curve`: one figure per shipped agent, the median settled error on the
   validation plants of its task against training steps (from ``agents/pretrained/<name>_curve.npz``,
   written from the run's ``tracking.npz``), the baselines on the same plants as
-  horizontal lines. Also ``python -m scripts.agent_study --out DIR``.
+  horizontal lines (their levels stored in the same file by ``agents.ship``; ``python -m
+  agents.ship all --curve-levels`` recomputes them). Also ``python -m scripts.agent_study --out DIR``.
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ if __package__ in (None, ""):  # run as a file
 import numpy as np
 
 from agents.plants import PLANT_SETS, evaluate_plants, plant_summary
+from agents.ship import baseline_levels
 
 PLANT_CHOICES = ("nominal", *PLANT_SETS)
 
@@ -74,22 +76,11 @@ def plant_table(records: Sequence[Any], labels: Mapping[str, str]) -> str:
     return "\n".join(lines)
 
 
-def baseline_levels(names: Sequence[str] = ("kinematic", "dynamic", "adaptive_dynamic",
-                                             "mrac"),
-                    task: str = "figure_eight") -> dict[str, float]:
-    """Median settled error of each baseline on the validation plants (the curves' set)
-    of ``task``."""
-    import baselines
-
-    policies = {n: (lambda env, n=n: baselines.make(n, env)) for n in names}
-    rows = plant_summary(evaluate_plants(policies, "validation", task))
-    return {r["policy"]: r["settled_median"] for r in rows if r["dynamics"] == "all"}
-
-
-def learning_curve(name: str, out: Path, levels: Mapping[str, float],
+def learning_curve(name: str, out: Path, levels: Mapping[str, float] | None = None,
                    task: str = "figure_eight") -> Path | None:
     """The learning-curve figure of the shipped agent ``name`` (``None`` without a curve),
-    trained on ``task``, with the baselines' ``levels`` on the same validation plants."""
+    trained on ``task``, with the baselines' ``levels`` on the same validation plants
+    (default: those stored in the curve file by ``agents.ship``, else computed)."""
     from agents.pretrained import DIRECTORY
 
     path = DIRECTORY / f"{name}_curve.npz"
@@ -101,6 +92,9 @@ def learning_curve(name: str, out: Path, levels: Mapping[str, float],
     import matplotlib.pyplot as plt
 
     data = np.load(path)
+    if levels is None:
+        levels = (dict(zip(data["baseline_names"].tolist(), data["baseline_levels"].tolist()))
+                  if "baseline_levels" in data else baseline_levels(task))
     steps = data["timesteps"]
     median = np.median(data["settled_rms"], axis=1)
     fig, ax = plt.subplots(figsize=(7, 4))
@@ -133,9 +127,7 @@ def learning_curves(out: Path, names: Sequence[str] | None = None) -> list[Path]
         return []
     from agents.ship import task_of
 
-    tasks = {n: task_of(n) for n in names}
-    levels = {t: baseline_levels(task=t) for t in sorted(set(tasks.values()))}
-    return [p for p in (learning_curve(n, out, levels[tasks[n]], tasks[n]) for n in names)
+    return [p for p in (learning_curve(n, out, None, task_of(n)) for n in names)
             if p is not None]
 
 

@@ -326,3 +326,21 @@ def test_time_out_of_the_band_is_the_start_transient_for_residual_and_adaptive()
         assert r.time[1:][out].max() <= 3.0, (r.policy, r.dynamics)
         counts[r.policy].append(int(out.sum()))
     assert all(abs(a - b) <= 1 for a, b in zip(counts["adaptive"], counts["residual"]))
+
+
+def test_stored_learning_curve_levels_are_the_baselines_on_the_validation_plants():
+    # agents.ship stores the baselines' levels in each curve file (the row crop's take a
+    # minute to compute); recomputing them on the figure eight must give the same numbers.
+    from agents.ship import baseline_levels, task_of
+
+    names = [n for n in pretrained.available() if task_of(n) == "figure_eight"
+             and (pretrained.DIRECTORY / f"{n}_curve.npz").exists()]
+    if not names:
+        pytest.skip("no shipped figure-eight curve")
+    data = np.load(pretrained.DIRECTORY / f"{names[0]}_curve.npz")
+    stored = dict(zip(data["baseline_names"].tolist(), data["baseline_levels"].tolist()))
+    assert stored == baseline_levels("figure_eight")
+    for name in pretrained.available():  # every shipped curve carries its levels
+        curve = pretrained.DIRECTORY / f"{name}_curve.npz"
+        if curve.exists():
+            assert "baseline_levels" in np.load(curve)
