@@ -37,7 +37,9 @@ class AgentPolicy:
         model: the SB3 model (``PPO``, ``SAC``, ``TD3``).
         pipeline: ``algo``, ``env_id``, ``residual`` (``None`` or the keywords of
             :class:`agents.wrappers.ResidualCommand`), ``frame_stack`` (``None`` or
-            n >= 1) and ``obs_dim`` (the environment's observation size).
+            n >= 1), ``obs_dim`` (the environment's observation size) and, optionally,
+            ``action_rescale`` (``None`` or ``min_action``, ``max_action`` of Gymnasium's
+            ``RescaleAction`` and the command box ``low``, ``high`` it maps to).
         normalization: ``None`` or ``{"mean", "var", "clip_obs", "epsilon"}`` of
             ``VecNormalize``'s observation statistics.
         env: the environment the residual baseline is built for (its ``dt``, ``a``,
@@ -68,6 +70,15 @@ class AgentPolicy:
             for k in ("mean", "var", "clip_obs", "epsilon")}
         self.stack = int(pipeline["frame_stack"] or 1)
         self._frames: np.ndarray | None = None
+        self._unscale = None  # the model acts in [min, max]: Gymnasium's RescaleAction
+        rescale = pipeline.get("action_rescale")
+        if rescale is not None:
+            from gymnasium.spaces import Box
+            from gymnasium.wrappers.utils import rescale_box
+
+            box = Box(np.array(rescale["low"], np.float32), np.array(rescale["high"], np.float32))
+            self._unscale = rescale_box(box, np.float32(rescale["min_action"]),
+                                        np.float32(rescale["max_action"]))[2]
 
     def reset(self) -> None:
         """Forget every env's memory."""
@@ -122,6 +133,8 @@ class AgentPolicy:
         single = obs.ndim == 1
         x, base = self.features(obs[None] if single else obs, episode_start)
         action = self._act(x, deterministic)
+        if self._unscale is not None:  # RescaleAction's inverse, as in training
+            action = np.asarray(self._unscale(action), dtype=np.float32)
         if self.residual is not None:
             action = self.residual.command(base, action)
         return (action[0] if single else action), state
@@ -234,9 +247,18 @@ def pipeline_of(run_config: Mapping[str, Any], obs_dim: int) -> dict[str, Any]:
     from agents.train import RANDOM_PLANT, EnvRecipe
 
     recipe = EnvRecipe.from_params(run_config["env_id"], run_config["hyperparams"])
-    residual = None
-    for name, kwargs in recipe.wrappers:
-        if name == "agents.wrappers.ResidualWrapper":
+    residual = rescale = None
+    for k, (name, kwargs) in enumerate(recipe.wrappers):
+        if name == RESCALE_ACTION:
+            if k != len(recipe.wrappers) - 1:
+                raise ValueError(f"cannot export {name!r} unless it is the outermost wrapper")
+            import gymnasium as gym
+
+            space = gym.make(run_config["env_id"], **recipe.env_kwargs).action_space
+            rescale = {"min_action": float(kwargs["min_action"]),
+                       "max_action": float(kwargs["max_action"]),
+                       "low": space.low.tolist(), "high": space.high.tolist()}
+        elif name == "agents.wrappers.ResidualWrapper":
             from agents.wrappers import ResidualCommand
 
             residual = {k: v for k, v in kwargs.items()
@@ -245,9 +267,18 @@ def pipeline_of(run_config: Mapping[str, Any], obs_dim: int) -> dict[str, Any]:
             residual.setdefault("scale", ResidualCommand.__init__.__defaults__[1])
         elif name != RANDOM_PLANT:
             raise ValueError(f"cannot export the wrapper {name!r}: AgentPolicy knows "
-                             f"RandomPlant and ResidualWrapper only")
+                             f"RandomPlant, ResidualWrapper and {RESCALE_ACTION} only")
+    if rescale is not None and residual is not None:
+        raise ValueError("cannot export a residual agent with RescaleAction (the residual "
+                         "action is already in [-1, 1])")
     return {"algo": run_config["algo"], "env_id": run_config["env_id"], "residual": residual,
-            "frame_stack": recipe.frame_stack, "obs_dim": int(obs_dim)}
+            "frame_stack": recipe.frame_stack, "obs_dim": int(obs_dim),
+            "action_rescale": rescale}
+
+
+RESCALE_ACTION = "gymnasium.wrappers.RescaleAction"
+"""The action wrapper a shipped direct agent may be trained in: its policy acts in
+``[min_action, max_action]`` and :class:`AgentPolicy` maps that back to the command."""
 
 
 def export(run_dir: str | Path, out_dir: str | Path, name: str,

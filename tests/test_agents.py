@@ -163,6 +163,37 @@ def test_rl_zoo_trains_with_our_config(tmp_path):
 
 
 # -------------------------------------------------------------------- load, ship
+def test_a_direct_agent_trained_in_rescale_action_commands_like_the_wrapper(tmp_path):
+    from agents.policy import export, pipeline_of
+
+    conf = {"RowBot/FigureEight-v0": {**load_hyperparams(
+        ROOT / "agents/configs/ppo.yml", "RowBot/FigureEight-v0", "ppo"),
+        "n_steps": 32, "n_envs": 2, "n_epochs": 1}}
+    path = tmp_path / "rescale.yml"
+    import yaml
+
+    path.write_text(yaml.safe_dump(conf))
+    result = train("ppo", conf_file=path, n_timesteps=64, log_folder=tmp_path, eval_freq=0,
+                   save_freq=0)
+    agent = export(result.run_dir, tmp_path / "ship", "direct", which="final")
+    rescale = agent.pipeline["action_rescale"]
+    assert rescale["min_action"] == -1.0 and rescale["high"] == [1.0, 3.0]
+    env = gym.wrappers.RescaleAction(gym.make(rowbot_env.FIGURE_EIGHT_ID), -1.0, 1.0)
+    x = np.random.default_rng(0).normal(size=(8, 22)).astype(np.float32)
+    model_actions = np.clip(result.model.predict(agent.features(x)[0], deterministic=True)[0],
+                            -1.0, 1.0)
+    commands, _ = agent.predict(x)
+    np.testing.assert_allclose(commands, [env.action(a) for a in model_actions], atol=1e-6)
+    np.testing.assert_allclose(agent._unscale(np.array([[1.0, 1.0], [-1.0, 0.5]])),
+                               [[1.0, 3.0], [-1.0, 1.5]])  # [-1, 1] onto the command box
+    bad = json.loads((result.run_dir / "config.json").read_text())
+    bad["hyperparams"]["env_wrapper"] = [{"gymnasium.wrappers.RescaleAction":
+                                          {"min_action": -1, "max_action": 1}},
+                                         {"agents.plants.RandomPlant": {}}]
+    with pytest.raises(ValueError, match="outermost"):
+        pipeline_of(bad, 22)
+
+
 def test_save_load_round_trip_and_agent_policy(tmp_path):
     from agents.policy import export, load_model
 
@@ -210,8 +241,13 @@ def test_shipped_agent_matches_its_sb3_model(name):
         recorded.append(obs)
     pipe = card["pipeline"]
 
+    rescale = pipe.get("action_rescale")
+
     def make():
         e = gym.make(pipe["env_id"], dynamics="slow")
+        if rescale:  # the direct agent acts in [-1, 1] (Gymnasium's RescaleAction)
+            e = gym.wrappers.RescaleAction(e, np.float32(rescale["min_action"]),
+                                           np.float32(rescale["max_action"]))
         return ResidualWrapper(e, **pipe["residual"]) if pipe["residual"] else e
 
     venv = DummyVecEnv([make])
@@ -233,6 +269,13 @@ def test_shipped_agent_matches_its_sb3_model(name):
             while not isinstance(inner, DummyVecEnv):
                 inner = inner.venv
             sb3_command = inner.envs[0].residual.command(inner.envs[0]._base, sb3_action)[0]
+        elif rescale:
+            inner = venv
+            while not isinstance(inner, DummyVecEnv):
+                inner = inner.venv
+            wrapper = inner.envs[0]
+            sb3_command = wrapper.action(np.clip(sb3_action[0], wrapper.action_space.low,
+                                                 wrapper.action_space.high))
         else:
             sb3_command = np.clip(sb3_action[0], env.action_space.low, env.action_space.high)
         np.testing.assert_allclose(command, sb3_command, atol=1e-5)
@@ -318,12 +361,15 @@ def test_time_out_of_the_band_is_the_start_transient_for_residual_and_adaptive()
 
     policies = {"adaptive": lambda env: baselines.make("adaptive_dynamic", env),
                 "residual": lambda env: agents.load("residual_ppo_adaptive", env)}
+    if "ppo" in pretrained.available():  # the direct agent: its start is slower at times
+        policies["ppo"] = lambda env: agents.load("ppo", env)
     records = evaluate_plants(policies, plant_set("held_out")[:4])
-    counts: dict[str, list[int]] = {"adaptive": [], "residual": []}
+    counts: dict[str, list[int]] = {name: [] for name in policies}
     for r in records:
         out = np.abs(r.error[1:]) > 0.025
         assert out.any()  # the start from rest is outside the band
-        assert r.time[1:][out].max() <= 3.0, (r.policy, r.dynamics)
+        limit = 5.0 if r.policy == "ppo" else 3.0  # [s] after the start
+        assert r.time[1:][out].max() <= limit, (r.policy, r.dynamics)
         counts[r.policy].append(int(out.sum()))
     assert all(abs(a - b) <= 1 for a, b in zip(counts["adaptive"], counts["residual"]))
 
