@@ -37,12 +37,6 @@ def _clip_scalar(value: float, low: float, high: float) -> float:
     return low if value < low else high if value > high else value
 
 
-def _complex_array(real: np.ndarray, imag: np.ndarray) -> np.ndarray:
-    out = np.empty(np.shape(real), dtype=np.complex128)
-    out.real, out.imag = real, imag
-    return out
-
-
 def _cos_sin_scalar(angle: float) -> tuple[float, float]:
     return math.cos(angle), math.sin(angle)
 
@@ -52,11 +46,6 @@ def _cos_sin_array(angle: np.ndarray) -> np.ndarray:
     np.cos(angle, out=out[0])
     np.sin(angle, out=out[1])
     return out
-
-
-def _hypot_array(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    # Half the time of np.hypot on float64; within an ulp of it for any physical error.
-    return np.sqrt(x * x + y * y)
 
 
 def _constant_array(value: float) -> np.ndarray:
@@ -78,7 +67,6 @@ SCALAR = SimpleNamespace(
     tanh=math.tanh,
     exp=math.exp,
     sqrt=math.sqrt,
-    hypot=math.hypot,
     atan2=math.atan2,
     clip=_clip_scalar,
     constant=float,
@@ -93,10 +81,8 @@ NUMPY = SimpleNamespace(
     tanh=np.tanh,
     exp=np.exp,
     sqrt=np.sqrt,
-    hypot=_hypot_array,
     atan2=np.arctan2,
     clip=_clip_array,
-    complex=_complex_array,
     constant=_constant_array,
 )
 """Back-end for a batch of robots held as 1-D NumPy arrays (one entry per robot)."""
