@@ -211,12 +211,11 @@ def substeps_for(theta: np.ndarray, dt: float) -> np.ndarray:
     (``theta1/theta4`` of the speed, ``theta2/theta6`` of the yaw rate) and at most
     ``MAX_SUBSTEP_S``. ``ValueError`` if a plant needs more than ``MAX_SUBSTEPS``."""
     theta = np.reshape(theta, (-1, 6))
-    tau = np.minimum(theta[:, 0] / theta[:, 3], theta[:, 1] / theta[:, 5])
-    h_max = np.minimum(SUBSTEP_FRACTION * tau, MAX_SUBSTEP_S)
     with np.errstate(over="ignore", divide="ignore"):
-        n = np.maximum(1.0, np.ceil(dt / h_max - 1e-9))
+        n = _plant_coefficients_numpy(*theta.T, dt)[6]  # the one formula
     worst = int(np.argmax(n)) if n.size else 0
     if n.size and not n[worst] <= MAX_SUBSTEPS:
+        tau = np.minimum(theta[:, 0] / theta[:, 3], theta[:, 1] / theta[:, 5])
         raise ValueError(
             f"theta={tuple(float(v) for v in theta[worst])} with dt={dt!r} s needs "
             f"{n[worst]:.3g} RK4 sub-steps per control period (time constant "
