@@ -282,6 +282,50 @@ def test_shipped_agent_matches_its_sb3_model(name):
         x, *_ = venv.step(sb3_action)
 
 
+CARD_RTOL = 1e-5
+"""Relative tolerance of a model card's check against its regenerated evaluation. The
+cards are made on one CPU (an Intel Xeon); on an AMD EPYC the closed-loop numbers differ
+by up to a few 1e-7 relative (the figure eight's settled median 0.0017709148940
+against 0.0017709144885 on the card: 2.3e-7), because NumPy's and the C library's elementary
+functions round differently in the last bit between CPUs and builds, and the episode
+integrates those differences. Counts and strings must be equal."""
+
+
+def differing_numbers(got, want, rtol, path="evaluation"):
+    """The places where ``got`` and ``want`` (JSON values) differ: numbers beyond ``rtol``
+    relative (as ``math.isclose``), anything else when unequal; each as a message naming
+    the place, both values and the relative difference."""
+    import math
+
+    if isinstance(want, dict) and isinstance(got, dict):
+        if set(got) != set(want):
+            return [f"{path}: keys {sorted(got)} != {sorted(want)}"]
+        return [d for k in want for d in differing_numbers(got[k], want[k], rtol, f"{path}.{k}")]
+    if isinstance(want, list) and isinstance(got, list):
+        if len(got) != len(want):
+            return [f"{path}: {len(got)} entries != {len(want)}"]
+        return [d for i, (g, w) in enumerate(zip(got, want))
+                for d in differing_numbers(g, w, rtol, f"{path}[{i}]")]
+    floats = (isinstance(got, float) or isinstance(want, float)) and not any(
+        isinstance(v, bool) for v in (got, want))
+    if floats and isinstance(got, (int, float)) and isinstance(want, (int, float)):
+        if math.isclose(got, want, rel_tol=rtol, abs_tol=0.0):
+            return []
+        rel = abs(got - want) / max(abs(want), abs(got))
+        return [f"{path}: {got!r} != {want!r} (relative {rel:.3g})"]
+    return [] if got == want else [f"{path}: {got!r} != {want!r}"]
+
+
+def test_differing_numbers_names_the_place_and_the_relative_difference():
+    card = {"a": [{"x": 1.0, "n": 3, "name": "slow"}]}
+    assert differing_numbers({"a": [{"x": 1.0 + 1e-9, "n": 3, "name": "slow"}]}, card,
+                             1e-6) == []
+    (message,) = differing_numbers({"a": [{"x": 1.1, "n": 3, "name": "slow"}]}, card, 1e-6)
+    assert message.startswith("evaluation.a[0].x: 1.1 != 1.0 (relative 0.0909")
+    assert differing_numbers({"a": [{"x": 1.0, "n": 4, "name": "slow"}]}, card, 1e-6) == [
+        "evaluation.a[0].n: 4 != 3"]
+
+
 @pytest.mark.parametrize("task", ["figure_eight", "row_crop"])
 def test_model_card_check_is_regenerated_by_its_command(task):
     from agents.ship import evaluation, task_of
@@ -292,7 +336,11 @@ def test_model_card_check_is_regenerated_by_its_command(task):
     card = pretrained.card(names[0])
     assert card["check"]["command"].endswith("--evaluate-only --quick")
     again = json.loads(json.dumps(evaluation(names[0], quick=True)))
-    assert again == card["check"]["evaluation"]
+    differences = differing_numbers(again, card["check"]["evaluation"], CARD_RTOL)
+    assert not differences, (
+        f"{names[0]}'s card check differs from its regenerated evaluation beyond a relative "
+        f"{CARD_RTOL:g} (the card was made on another CPU; floating-point results differ "
+        f"in the last digits between CPUs): " + "; ".join(differences))
     if task == "row_crop":  # the row-crop card: weeds, lateral error, finished runs
         assert again["task"] == "row_crop" and again["row_crop"][0]["n"] == 1
 
