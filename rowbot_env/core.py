@@ -142,7 +142,9 @@ RUNAWAY_LIMITS = {"position_m": RUNAWAY_POSITION_M, "speed_m_s": RUNAWAY_SPEED_M
 """A state past any of these (|x| or |y|, |u|, |omega|) or a non-finite one has diverged
 (:func:`rowbot_env.dynamics.healthy`): its episode terminates with ``info["diverged"] =
 True``."""
-_SAFE = 1e6  # the bound of a diverged robot's state as its outputs see it
+SAFE_STATE = 1e6
+"""The bound of a diverged robot's state as its outputs see it (NaN as 0)."""
+_SAFE = SAFE_STATE
 
 
 class TrackingCore:
@@ -263,6 +265,16 @@ class TrackingCore:
     def reference(self) -> Any:
         """``(x, y, vx, vy, ax, ay)`` of the reference at the current time."""
         return self._rows[:6]
+
+    @property
+    def state_block(self) -> np.ndarray:
+        """Batched: the true states as one ``(5, N)`` block (rows x, y, psi, u, omega)."""
+        return self._state_block
+
+    @property
+    def reference_table(self) -> ReferenceTable:
+        """The tabulated reference (:class:`ReferenceTable`)."""
+        return self._table
 
     def state_array(self) -> np.ndarray:
         """True states ``[x, y, psi, u, omega]``: shape ``(5,)`` scalar, ``(N, 5)`` batched."""

@@ -50,6 +50,7 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -58,7 +59,7 @@ import numpy as np
 from rowbot_env.field import CropField
 from rowbot_env.model import theta_from_physical
 from rowbot_env.route import RowRoute
-from rowbot_env.spray import CropDamage, NozzleArray, scatter_weeds
+from rowbot_env.spray import CropDamage, NozzleArray
 from rowbot_env.validation import positive_float
 
 MASS_FULL_KG = 150.0
@@ -216,8 +217,100 @@ INFO_KEYS = ("weeds_total", "weeds_passed", "weeds_treated", "weeds_missed",
              "crop_damage", "row", "lateral_error", "spraying", "mass_kg")
 
 
+class StepNoise:
+    """The per-step random numbers of N robots (:data:`rowbot_env.rowcrop_kernels.NOISE_WIDTH`
+    a step: drift, slip, bump, GNSS), drawn from each robot's own generator in blocks of
+    ``block_steps`` steps, for every robot that needs a block in one compiled call
+    (:func:`rowbot_env.rowcrop_kernels.fill_noise`) instead of three NumPy calls per robot
+    and step.
+
+    A block holds exactly the numbers a step-by-step draw would take, in its order. When
+    an episode ends before its block is used up, :meth:`release` rewinds the generator to
+    where the step-by-step draw would have left it (the state saved before the block,
+    then the used steps drawn again), so the next episode's start, plant and weeds are
+    the same numbers as without blocks. A generator replaced meanwhile
+    (``reset(seed=...)``) is simply dropped.
+
+    The compiled call reads the generators from a ``numba.typed.List`` (putting a
+    generator into it costs about 0.1 ms, once per seeding); it is rebuilt after
+    unpickling."""
+
+    def __init__(self, num_robots: int, block_steps: int = 64) -> None:
+        from rowbot_env.rowcrop_kernels import NOISE_WIDTH
+
+        self.block_steps = int(block_steps)
+        self.values = np.zeros((num_robots, self.block_steps, NOISE_WIDTH))
+        self.used = np.full(num_robots, self.block_steps, dtype=np.int64)
+        self.owners: list[np.random.Generator | None] = [None] * num_robots
+        self._saved: list[Any] = [None] * num_robots
+        self._natives: Any = None  # numba.typed.List of the generators, by robot
+        self._native_owners: list[np.random.Generator | None] = [None] * num_robots
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["_natives"] = None  # native handles do not pickle; rebuilt on first use
+        state["_native_owners"] = [None] * len(self.owners)
+        return state
+
+    def _native(self, index: np.ndarray, rngs: Sequence[np.random.Generator | None]) -> Any:
+        """The typed list holding the generators of robots ``index`` at their slots."""
+        if self._natives is None:
+            from numba.typed import List
+
+            self._natives = List()
+            placeholder = np.random.default_rng(0)  # for robots without one yet
+            for rng in rngs:
+                self._natives.append(placeholder if rng is None else rng)
+            self._native_owners = list(rngs)
+        for i in index:
+            if self._native_owners[i] is not rngs[i]:
+                self._natives[i] = rngs[i]
+                self._native_owners[i] = rngs[i]
+        return self._natives
+
+    def take(self, index: np.ndarray, rngs: Sequence[np.random.Generator | None]) -> np.ndarray:
+        """One step's numbers ``(len(index), NOISE_WIDTH)`` of robots ``index`` (``rngs``:
+        every robot's generator, by robot)."""
+        from rowbot_env.rowcrop_kernels import fill_noise
+
+        used = self.used[index]
+        refill = index[used >= self.block_steps]
+        if len(refill):
+            for i in refill:
+                rng = rngs[i]
+                assert rng is not None, "a robot draws noise before its first reset"
+                self._saved[i] = rng.bit_generator.state
+                self.owners[i] = rng
+            fill_noise(self._native(refill, rngs), refill,
+                       np.full(len(refill), self.block_steps, dtype=np.int64), self.values)
+            used[used >= self.block_steps] = 0
+        rows = self.values.reshape(-1, self.values.shape[2])[index * self.block_steps + used]
+        self.used[index] = used + 1
+        return rows
+
+    def release(self, index: np.ndarray, rngs: Sequence[np.random.Generator]) -> None:
+        """Robots ``index`` end their episode before their next draw from ``rngs`` (the
+        generators of those robots, in order): each generator is put where a
+        step-by-step draw would have left it."""
+        from rowbot_env.rowcrop_kernels import fill_noise
+
+        rewind = [j for j, (i, rng) in enumerate(zip(index, rngs))
+                  if self.used[i] < self.block_steps and self.owners[i] is rng]
+        if rewind:
+            robots = np.asarray(index, dtype=np.intp)[rewind]
+            for i in robots:
+                self.owners[i].bit_generator.state = self._saved[i]  # type: ignore[union-attr]
+            scratch = np.empty((len(self.used), 1, self.values.shape[2]))
+            fill_noise(self._native(robots, self.owners), robots, self.used[robots], scratch)
+        for i in index:
+            self.used[i] = self.block_steps
+            self.owners[i] = None
+            self._saved[i] = None
+
+
 class RowCropState:
-    """The task's state of N robots; see the module docstring.
+    """The task's state of N robots; see the module docstring. The per-step work runs
+    compiled (:mod:`rowbot_env.rowcrop_kernels`), for all robots in a few calls.
 
     Arguments:
         spec: the checked keywords, field and route.
@@ -229,8 +322,13 @@ class RowCropState:
     def __init__(self, spec: RowCropSpec, num_robots: int, dt: float, a: float) -> None:
         self.spec, self.n, self.dt = spec, int(num_robots), float(dt)
         n = self.n
-        self.nozzles = NozzleArray([_no_weeds()] * n, spec.nozzle_width, spec.field)
-        self.damage = CropDamage(spec.field, n, spec.track_width, a, spec.crop_half_width)
+        field = spec.field
+        self.nozzles = NozzleArray([_no_weeds()] * n, spec.nozzle_width, field)
+        mean = spec.weed_density * field.length * spec.weed_band_width * field.n_rows
+        self.nozzles.reserve(int(mean + 6.0 * math.sqrt(mean) + 8))  # rarely widened
+        self.damage = CropDamage(field, n, spec.track_width, a, spec.crop_half_width)
+        self.damage.reset_rows(np.arange(n), np.zeros((n, 2)), np.zeros(n))
+        self.noise = StepNoise(n)
         self.base_theta = np.tile([1.0, 0.4, 0.2, 1.1, 0.2, 0.9], (n, 1))
         self.base_delta = np.zeros((n, 5))  # the episode's own delta (configured or drawn)
         self.drift = np.zeros((n, 3))  # OU states: delta_u, delta_omega, lateral slip
@@ -239,68 +337,87 @@ class RowCropState:
         self.info = {k: np.zeros(n) for k in INFO_KEYS}
         self.info["is_success"] = np.zeros(n, dtype=bool)  # set by the environment's step
         self.duration_s = spec.route.duration_s
+        self._noise_rows = np.zeros((0, 8))  # this step's, for the GNSS after the step
+        self._noise_index = np.zeros(0, dtype=np.intp)
+        # the compiled kernels' constant inputs
+        self._geo = self.nozzles.geometry
+        self._offsets = np.asarray(field.offsets, dtype=np.float64)
+        off = self._offsets
+        half = field.min_spacing / 2.0 if field.n_rows > 1 else field.headland
+        self._edges = np.concatenate([[off[0] - half], (off[:-1] + off[1:]) / 2.0,
+                                      [off[-1] + half]])
+        decay = math.exp(-dt / spec.drift_time_s)
+        down = (-field.normal * spec.slope_slip_m_s_per_rad * spec.slope_rad
+                if spec.slope_rad else np.zeros(2))
+        self._plant_params = np.array([
+            dt, self.duration_s, spec.mass_full_kg, spec.tank_kg, decay,
+            math.sqrt(1.0 - decay * decay), spec.drift_u_std, spec.drift_omega_std,
+            spec.slip_std, 1.0 - math.exp(-spec.bump_rate_hz * dt), spec.bump_u_std,
+            spec.bump_omega_std, 1.0 if spec.slope_rad else 0.0, down[0], down[1]])
+        self._scale = _scale_line(float(spec.mass_full_kg))
+        decay = math.exp(-dt / spec.gnss_time_s)
+        self._gnss = (decay, math.sqrt(1.0 - decay * decay),
+                      np.array([spec.gnss_position_std, spec.gnss_position_std,
+                                spec.gnss_heading_std]))
+        self._mass_params = np.array([spec.mass_full_kg, spec.tank_kg, self.duration_s])
+        self._step_treated = np.zeros(n, dtype=np.int64)
+        self._step_damage = np.zeros(n, dtype=np.int64)
+        self._info_rows = np.zeros((4, n))
 
     # ------------------------------------------------------------------ episodes
+    def release(self, index: np.ndarray, rngs: list[np.random.Generator]) -> None:
+        """Robots ``index`` are about to start an episode with draws from ``rngs``
+        (:meth:`StepNoise.release`)."""
+        self.noise.release(np.asarray(index, dtype=np.intp), rngs)
+
     def reset(self, index: np.ndarray, rngs: list[np.random.Generator], state: np.ndarray,
               theta: np.ndarray, delta: np.ndarray) -> None:
         """Start robots ``index`` (true states ``(k, 5)``, the episode's theta ``(k, 6)``
         and delta ``(k, 5)``): new weeds from their generators, nothing treated or
         damaged, realities at rest."""
-        spec = self.spec
-        weeds = [scatter_weeds(spec.field, rng, spec.weed_density, spec.weed_band_width)
-                 for rng in rngs]
-        self.nozzles.set_weeds(index, weeds)
+        spec, field = self.spec, self.spec.field
+        index = np.asarray(index, dtype=np.intp)
+        # per robot, from its generator in this order: the weeds as scatter_weeds draws
+        # them (a Poisson count per row, along, lateral), then the stationary GNSS error
+        mean = spec.weed_density * field.length * spec.weed_band_width
+        half_band = spec.weed_band_width / 2.0
+        counts = np.empty((len(index), field.n_rows), dtype=np.int64)
+        along, lateral = [], []
+        gnss = np.empty((len(index), 3))
+        for j, rng in enumerate(rngs):
+            counts[j] = rng.poisson(mean, field.n_rows)
+            m = int(counts[j].sum())
+            along.append(rng.uniform(0.0, field.length, m))
+            lateral.append(rng.uniform(-half_band, half_band, m))
+            rng.standard_normal(out=gnss[j])
+        self.nozzles.set_drawn_weeds(index, counts, np.concatenate([np.zeros(0), *along]),
+                                     np.concatenate([np.zeros(0), *lateral]))
+        self.gnss[index] = gnss * self._gnss[2]
         self.base_theta[index] = theta
         self.base_delta[index] = delta
         self.drift[index] = 0.0
-        for i, rng in zip(index, rngs):
-            self.gnss[i] = self._gnss_stationary(rng)
         self.prev_pose[index] = state[:, :3]
         self.damage.reset_rows(index, state[:, :2], state[:, 2])
 
-    def _gnss_stationary(self, rng: np.random.Generator) -> np.ndarray:
-        spec = self.spec
-        return rng.standard_normal(3) * [spec.gnss_position_std, spec.gnss_position_std,
-                                         spec.gnss_heading_std]
-
     # --------------------------------------------------------------------- steps
-    def plant_block(self, time_s: np.ndarray, rngs: list[np.random.Generator | None],
-                    heading: np.ndarray, current: np.ndarray) -> np.ndarray:
-        """The ``(13, N)`` plant of the next period (:meth:`rowbot_env.dynamics.Plant.write`):
-        theta at the mass at the period's end (``time_s + dt``: the step's ``info`` then
-        reports the plant that ran with the ``mass_kg`` at its time, and the last step of
-        the route runs with the empty tank), and delta of eq. 3 with one draw of the drift, the
-        slip and the bumps per robot whose generator is given (``heading`` ``(2, N)`` cos,
-        sin psi); robots without a generator (reset at this step) keep ``current``."""
-        spec, dt = self.spec, self.dt
-        active = np.array([rng is not None for rng in rngs], dtype=bool)
-        block = current.copy()
-        if not active.any():
-            return block
-        idx = np.flatnonzero(active)
-        mass = self.mass_kg(time_s[idx] + dt)
-        block[0:6, idx] = (self.base_theta[idx] * theta_scale(mass, spec.mass_full_kg)).T
-        decay = math.exp(-dt / spec.drift_time_s)
-        spread = math.sqrt(1.0 - decay * decay)
-        # per robot: 3 normals (drift u, drift omega, slip), 1 uniform (bump?), 1 normal
-        noise = np.array([rngs[i].standard_normal(4) for i in idx])
-        bump_p = 1.0 - math.exp(-spec.bump_rate_hz * dt)
-        bumped = np.array([rngs[i].random() < bump_p for i in idx])
-        drift = decay * self.drift[idx] + spread * noise[:, :3] * [
-            spec.drift_u_std, spec.drift_omega_std, spec.slip_std]
-        self.drift[idx] = drift
-        c, s = heading[0, idx], heading[1, idx]
-        slip = drift[:, 2]
-        delta = self.base_delta[idx].copy()  # the configured (or drawn) delta, plus:
-        delta[:, 0] += -s * slip  # lateral slip: body y axis
-        delta[:, 1] += c * slip
-        if spec.slope_rad:
-            down = -spec.field.normal * spec.slope_slip_m_s_per_rad * spec.slope_rad
-            delta[:, 0] += down[0]
-            delta[:, 1] += down[1]
-        delta[:, 3] += drift[:, 0] + np.where(bumped, spec.bump_u_std * noise[:, 3], 0.0)
-        delta[:, 4] += drift[:, 1] + np.where(bumped, spec.bump_omega_std * noise[:, 3], 0.0)
-        block[8:13, idx] = delta.T
+    def plant_block(self, steps: np.ndarray, index: np.ndarray,
+                    rngs: Sequence[np.random.Generator | None], heading: np.ndarray,
+                    columns: np.ndarray) -> np.ndarray:
+        """The ``(13, k)`` plant of the next period of robots ``index``
+        (:meth:`rowbot_env.dynamics.Plant.write`): theta at the mass at the period's end
+        (``steps * dt + dt``: the step's ``info`` then reports the plant that ran with the
+        ``mass_kg`` at its time, and the last step of the route runs with the empty
+        tank), and delta of eq. 3 with one draw of the drift, the slip and the bumps from
+        each robot's generator (``rngs``, by robot; ``heading`` ``(2, N)`` cos, sin psi; ``columns``
+        the current plant ``(13, N)``). The step's GNSS numbers are kept for
+        :meth:`measure`."""
+        from rowbot_env.rowcrop_kernels import plant_block
+
+        noise = self.noise.take(index, rngs)
+        self._noise_rows, self._noise_index = noise, index
+        block = np.empty((13, len(index)))
+        plant_block(index, noise, steps, heading, columns, self.base_theta, self.base_delta,
+                    self.drift, self._plant_params, self._scale[0], self._scale[1], block)
         return block
 
     def mass_kg(self, time_s: np.ndarray) -> np.ndarray:
@@ -326,49 +443,70 @@ class RowCropState:
 
     def account(self, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Treated weeds and crop-damage events of the step just made (true states
-        ``(N, 5)`` after the step): ``(treated (N,), damage (N,))``. The
-        nozzles spray while the robot is in a row (its h in the row's strip), off in the
-        headland: the row sprayed over the step is the one h is in at the step's start,
-        else at its end (neither row end is lost to a step straddling it)."""
-        pose = state[:, :3]
-        before = self.row(self.prev_pose[:, :2])
-        row = np.where(before >= 0, before, self.row(pose[:, :2]))
-        treated = self.nozzles.update(self.prev_pose[:, :2], self.prev_pose[:, 2],
-                                      pose[:, :2], pose[:, 2], row)
-        damage = self.damage.update(pose[:, :2], pose[:, 2])
-        self.prev_pose = pose.copy()
-        return treated, damage
+        ``(5, N)`` after the step): ``(treated (N,), damage (N,))``. The nozzles spray
+        while the robot is in a row (its h in the row's strip), off in the headland: the
+        row sprayed over the step is the one h is in at the step's start, else at its end
+        (neither row end is lost to a step straddling it)."""
+        from rowbot_env.rowcrop_kernels import account
 
-    def measure(self, rngs: list[np.random.Generator | None]) -> np.ndarray:
-        """Advance the GNSS errors one period for the robots whose generator is given
-        (the others were just reset) and return them ``(N, 3)``."""
-        decay = math.exp(-self.dt / self.spec.gnss_time_s)
-        spread = math.sqrt(1.0 - decay * decay)
-        for i, rng in enumerate(rngs):
-            if rng is not None:
-                self.gnss[i] = decay * self.gnss[i] + spread * self._gnss_stationary(rng)
+        nozzles, damage, spec = self.nozzles, self.damage, self.spec
+        assert damage._prev is not None and damage._inside is not None
+        counts = np.zeros((self.n, 3), dtype=np.int64)
+        counts[:, :2] = nozzles.tally[:, :2]
+        counts[:, 2] = damage.events
+        account(state, self.prev_pose, self._geo, self._offsets, self._edges,
+                spec.field.length, nozzles.xy, nozzles.along, nozzles.row_start,
+                nozzles.max_lateral, nozzles.passed, nozzles.treated, nozzles.width / 2.0,
+                damage.a, damage.track_width / 2.0, damage.row_half_width, damage._prev,
+                damage._inside, counts, self._step_treated, self._step_damage)
+        nozzles.tally[:, :2] = counts[:, :2]
+        damage.events[:] = counts[:, 2]
+        return self._step_treated.copy(), self._step_damage.copy()
+
+    def measure(self, stepped: np.ndarray) -> np.ndarray:
+        """Advance the GNSS errors one period for the robots that stepped (a boolean
+        ``(N,)``; the others were just reset), with the numbers drawn for this step by
+        :meth:`plant_block`, and return them ``(N, 3)``."""
+        from rowbot_env.rowcrop_kernels import advance_gnss
+
+        keep = stepped[self._noise_index]
+        advance_gnss(self.gnss, self._noise_rows[keep], self._noise_index[keep],
+                     *self._gnss)
         return self.gnss
 
-    def update_info(self, steps: np.ndarray, state: np.ndarray) -> None:
-        """The task's numbers of ``info`` (true state, never the noisy measurement)."""
-        counts = self.nozzles.counts()
-        row = self.row(state[:, :2])
-        lateral = self.lateral(state[:, :2], row)
+    def observe(self, state: np.ndarray, command: np.ndarray, diverged: np.ndarray,
+                table: np.ndarray, steps: np.ndarray, safe: float, size: int,
+                index: np.ndarray | None = None) -> np.ndarray | None:
+        """The observation ``(N, size)`` from every robot's measured pose (true state
+        ``(5, N)`` plus the GNSS error), the reference rows ``table[steps]``, and the
+        task's numbers of ``info`` (of the true state, never the noisy measurement). With
+        ``index``, only those robots' info is updated (no observation: None)."""
+        from rowbot_env.rowcrop_kernels import observe
+
+        with_obs = index is None
+        obs = np.empty((self.n, size) if with_obs else (0, size), dtype=np.float32)
+        rows = self._info_rows
+        observe(np.arange(self.n) if index is None else np.asarray(index, dtype=np.intp),
+                state, command, diverged, self.gnss, table, steps, safe, self._geo,
+                self._offsets, self._edges, self.spec.field.length, self.dt,
+                self._mass_params, with_obs, obs, rows)
+        tally, total, events = self.nozzles.tally, self.nozzles.total, self.damage.events
         info = self.info
-        info["weeds_total"] = counts["total"].astype(np.float64)
-        info["weeds_passed"] = counts["passed"].astype(np.float64)
-        info["weeds_treated"] = counts["treated"].astype(np.float64)
-        info["weeds_missed"] = counts["missed"].astype(np.float64)
-        info["crop_damage"] = self.damage.events.astype(np.float64)
-        info["row"] = row.astype(np.float64)
-        info["lateral_error"] = lateral
-        info["spraying"] = (row >= 0).astype(np.float64)
-        info["mass_kg"] = self.mass_kg(steps * self.dt)
+        info["weeds_total"] = total.astype(np.float64)
+        info["weeds_passed"] = tally[:, 0].astype(np.float64)
+        info["weeds_treated"] = tally[:, 1].astype(np.float64)
+        info["weeds_missed"] = info["weeds_passed"] - info["weeds_treated"]
+        info["crop_damage"] = events.astype(np.float64)
+        info["row"] = rows[0].copy()
+        info["lateral_error"] = rows[1].copy()
+        info["spraying"] = rows[2].copy()
+        info["mass_kg"] = rows[3].copy()
+        return obs if with_obs else None
 
     def outside(self, state: np.ndarray) -> np.ndarray:
         """True where h has left the field (beyond ``field_margin`` of its headlands and
-        outer rows)."""
-        return ~self.spec.field.contains(state[:, :2], self.spec.field_margin)
+        outer rows); ``state`` ``(5, N)``."""
+        return ~self.spec.field.contains(state[:2].T, self.spec.field_margin)
 
 
 def _no_weeds() -> Any:

@@ -111,17 +111,18 @@ def scatter_weeds(
     return Weeds.at(field, row, along, lateral)
 
 
-def _batch(weeds: Weeds | Sequence[Weeds]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Padded ``xy`` ``(N, M, 2)``, ``row`` ``(N, M)`` (-1 = padding) and ``valid``."""
-    sets = [weeds] if isinstance(weeds, Weeds) else list(weeds)
-    if not sets or not all(isinstance(w, Weeds) for w in sets):
-        raise TypeError("weeds must be a Weeds or a non-empty sequence of Weeds (one per robot)")
-    m = max(len(w) for w in sets)
-    xy = np.zeros((len(sets), m, 2))
-    row = np.full((len(sets), m), -1)
-    for i, w in enumerate(sets):
-        xy[i, :len(w)], row[i, :len(w)] = w.xy, w.row
-    return xy, row, row >= 0
+def _kernels():  # the compiled row-crop kernels (imports Numba on first use)
+    from rowbot_env import rowcrop_kernels
+
+    return rowcrop_kernels
+
+
+def field_geometry(field: CropField | None) -> np.ndarray:
+    """``(origin x, y, direction x, y, normal x, y)`` of ``field`` for the compiled
+    kernels; zeros without a field (every weed of a sprayed row is then tested)."""
+    if field is None:
+        return np.zeros(6)
+    return np.array([*field.origin, *field.direction, *field.normal], dtype=np.float64)
 
 
 class NozzleArray:
@@ -136,10 +137,16 @@ class NozzleArray:
     the two steps) it lies within ``width / 2`` of h along the array. Missed = passed -
     treated. Flags are sticky: a weed is treated at most once.
 
+    Each robot's weeds are held sorted by row and along the row (``xy``, ``row``,
+    ``passed``, ``treated`` ``(N, M)``, padded, ``valid`` marks the weeds), so a step tests
+    only the weeds the array's line can have crossed
+    (:func:`rowbot_env.rowcrop_kernels.sweep_row`, compiled).
+
     Arguments:
         weeds: one :class:`Weeds` (N = 1) or one per robot.
         width: array width [m], below the field's row spacing if ``field`` is given.
-        field: optional, to check the width against the row spacing.
+        field: optional, to check the width against the row spacing; without it, every
+            weed of a sprayed row is tested at each step.
     """
 
     def __init__(self, weeds: Weeds | Sequence[Weeds], width: float = DEFAULT_ARRAY_WIDTH,
@@ -148,9 +155,26 @@ class NozzleArray:
         if field is not None and self.width >= field.min_spacing:
             raise ValueError(f"width (the nozzle array, {self.width!r} m) must be below the row "
                              f"spacing {field.min_spacing:.4g} m")
-        self.xy, self.row, self.valid = _batch(weeds)
-        self.passed = np.zeros(self.row.shape, dtype=bool)
-        self.treated = np.zeros(self.row.shape, dtype=bool)
+        sets = [weeds] if isinstance(weeds, Weeds) else list(weeds)
+        if not sets or not all(isinstance(w, Weeds) for w in sets):
+            raise TypeError("weeds must be a Weeds or a non-empty sequence of Weeds (one per "
+                            "robot)")
+        self.field = field
+        self.geometry = field_geometry(field)
+        self.n_rows = field.n_rows if field is not None else max(
+            [int(w.row.max()) + 1 for w in sets if len(w)] or [1])
+        n = len(sets)
+        self.xy = np.zeros((n, 0, 2))
+        self.row = np.full((n, 0), -1)
+        self.along = np.zeros((n, 0))
+        self.valid = np.zeros((n, 0), dtype=bool)
+        self.passed = np.zeros((n, 0), dtype=bool)
+        self.treated = np.zeros((n, 0), dtype=bool)
+        self.row_start = np.zeros((n, self.n_rows + 1), dtype=np.int64)
+        self.max_lateral = np.zeros((n, self.n_rows))
+        self.tally = np.zeros((n, 3), dtype=np.int64)  # passed, treated, (damage: unused)
+        self.total = np.zeros(n, dtype=np.int64)
+        self.set_weeds(np.arange(n), sets)
 
     @property
     def n_robots(self) -> int:
@@ -160,58 +184,112 @@ class NozzleArray:
         """Forget what was passed and treated."""
         self.passed[:] = False
         self.treated[:] = False
+        self.tally[:, :2] = 0
 
     def set_weeds(self, index: Sequence[int], weeds: Sequence[Weeds]) -> None:
         """Give robots ``index`` new ``weeds`` (one :class:`Weeds` each), nothing passed
         or treated; the other robots keep theirs and their counts."""
         index = np.asarray(index, dtype=np.intp).reshape(-1)
-        size = max([self.row.shape[1], *(len(w) for w in weeds)])
-        if size > self.row.shape[1]:  # widen the padded (N, M) arrays
-            pad = size - self.row.shape[1]
-            self.xy = np.pad(self.xy, ((0, 0), (0, pad), (0, 0)))
-            self.row = np.pad(self.row, ((0, 0), (0, pad)), constant_values=-1)
-            self.valid = np.pad(self.valid, ((0, 0), (0, pad)))
-            self.passed = np.pad(self.passed, ((0, 0), (0, pad)))
-            self.treated = np.pad(self.treated, ((0, 0), (0, pad)))
+        self._widen(max([0, *(len(w) for w in weeds)]))
+        pack = _kernels().pack_weeds
         for i, w in zip(index, weeds):
+            if len(w) and (w.row.min() < 0 or w.row.max() >= self.n_rows):
+                raise ValueError(f"weed rows must be in [0, {self.n_rows - 1}], got "
+                                 f"{w.row.min()}..{w.row.max()}")
             m = len(w)
+            _, row, along, xy, start, max_lateral = pack(w.row, w.along, w.lateral, w.xy,
+                                                         self.n_rows)
             self.xy[i] = 0.0
             self.row[i] = -1
-            self.xy[i, :m], self.row[i, :m] = w.xy, w.row
+            self.along[i] = np.inf
+            self.xy[i, :m], self.row[i, :m], self.along[i, :m] = xy, row, along
             self.valid[i] = self.row[i] >= 0
             self.passed[i] = False
             self.treated[i] = False
+            self.row_start[i] = start
+            self.max_lateral[i] = max_lateral
+            self.tally[i] = 0
+            self.total[i] = m
 
-    def _frame(self, h: np.ndarray, psi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Body-frame (ahead, left) coordinates ``(N, M)`` of every weed relative to h."""
-        h = np.asarray(h, dtype=np.float64).reshape(self.n_robots, 1, 2)
-        psi = np.asarray(psi, dtype=np.float64).reshape(self.n_robots, 1)
-        d = self.xy - h
-        c, s = np.cos(psi), np.sin(psi)
-        return d[..., 0] * c + d[..., 1] * s, -d[..., 0] * s + d[..., 1] * c
+    def reserve(self, size: int) -> None:
+        """Room for ``size`` weeds per robot (the padded arrays grow by themselves too)."""
+        self._widen(size)
+
+    def _widen(self, size: int) -> None:
+        """Make room for ``size`` weeds per robot in the padded ``(N, M)`` arrays."""
+        if size > self.row.shape[1]:
+            pad = size - self.row.shape[1]
+            self.xy = np.pad(self.xy, ((0, 0), (0, pad), (0, 0)))
+            self.row = np.pad(self.row, ((0, 0), (0, pad)), constant_values=-1)
+            self.along = np.pad(self.along, ((0, 0), (0, pad)), constant_values=np.inf)
+            self.valid = np.pad(self.valid, ((0, 0), (0, pad)))
+            self.passed = np.pad(self.passed, ((0, 0), (0, pad)))
+            self.treated = np.pad(self.treated, ((0, 0), (0, pad)))
+
+    def set_drawn_weeds(self, index: np.ndarray, counts: np.ndarray, along: np.ndarray,
+                        lateral: np.ndarray) -> None:
+        """Give robots ``index`` the weeds drawn for them on :attr:`field` (needed):
+        ``counts`` ``(k, n_rows)`` per row, ``along`` and ``lateral`` [m] of all of them,
+        robot after robot and row by row (the draws of :func:`scatter_weeds`); nothing
+        passed or treated. The same weeds as :meth:`set_weeds` of
+        ``Weeds.at(field, rows, along, lateral)``, in one compiled call."""
+        if self.field is None:
+            raise ValueError("set_drawn_weeds needs a NozzleArray with a field")
+        index = np.asarray(index, dtype=np.intp).reshape(-1)
+        per_robot = counts.sum(axis=1)
+        self._widen(int(per_robot.max()) if len(per_robot) else 0)
+        k, n_rows = counts.shape
+        # every weed's robot (slot j) and row, in the order drawn; then sorted by robot,
+        # row and along (a stable sort: the draws' order among equal positions)
+        slot = np.repeat(np.arange(k), per_robot)
+        row = np.repeat(np.tile(np.arange(n_rows), k), counts.reshape(-1))
+        order = np.lexsort((along, row, slot))
+        slot, row, along, lateral = slot[order], row[order], along[order], lateral[order]
+        first = np.concatenate([[0], np.cumsum(per_robot)[:-1]])
+        position = np.arange(len(slot)) - first[slot]  # the weed's place in its robot's list
+        robot = index[slot]
+        offset = np.asarray(self.field.offsets)[row] + lateral
+        xy = self.field.to_world(np.stack([along, offset], -1)).reshape(-1, 2)
+        self.xy[index] = 0.0
+        self.row[index] = -1
+        self.along[index] = np.inf
+        self.valid[index] = False
+        self.passed[index] = False
+        self.treated[index] = False
+        self.xy[robot, position] = xy
+        self.row[robot, position] = row
+        self.along[robot, position] = along
+        self.valid[robot, position] = True
+        self.row_start[index] = np.concatenate(
+            [np.zeros((k, 1), dtype=np.int64), np.cumsum(counts, axis=1)], axis=1)
+        largest = np.zeros((k, n_rows))
+        np.maximum.at(largest, (slot, row), np.abs(lateral))
+        self.max_lateral[index] = largest
+        self.tally[index] = 0
+        self.total[index] = per_robot
 
     def update(self, h_prev: np.ndarray, psi_prev: np.ndarray, h: np.ndarray,
                psi: np.ndarray, row: np.ndarray) -> np.ndarray:
         """Account for one step; ``h_*`` ``(N, 2)`` [m], ``psi_*`` ``(N,)`` [rad], ``row``
         ``(N,)`` int. Returns the number of weeds treated in this step ``(N,)``."""
-        ahead0, left0 = self._frame(h_prev, psi_prev)
-        ahead1, left1 = self._frame(h, psi)
-        crossed = (ahead0 > 0.0) != (ahead1 > 0.0)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            frac = np.where(crossed, ahead0 / (ahead0 - ahead1), 0.0)
-        lateral = left0 + frac * (left1 - left0)
-        row = np.asarray(row, dtype=int).reshape(self.n_robots, 1)
-        passing = crossed & self.valid & (row >= 0) & (self.row == row)
-        hit = passing & (np.abs(lateral) <= self.width / 2.0) & ~self.treated
-        self.passed |= passing
-        self.treated |= hit
-        return hit.sum(axis=1)
+        n = self.n_robots
+        treated = np.zeros(n, dtype=np.int64)
+        offsets = (np.asarray(self.field.offsets) if self.field is not None
+                   else np.zeros(self.n_rows))
+        _kernels().sweep(
+            np.asarray(h_prev, dtype=np.float64).reshape(n, 2),
+            np.asarray(psi_prev, dtype=np.float64).reshape(n),
+            np.asarray(h, dtype=np.float64).reshape(n, 2),
+            np.asarray(psi, dtype=np.float64).reshape(n),
+            np.asarray(row, dtype=np.int64).reshape(n), self.geometry, offsets, self.xy,
+            self.along, self.row_start, self.max_lateral, self.width / 2.0, self.passed,
+            self.treated, self.tally, treated)
+        return treated
 
     def counts(self) -> dict[str, np.ndarray]:
         """``total``, ``passed``, ``treated`` and ``missed`` weeds per robot ``(N,)``."""
-        passed = self.passed.sum(axis=1)
-        treated = self.treated.sum(axis=1)
-        return {"total": self.valid.sum(axis=1), "passed": passed, "treated": treated,
+        passed, treated = self.tally[:, 0].copy(), self.tally[:, 1].copy()
+        return {"total": self.total.copy(), "passed": passed, "treated": treated,
                 "missed": passed - treated}
 
 
@@ -237,6 +315,7 @@ class CropDamage:
             raise ValueError(f"row_half_width must be below half the row spacing "
                              f"{field.min_spacing / 2:.4g} m, got {row_half_width!r}")
         self.events = np.zeros(self.n_robots, dtype=int)
+        self.geometry = field_geometry(field)
         self._prev: np.ndarray | None = None
         self._inside: np.ndarray | None = None
 
@@ -251,39 +330,40 @@ class CropDamage:
         half = self.track_width / 2.0
         return np.stack([axle + half * left, axle - half * left], axis=1)
 
-    def _lateral(self, h: np.ndarray, psi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Per wheel and row: offset from the row line ``(N, 2, R)`` and along-row
-        position inside the rows' extent ``(N, 2, 1)``."""
-        fl = self.field.to_field(self.wheels(h, psi))
-        within = (fl[..., :1] >= 0.0) & (fl[..., :1] <= self.field.length)
-        return fl[..., 1:2] - np.asarray(self.field.offsets), within
+    def _run(self, h: np.ndarray, psi: np.ndarray, index: np.ndarray | None,
+             count: bool) -> np.ndarray:
+        if self._prev is None or self._inside is None:
+            self._prev = np.zeros((self.n_robots, 2, self.field.n_rows))
+            self._inside = np.zeros(self._prev.shape, dtype=bool)
+        h = np.asarray(h, dtype=np.float64).reshape(-1, 2)
+        psi = np.asarray(psi, dtype=np.float64).reshape(-1)
+        prev, inside = ((self._prev, self._inside) if index is None
+                        else (self._prev[index], self._inside[index]))
+        events = np.zeros(len(h), dtype=np.int64)
+        _kernels().damage(h, psi, self.geometry, np.asarray(self.field.offsets),
+                          self.field.length, self.a, self.track_width / 2.0,
+                          self.row_half_width, prev, inside, count, events)
+        if index is not None:
+            self._prev[index], self._inside[index] = prev, inside
+        return events
 
     def reset(self, h: np.ndarray, psi: np.ndarray) -> None:
         """Start counting from pose (h, psi): no event for a wheel already on a row."""
         self.events[:] = 0
-        lat, within = self._lateral(h, psi)
-        self._prev, self._inside = lat, within & (np.abs(lat) <= self.row_half_width)
+        self._run(h, psi, None, False)
 
     def reset_rows(self, index: Sequence[int], h: np.ndarray, psi: np.ndarray) -> None:
         """:meth:`reset` of robots ``index`` only (poses ``(k, 2)``, ``(k,)``)."""
-        if self._prev is None or self._inside is None:
-            self._prev = np.zeros((self.n_robots, 2, len(self.field.offsets)))
-            self._inside = np.zeros(self._prev.shape, dtype=bool)
         index = np.asarray(index, dtype=np.intp).reshape(-1)
-        lat, within = self._lateral(h, psi)
         self.events[index] = 0
-        self._prev[index] = lat
-        self._inside[index] = within & (np.abs(lat) <= self.row_half_width)
+        self._run(h, psi, index, False)
 
     def update(self, h: np.ndarray, psi: np.ndarray) -> np.ndarray:
-        """Account for the step to pose (h, psi); returns the events of this step ``(N,)``."""
-        if self._prev is None or self._inside is None:
+        """Account for the step to pose (h, psi); returns the events of this step ``(N,)``
+        (:func:`rowbot_env.rowcrop_kernels.damage_step`, compiled)."""
+        if self._prev is None:
             self.reset(h, psi)
             return np.zeros(self.n_robots, dtype=int)
-        lat, within = self._lateral(h, psi)
-        lo, hi = np.minimum(lat, self._prev), np.maximum(lat, self._prev)
-        touched = within & (lo <= self.row_half_width) & (hi >= -self.row_half_width)
-        new = (touched & ~self._inside).sum(axis=(1, 2))
-        self._prev, self._inside = lat, within & (np.abs(lat) <= self.row_half_width)
+        new = self._run(h, psi, None, True)
         self.events += new
         return new

@@ -15,7 +15,7 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
 from rowbot_env.config import DYNAMICS_PRESETS, figure_eight_config, resolve_config
-from rowbot_env.core import check_action
+from rowbot_env.core import SAFE_STATE, check_action
 from rowbot_env.envs.tracking import TaskAttributes, check_render_mode, check_reset_options
 from rowbot_env.envs.vector import TrackingVectorEnv
 from rowbot_env.observation import Field, ObservationLayout
@@ -61,6 +61,7 @@ class RowCropVectorEnv(TrackingVectorEnv):
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.rowcrop = RowCropState(self.field_spec, self.num_envs, self.task.dt, self.task.a)
         self.core.report_plant = True  # theta changes within the episode (the tank)
+        self._nominal_plant = self.task.model.plant(1, self.task.dt).columns
 
     def _resolve(self, config: dict[str, Any]) -> Any:
         defaults = rowcrop_defaults()
@@ -95,36 +96,37 @@ class RowCropVectorEnv(TrackingVectorEnv):
         return self.field_spec.route
 
     # ------------------------------------------------------------ task extensions
+    def _task_release(self, index: np.ndarray, rngs: list[np.random.Generator]) -> None:
+        self.rowcrop.release(index, rngs)
+
     def _task_reset(self, index: np.ndarray) -> None:
         core = self.core
         if not self.task.plants.enabled:  # the tank refilled: the configured plant again
-            nominal = self.task.model.plant(1, self.task.dt).columns
-            core.write_plant(np.repeat(nominal, len(index), axis=1), index)
-        self.rowcrop.reset(index, [self._rng(i) for i in index], core.state_array()[index],
+            core.write_plant(np.repeat(self._nominal_plant, len(index), axis=1), index)
+        self.rowcrop.reset(index, [self._rng(i) for i in index], core.state_block[:, index].T,
                            core.plant.theta[index], core.plant.disturbance[index])
-        self.rowcrop.update_info(core.steps, core.state_array())
         self.rowcrop.info["is_success"] = self.rowcrop.info["is_success"].copy()
         self.rowcrop.info["is_success"][index] = False
+        self._observe(index)  # the info of the new episodes' starts
 
     def _task_before_step(self, pending: np.ndarray | None) -> None:
         core = self.core
-        active = np.ones(self.num_envs, dtype=bool) if pending is None else ~pending
-        core.write_plant(self.rowcrop.plant_block(core.time, self._rngs_of(active),
-                                                  core.heading, core.plant.columns))
-
-    def _rngs_of(self, mask: np.ndarray) -> list[np.random.Generator | None]:
-        return [self._rng(i) if on else None for i, on in enumerate(mask)]
+        index = (np.arange(self.num_envs) if pending is None
+                 else np.flatnonzero(~pending))
+        if len(index):
+            block = self.rowcrop.plant_block(core.steps, index, self._rngs, core.heading,
+                                             core.plant.columns)
+            core.write_plant(block, index)
 
     def _task_account(self, resets: np.ndarray | None) -> tuple[Any, Any]:
         core, task = self.core, self.rowcrop
         stepped = np.ones(self.num_envs, dtype=bool)
         if resets is not None:
             stepped[resets] = False
-        state = core.state_array()
+        state = core.state_block
         time = core.time
         treated, damage = task.account(state)
-        task.measure(self._rngs_of(stepped))
-        task.update_info(core.steps, state)
+        task.measure(stepped)
         spec = self.field_spec
         reward = spec.reward_weed_weight * treated - spec.reward_damage_weight * damage
         outside = task.outside(state)
@@ -135,34 +137,24 @@ class RowCropVectorEnv(TrackingVectorEnv):
         return reward, done
 
     def _task_observation(self, obs: np.ndarray) -> np.ndarray:
-        """The core's observation with the RTK-GNSS errors applied to the measured pose
-        (position error, heading, preview points) and the row-crop fields appended."""
-        task, layout = self.rowcrop, self.observation_layout
-        error = task.gnss  # (N, 3): x, y [m], psi [rad] of the measurement
-        out = np.empty((len(obs), layout.size), dtype=np.float32)
-        base = obs.shape[1]
-        out[:, :base] = obs
-        c, s = obs[:, 2].astype(np.float64), obs[:, 3].astype(np.float64)
-        nx, ny, dpsi = error[:, 0], error[:, 1], error[:, 2]
-        out[:, 0] = obs[:, 0] - nx  # h_d - (h + n)
-        out[:, 1] = obs[:, 1] - ny
-        cd, sd = np.cos(dpsi), np.sin(dpsi)
-        out[:, 2], out[:, 3] = c * cd - s * sd, s * cd + c * sd
-        preview = layout.slices.get("preview_body")
-        if preview is not None:
-            px = obs[:, preview.start:preview.stop:2].astype(np.float64)
-            py = obs[:, preview.start + 1:preview.stop:2].astype(np.float64)
-            bx, by = (c * nx + s * ny)[:, None], (c * ny - s * nx)[:, None]  # n, body frame
-            px, py = px - bx, py - by
-            cdp, sdp = cd[:, None], sd[:, None]
-            out[:, preview.start:preview.stop:2] = cdp * px + sdp * py
-            out[:, preview.start + 1:preview.stop:2] = cdp * py - sdp * px
-        state = self.core.state_array()
-        measured = state[:, :2] + error[:, :2]
-        row = task.row(measured)
-        out[:, layout["row_lateral_error"]] = task.lateral(measured, row)[:, None]
-        out[:, layout["spraying"]] = (row >= 0)[:, None]
+        """The observation from the measured pose (the RTK-GNSS errors on h and psi:
+        position error, heading, preview points) with the row-crop fields appended
+        (:meth:`rowbot_env.rowcrop.RowCropState.observe`)."""
+        out = self._observe(None)
+        assert out is not None
         return out
+
+    def _observe(self, index: np.ndarray | None) -> np.ndarray | None:
+        core = self.core
+        steps = core.steps
+        table = core.reference_table
+        if table.covers(int(steps.max())):
+            rows = table.table
+        else:  # past the tabulated reference: this step's rows
+            rows, steps = np.ascontiguousarray(table.rows(steps).T), np.arange(self.num_envs)
+        return self.rowcrop.observe(core.state_block, np.vstack(core.command), core.diverged,
+                                    rows, steps, SAFE_STATE, self.observation_layout.size,
+                                    index)
 
     def _task_info(self, info: dict[str, Any]) -> dict[str, Any]:
         return {**info, **{k: v.copy() for k, v in self.rowcrop.info.items()}}

@@ -205,8 +205,9 @@ class TrackingVectorEnv(TaskAttributes, VectorEnv):
             if s is not None and mask[i]:
                 self._rngs[i], self._seeds[i] = seeding.np_random(s)
         index = np.flatnonzero(mask)
+        rngs = self._starting_rngs(index)
         if options.get("state") is None:
-            starts = self.core.initial_states([self._rng(i) for i in index])
+            starts = self.core.initial_states(rngs)
         else:
             starts = _check_starts(options["state"], n)[index]
         self.core.reset(starts, None if mask.all() else index)
@@ -234,7 +235,7 @@ class TrackingVectorEnv(TaskAttributes, VectorEnv):
         if pending:
             # The robots that finished last step start again instead of stepping.
             resets = np.flatnonzero(self._autoreset)
-            core.step(command, (resets, core.initial_states([self._rng(i) for i in resets])))
+            core.step(command, (resets, core.initial_states(self._starting_rngs(resets))))
             self._draw_plants(resets)
             self._task_reset(resets)
         else:
@@ -271,7 +272,7 @@ class TrackingVectorEnv(TaskAttributes, VectorEnv):
             time[index], error[index], columns[:, index], diverged[index])
         final_task = self._task_info(info_dict(*final))
         self._record_paths(None)
-        core.reset_unchecked(core.initial_states([self._rng(i) for i in index]), index)
+        core.reset_unchecked(core.initial_states(self._starting_rngs(index)), index)
         self._draw_plants(index)
         self._task_reset(index)
         time[index], error[index], columns[:, index], diverged[index] = core.info_columns(index)
@@ -287,6 +288,16 @@ class TrackingVectorEnv(TaskAttributes, VectorEnv):
     # ------------------------------------------------------------ task extensions
     # A task with state beyond the tracking core (the row-crop task) overrides these;
     # the figure eight uses them as they are (no cost).
+    def _starting_rngs(self, index: np.ndarray) -> list[np.random.Generator]:
+        """The generators of robots ``index``, which start an episode now (before any of
+        its draws: the start, the plant, the task's)."""
+        rngs = [self._rng(i) for i in index]
+        self._task_release(index, rngs)
+        return rngs
+
+    def _task_release(self, index: np.ndarray, rngs: list[np.random.Generator]) -> None:
+        """Robots ``index`` are about to start an episode with draws from ``rngs``."""
+
     def _task_reset(self, index: np.ndarray) -> None:
         """Robots ``index`` start an episode (starts and plants are written)."""
 
