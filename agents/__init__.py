@@ -1,10 +1,10 @@
 """Learned agents and their tooling.
 
-Kept light: importing ``agents`` imports neither torch nor Stable-Baselines3. The SB3
-adapter loads on first use (``agents.SB3VecEnv``, ``agents.make_sb3_vec_env`` or ``from agents.sb3_vec import ...``).
+Kept light: importing ``rowbot_agents`` (the folder ``agents/``) imports neither torch nor Stable-Baselines3. The SB3
+adapter loads on first use (``rowbot_agents.SB3VecEnv``, ``rowbot_agents.make_sb3_vec_env`` or ``from rowbot_agents.sb3_vec import ...``).
 
-``agents.load(name)`` gives a shipped learned agent (``agents.pretrained.available()``)
-with the baselines' ``predict``; ``agents.load(path, trust=True)`` a user's own SB3 zip.
+``rowbot_agents.load(name)`` gives a shipped learned agent (``rowbot_agents.pretrained.available()``)
+with the baselines' ``predict``; ``rowbot_agents.load(path, trust=True)`` a user's own SB3 zip.
 Loading an SB3 zip unpickles it, which can run arbitrary code: load only files you trust.
 """
 
@@ -20,19 +20,19 @@ def load(name: str, env: Any = None, *, trust: bool = False) -> Any:
     deterministic)`` (normalisation, frame stacking and a residual baseline inside).
 
     Arguments:
-        name: a shipped agent (``agents.pretrained.available()``), or the path of a
+        name: a shipped agent (``rowbot_agents.pretrained.available()``), or the path of a
             user's own SB3 ``.zip`` (then ``trust=True`` is required).
         env: the environment a residual agent's baseline is built for (default: the
             task's nominal environment).
         trust: allow loading a file that is not shipped. Loading unpickles it, which can
             run arbitrary code: only for files you trust.
     """
-    from agents import pretrained
+    from . import pretrained
 
     if name in pretrained.available():
         return pretrained.load(name, env=env)
     if str(name).endswith(".zip"):
-        from agents.policy import load_zip
+        from .policy import load_zip
 
         return load_zip(name, env, trust=trust)
     raise ValueError(f"unknown agent {name!r}; shipped agents: {pretrained.available()}, "
@@ -41,7 +41,7 @@ def load(name: str, env: Any = None, *, trust: bool = False) -> Any:
 
 def __getattr__(name: str) -> Any:
     if name in ("SB3VecEnv", "make_sb3_vec_env", "unbatch_infos"):
-        from agents import sb3_vec
+        from . import sb3_vec
 
         return getattr(sb3_vec, name)
-    raise AttributeError(f"module 'agents' has no attribute {name!r}")
+    raise AttributeError(f"module 'rowbot_agents' has no attribute {name!r}")

@@ -85,7 +85,7 @@ def make_env(
     name or ``None`` for the task's default) and ``env_kwargs``, limited to
     ``ceil(duration / dt)`` steps when ``duration`` [s] is given (else the registered
     episode length: two laps of the figure eight), then wrapped by each of ``wrappers``
-    in turn (e.g. :class:`agents.wrappers.ActionDelay`)."""
+    in turn (e.g. :class:`rowbot_agents.wrappers.ActionDelay`)."""
     _, env_id = resolve_task(task)
     kwargs = dict(env_kwargs or {})
     if dynamics is not None:

@@ -220,10 +220,10 @@ def evaluate_plants(policies: Mapping[str, Any], plants: str | Sequence[Plant] =
                     progress: Callable[[Any], None] | None = None) -> list[Any]:
     """Run every policy (a policy, a factory ``env -> policy`` or a ``PolicySpec``) on
     every plant of ``plants`` (a set name or a list) through
-    :func:`agents.evaluation.run_episode`: the same θ, dynamics and start for every
+    :func:`rowbot_agents.evaluation.run_episode`: the same θ, dynamics and start for every
     policy. Records come back ordered by policy, then plant; each record's
     ``config["plant"]`` is the plant's index in the set."""
-    from agents.evaluation import PolicySpec, run_episode
+    from .evaluation import PolicySpec, run_episode
     from rowbot_env import metrics as M
 
     chosen = plant_set(plants) if isinstance(plants, str) else list(plants)

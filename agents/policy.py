@@ -1,10 +1,10 @@
 """A trained SB3 model as a policy with the baselines' ``predict``: :class:`AgentPolicy`.
 
 A trained agent acts through a pipeline that training built from wrappers: the residual
-baseline (:mod:`agents.wrappers`), ``VecNormalize`` and ``VecFrameStack``. A loaded
+baseline (:mod:`rowbot_agents.wrappers`), ``VecNormalize`` and ``VecFrameStack``. A loaded
 agent must run the same pipeline on the raw observation of the environment, with one
 memory per env that resets at ``episode_start``, as the baselines do. ``AgentPolicy``
-holds it, so ``agents.evaluation`` and ``evaluate_policy`` run a learned agent exactly like
+holds it, so ``rowbot_agents.evaluation`` and ``evaluate_policy`` run a learned agent exactly like
 a paper controller.
 
 A shipped agent is four files in ``agents/pretrained/``: ``<name>.zip`` (the SB3 model, no
@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from baselines.base import episode_starts
+from rowbot_baselines.base import episode_starts
 
 PIPELINE_KEYS = ("algo", "env_id", "residual", "frame_stack", "obs_dim")
 
@@ -36,7 +36,7 @@ class AgentPolicy:
     Arguments:
         model: the SB3 model (``PPO``, ``SAC``, ``TD3``).
         pipeline: ``algo``, ``env_id``, ``residual`` (``None`` or the keywords of
-            :class:`agents.wrappers.ResidualCommand`), ``frame_stack`` (``None`` or
+            :class:`rowbot_agents.wrappers.ResidualCommand`), ``frame_stack`` (``None`` or
             n >= 1), ``obs_dim`` (the environment's observation size) and, optionally,
             ``action_rescale`` (``None`` or ``min_action``, ``max_action`` of Gymnasium's
             ``RescaleAction`` and the command box ``low``, ``high`` it maps to).
@@ -62,7 +62,7 @@ class AgentPolicy:
             if env is None:
                 raise ValueError(f"the residual agent {name!r} needs env= (the environment its "
                                  f"baseline runs on)")
-            from agents.wrappers import ResidualCommand
+            from .wrappers import ResidualCommand
 
             self.residual = ResidualCommand(env, **pipeline["residual"])
         self.norm = None if normalization is None else {
@@ -101,7 +101,7 @@ class AgentPolicy:
             base = self.residual.base(obs, starts)
             x = self.residual.observe(obs, base).astype(np.float64)
         x = x.astype(np.float32)
-        if self.stack > 1:  # stacked first, then normalised, as in agents.train
+        if self.stack > 1:  # stacked first, then normalised, as in rowbot_agents.train
             d = x.shape[1]
             if self._frames is None or self._frames.shape[0] != len(x):
                 self._frames = np.zeros((len(x), d * self.stack), np.float32)
@@ -190,7 +190,7 @@ _MODELS: dict[tuple[str, float, str], Any] = {}
 def load_model(path: str | Path, algo: str | None = None, cache: bool = False) -> Any:
     """The SB3 model in ``path`` (CPU). Unpickles: only for trusted files. ``cache``:
     reuse the model loaded from the same unchanged file (policies only read it)."""
-    from agents.train import algo_class
+    from .train import algo_class
 
     path = Path(path).resolve()
     key = (str(path), path.stat().st_mtime, algo or "")
@@ -244,7 +244,7 @@ def load_zip(path: str | Path, env: Any = None, *, trust: bool = False,
 # ---------------------------------------------------------------------- export
 def pipeline_of(run_config: Mapping[str, Any], obs_dim: int) -> dict[str, Any]:
     """The pipeline of a ``rowbot-train`` run from its ``config.json``."""
-    from agents.train import RANDOM_PLANT, EnvRecipe
+    from .train import RANDOM_PLANT, EnvRecipe
 
     recipe = EnvRecipe.from_params(run_config["env_id"], run_config["hyperparams"])
     residual = rescale = None
@@ -258,8 +258,8 @@ def pipeline_of(run_config: Mapping[str, Any], obs_dim: int) -> dict[str, Any]:
             rescale = {"min_action": float(kwargs["min_action"]),
                        "max_action": float(kwargs["max_action"]),
                        "low": space.low.tolist(), "high": space.high.tolist()}
-        elif name == "agents.wrappers.ResidualWrapper":
-            from agents.wrappers import ResidualCommand
+        elif name == "rowbot_agents.wrappers.ResidualWrapper":
+            from .wrappers import ResidualCommand
 
             residual = {k: v for k, v in kwargs.items()
                         if k in ("baseline", "scale", "gains")}
@@ -285,7 +285,7 @@ def export(run_dir: str | Path, out_dir: str | Path, name: str,
            which: str = "best") -> AgentPolicy:
     """Write ``name.zip`` (no replay buffer) and ``name.npz`` from a run folder's best
     (``which="best"``, chosen on the validation plants) or final model, and return the
-    loaded agent; the model card is written by :mod:`agents.ship`."""
+    loaded agent; the model card is written by :mod:`rowbot_agents.ship`."""
     import pickle
 
     run_dir, out_dir = Path(run_dir), Path(out_dir)

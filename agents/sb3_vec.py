@@ -10,7 +10,7 @@ both at once::
 
     import rowbot_env
     from stable_baselines3 import PPO
-    from agents.sb3_vec import make_sb3_vec_env
+    from rowbot_agents.sb3_vec import make_sb3_vec_env
 
     env = make_sb3_vec_env("RowBot/FigureEight-v0", num_envs=8)
     PPO("MlpPolicy", env).learn(10_000)

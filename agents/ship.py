@@ -1,16 +1,16 @@
 """Ship a trained agent: export it from its run folder and write its model card.
 
-``python -m agents.ship NAME RUN_DIR`` exports the run's best model (chosen on the
+``python -m rowbot_agents.ship NAME RUN_DIR`` exports the run's best model (chosen on the
 validation plants) to ``agents/pretrained/NAME.{zip,npz,json}``, evaluates it with
-:mod:`agents.evaluation` and writes the model card. A figure-eight agent is evaluated on
+:mod:`rowbot_agents.evaluation` and writes the model card. A figure-eight agent is evaluated on
 the nominal plant (slow and fast dynamics, seeds 0-4) and on the held-out plant set
-(:func:`agents.plants.plant_set`); a row-crop agent on the default field (the task's
+(:func:`rowbot_agents.plants.plant_set`); a row-crop agent on the default field (the task's
 slow dynamics, seeds 0-4; each seed draws its own realities: tank, drift, slip, bumps,
 RTK-GNSS errors, weeds), with the row-crop metrics. The card (``NAME.json`` and
 ``NAME.md``) holds the config, timesteps, seed, wall time and machine,
 the evaluation, and the commands that reproduce it.
 
-``python -m agents.ship NAME --evaluate-only [--quick]`` re-evaluates a shipped agent
+``python -m rowbot_agents.ship NAME --evaluate-only [--quick]`` re-evaluates a shipped agent
 and prints the card's evaluation (``--quick``: the short check stored in the card, the
 one the tests rerun).
 """
@@ -26,9 +26,9 @@ from typing import Any
 
 import numpy as np
 
-from agents.evaluation import aggregate, evaluate
-from agents.plants import evaluate_plants, plant_set, plant_summary
-from agents.pretrained import DIRECTORY
+from .evaluation import aggregate, evaluate
+from .plants import evaluate_plants, plant_set, plant_summary
+from .pretrained import DIRECTORY
 
 NOMINAL_SEEDS = tuple(range(5))
 QUICK = {"plants": 2, "duration": 10.0, "seeds": (0,)}
@@ -37,13 +37,13 @@ ROW_CROP_TASK = "row_crop"
 ROW_CROP_KEEP = ("dynamics", "n", "weeds_treated", "weeds_treated_std", "lateral_rms_median",
                  "lateral_p95_median", "crop_damage", "finished", "failed",
                  "smoothness_median")
-"""The row-crop card's columns (of :func:`agents.evaluation.aggregate`)."""
+"""The row-crop card's columns (of :func:`rowbot_agents.evaluation.aggregate`)."""
 
 
 def task_of(name: str, directory: Path = DIRECTORY) -> str:
     """The task name (``figure_eight``, ``row_crop``) of the shipped agent ``name``, from
     the environment id in its card's pipeline."""
-    from agents.evaluation import resolve_task
+    from .evaluation import resolve_task
 
     card = json.loads((directory / f"{name}.json").read_text())
     return resolve_task(card["pipeline"]["env_id"])[0]
@@ -52,10 +52,10 @@ def task_of(name: str, directory: Path = DIRECTORY) -> str:
 def evaluation(name: str, quick: bool = False, directory: Path = DIRECTORY) -> dict[str, Any]:
     """The card's evaluation of the agent ``name`` of ``directory``; ``quick`` for the
     short check. A figure-eight agent: ``nominal`` rows of
-    :func:`agents.evaluation.aggregate` (slow, fast) and ``held_out`` rows of
-    :func:`agents.plants.plant_summary`. A row-crop agent: ``task`` and ``row_crop`` rows
+    :func:`rowbot_agents.evaluation.aggregate` (slow, fast) and ``held_out`` rows of
+    :func:`rowbot_agents.plants.plant_summary`. A row-crop agent: ``task`` and ``row_crop`` rows
     (:data:`ROW_CROP_KEEP`) on the default field."""
-    from agents.policy import load_shipped
+    from .policy import load_shipped
 
     def factory(env: Any) -> Any:
         return load_shipped(directory, name, env)
@@ -109,7 +109,7 @@ def card_markdown(name: str, card: Mapping[str, Any]) -> str:
         lines.append(f"| {r['dynamics']} | {_cm(r['settled_rms_median'])} | "
                      f"{100 * r['within_tol']:.1f} | {r['smoothness_median']:.1f} | "
                      f"{round(r['failed'] * r['n'])}/{r['n']} |")
-    lines += ["", f"Held-out plants ({e['setting']['held_out_plants']}, agents.plants."
+    lines += ["", f"Held-out plants ({e['setting']['held_out_plants']}, rowbot_agents.plants."
               "plant_set('held_out')):", "",
               "| dynamics | settled median [cm] | in ±2.5 cm [%] | TV median | runaways |",
               "|---|---|---|---|---|"]
@@ -145,9 +145,9 @@ def baseline_levels(task: str = "figure_eight",
     """Median settled error [m] of each baseline on the validation plants of ``task``:
     the horizontal lines of a learning curve (the set the curve's checkpoints were
     evaluated on). About 4 s on the figure eight and 1 min on the row crop."""
-    import baselines
+    import rowbot_baselines
 
-    policies = {n: (lambda env, n=n: baselines.make(n, env)) for n in names}
+    policies = {n: (lambda env, n=n: rowbot_baselines.make(n, env)) for n in names}
     rows = plant_summary(evaluate_plants(policies, "validation", task))
     return {r["policy"]: r["settled_median"] for r in rows if r["dynamics"] == "all"}
 
@@ -173,7 +173,7 @@ def write_curve_levels(names: Sequence[str], directory: Path = DIRECTORY) -> Non
 def ship(name: str, run_dir: str | Path, description: str = "",
          train_command: str = "", which: str = "best") -> dict[str, Any]:
     """Export ``run_dir``'s model as ``name`` and write its model card; returns the card."""
-    from agents.policy import export
+    from .policy import export
 
     run_dir = Path(run_dir)
     export(run_dir, DIRECTORY, name, which)
@@ -190,12 +190,12 @@ def ship(name: str, run_dir: str | Path, description: str = "",
                      "machine": walls[-1]["machine"],
                      "torch_threads": walls[-1]["torch_threads"], "runs": walls},
         "commands": [train_command or "(training command not recorded)",
-                     f"python -m agents.ship {name} {run_dir.as_posix()}"],
-        "evaluate_command": f"python -m agents.ship {name} --evaluate-only",
+                     f"python -m rowbot_agents.ship {name} {run_dir.as_posix()}"],
+        "evaluate_command": f"python -m rowbot_agents.ship {name} --evaluate-only",
     }
     (DIRECTORY / f"{name}.json").write_text(json.dumps(card, indent=1) + "\n")
     card["evaluation"] = evaluation(name)
-    card["check"] = {"command": f"python -m agents.ship {name} --evaluate-only --quick",
+    card["check"] = {"command": f"python -m rowbot_agents.ship {name} --evaluate-only --quick",
                      "evaluation": evaluation(name, quick=True)}
     (DIRECTORY / f"{name}.json").write_text(json.dumps(card, indent=1) + "\n")
     (DIRECTORY / f"{name}.md").write_text(card_markdown(name, card))
@@ -212,7 +212,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     import torch
 
     torch.set_num_threads(1)
-    p = argparse.ArgumentParser(prog="python -m agents.ship", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="python -m rowbot_agents.ship", description=__doc__.split("\n\n")[0])
     p.add_argument("name")
     p.add_argument("run_dir", nargs="?")
     p.add_argument("--which", default="best", choices=("best", "final"))
@@ -225,7 +225,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--quick", action="store_true", help="with --evaluate-only: the short check")
     args = p.parse_args(argv)
     if args.curve_levels:
-        from agents.pretrained import available
+        from .pretrained import available
 
         write_curve_levels(available() if args.name == "all" else [args.name])
         return 0

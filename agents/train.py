@@ -11,12 +11,12 @@ rowbot_env --conf-file agents/configs/ppo.yml``. Unknown keys are errors.
 What RL Zoo does not do, and why this command exists beside it:
 
 * **the native vector environment**: a config without ``env_wrapper`` trains on the
-  batched core (:func:`agents.sb3_vec.make_sb3_vec_env`), not N separate envs;
+  batched core (:func:`rowbot_agents.sb3_vec.make_sb3_vec_env`), not N separate envs;
 * **resume**: a run folder (``<log-folder>/<algo>/<task>_<run-name>``) with checkpoints
   resumes from the last one (``num_timesteps`` continues; the evaluation history is
-  kept), and checkpoints are written atomically (:mod:`agents.callbacks`);
+  kept), and checkpoints are written atomically (:mod:`rowbot_agents.callbacks`);
 * **checkpoint selection on a randomised validation set**: the evaluation env runs the
-  fixed plant set ``validation`` of :mod:`agents.plants` (never the nominal plant, never
+  fixed plant set ``validation`` of :mod:`rowbot_agents.plants` (never the nominal plant, never
   the held-out set), one env per plant, and the best model is kept by (runaways, median
   settled error) with its ``VecNormalize`` statistics.
 
@@ -53,14 +53,14 @@ import numpy as np
 import yaml
 
 import rowbot_env
-from agents.plants import MAX_TRAINING_SEED, PLANT_SETS
+from .plants import MAX_TRAINING_SEED, PLANT_SETS
 
 CONFIG_DIR = Path(__file__).resolve().parent / "configs"
 ALGOS = ("ppo", "sac", "td3")
 ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "policy_kwargs", "normalize", "env_wrapper",
             "env_kwargs", "frame_stack", "noise_type", "noise_std")
 """Keys of a config entry that are not keywords of the algorithm."""
-RANDOM_PLANT = "agents.plants.RandomPlant"
+RANDOM_PLANT = "rowbot_agents.plants.RandomPlant"
 CHECKPOINT_PREFIX = "rl_model"
 _CHECKPOINT = re.compile(rf"^{CHECKPOINT_PREFIX}_(\d+)_steps\.zip$")
 
@@ -145,12 +145,19 @@ def wrapper_specs(value: Any) -> list[tuple[str, dict[str, Any]]]:
     return specs
 
 
+RENAMED_PACKAGES = ("agents", "baselines", "scripts")
+"""The folders installed as ``rowbot_<name>`` (an old config may still name them)."""
+
+
 def import_name(dotted: str) -> Any:
     module, _, name = dotted.rpartition(".")
     try:
         return getattr(importlib.import_module(module), name)
     except (ImportError, AttributeError, ValueError):
-        raise ValueError(f"cannot import {dotted!r} (env_wrapper)") from None
+        top = dotted.split(".")[0]
+        hint = f"; the package {top!r} is installed as 'rowbot_{top}'" \
+            if top in RENAMED_PACKAGES else ""
+        raise ValueError(f"cannot import {dotted!r} (env_wrapper){hint}") from None
 
 
 def wrap(env: gym.Env, specs: Sequence[tuple[str, Mapping[str, Any]]]) -> gym.Env:
@@ -231,7 +238,7 @@ class EnvRecipe:
         from stable_baselines3.common.vec_env import VecMonitor
 
         if not self.wrappers:
-            from agents.sb3_vec import make_sb3_vec_env
+            from .sb3_vec import make_sb3_vec_env
 
             venv = VecMonitor(make_sb3_vec_env(self.env_id, self.n_envs, keep_info=False,
                                                **self.env_kwargs))
@@ -361,7 +368,7 @@ def train(algo: str, env_id: str = rowbot_env.FIGURE_EIGHT_ID, *,
     import torch
     from stable_baselines3.common.callbacks import CallbackList, ProgressBarCallback
 
-    from agents.callbacks import AtomicCheckpointCallback, TrackingEvalCallback
+    from .callbacks import AtomicCheckpointCallback, TrackingEvalCallback
 
     if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < MAX_TRAINING_SEED:
         raise ValueError(f"seed must be an integer in [0, {MAX_TRAINING_SEED}), got {seed!r}")

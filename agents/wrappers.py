@@ -3,7 +3,7 @@ the unmodelled effects of a real robot.
 
 **Residual learning.** Residual learning: the agent's action is a correction added to a baseline's command.
 
-:class:`ResidualWrapper` runs a paper controller (``baselines.make(baseline, env)``) on
+:class:`ResidualWrapper` runs a paper controller (``rowbot_baselines.make(baseline, env)``) on
 every observation and applies ``baseline command + scale * action`` (saturated to the
 command limits), with ``action`` in ``[-1, 1]^2``. The agent thus learns only a
 correction, and an agent whose action is zero is the baseline itself. The observation
@@ -12,12 +12,12 @@ sees what it corrects; the baseline's memory (the adaptive controller's θ̂ and
 resets with the episode.
 
 :class:`ResidualCommand` is the arithmetic shared by the wrapper (training) and by
-:class:`agents.policy.AgentPolicy` (a loaded agent), so both compute the same command.
+:class:`rowbot_agents.policy.AgentPolicy` (a loaded agent), so both compute the same command.
 In a config (RL Baselines3 Zoo format)::
 
     env_wrapper:
-      - agents.plants.RandomPlant: {}
-      - agents.wrappers.ResidualWrapper: {baseline: adaptive_dynamic, scale: [0.1, 0.3]}
+      - rowbot_agents.plants.RandomPlant: {}
+      - rowbot_agents.wrappers.ResidualWrapper: {baseline: adaptive_dynamic, scale: [0.1, 0.3]}
 
 **Unmodelled effects.**
 
@@ -38,7 +38,7 @@ import numpy as np
 from gymnasium import spaces
 
 RESIDUAL_BASELINES = ("kinematic", "dynamic", "adaptive_dynamic", "mrac")
-"""Baselines a residual agent may correct (names of :data:`baselines.CONTROLLERS`)."""
+"""Baselines a residual agent may correct (names of :data:`rowbot_baselines.CONTROLLERS`)."""
 
 
 class ResidualCommand:
@@ -49,13 +49,13 @@ class ResidualCommand:
         baseline: a name of :data:`RESIDUAL_BASELINES`.
         scale: the correction at ``action = ±1``, ``(u [m/s], omega [rad/s])`` or one
             number for both; each > 0.
-        gains: gains of the baseline (``baselines.make`` keywords).
+        gains: gains of the baseline (``rowbot_baselines.make`` keywords).
     """
 
     def __init__(self, env: Any, baseline: str = "adaptive_dynamic",
                  scale: float | Sequence[float] = (0.1, 0.3),
                  gains: Mapping[str, Any] | None = None) -> None:
-        import baselines
+        import rowbot_baselines
 
         if baseline not in RESIDUAL_BASELINES:
             raise ValueError(f"baseline must be one of {list(RESIDUAL_BASELINES)}, got "
@@ -68,7 +68,7 @@ class ResidualCommand:
         self.baseline_name = baseline
         self.scale = values
         self.gains = dict(gains or {})
-        self.controller = baselines.make(baseline, env, **self.gains)
+        self.controller = rowbot_baselines.make(baseline, env, **self.gains)
         self.limit = np.asarray(self.controller.context.command_limit, dtype=np.float64)
 
     def base(self, obs: np.ndarray, episode_start: np.ndarray) -> np.ndarray:

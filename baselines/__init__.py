@@ -11,11 +11,11 @@ name                controller                              paper
 =================== ======================================= ==========================
 
 Each follows Stable-Baselines3's ``predict`` protocol, so
-``evaluate_policy(baselines.make("mrac", env), env)`` runs it unchanged::
+``evaluate_policy(rowbot_baselines.make("mrac", env), env)`` runs it unchanged::
 
-    import gymnasium as gym, rowbot_env, baselines
+    import gymnasium as gym, rowbot_env, rowbot_baselines
     env = gym.make("RowBot/FigureEight-v0", dynamics="slow")
-    controller = baselines.make("adaptive_dynamic", env, gamma=2.0)
+    controller = rowbot_baselines.make("adaptive_dynamic", env, gamma=2.0)
     obs, _ = env.reset(seed=0)
     action, _ = controller.predict(obs, episode_start=True)
 
@@ -29,13 +29,13 @@ from __future__ import annotations
 
 from typing import Any
 
-from baselines.adaptive_dynamic import AdaptiveDynamicController
-from baselines.base import BaselineController, ControllerContext, controller_context
-from baselines.dynamic import PAPER_THETA_HAT0, DynamicController
-from baselines.estimator import ParameterEstimator
-from baselines.kinematic import KinematicController
-from baselines.mrac import MRACController
-from baselines.pure_pursuit import PurePursuitController
+from .adaptive_dynamic import AdaptiveDynamicController
+from .base import BaselineController, ControllerContext, controller_context
+from .dynamic import PAPER_THETA_HAT0, DynamicController
+from .estimator import ParameterEstimator
+from .kinematic import KinematicController
+from .mrac import MRACController
+from .pure_pursuit import PurePursuitController
 
 CONTROLLERS: dict[str, type[BaselineController]] = {
     cls.name: cls

@@ -2,8 +2,8 @@
 
     nu_ref = D_hat sigma + E theta_hat,   theta_hat_dot = Gamma Phi eps
 
-the dynamic controller of eq. 14 (:mod:`baselines.dynamic`) fed at every period by the
-estimator of eqs. 25-34 (:mod:`baselines.estimator`). The two are independent parts
+the dynamic controller of eq. 14 (:mod:`rowbot_baselines.dynamic`) fed at every period by the
+estimator of eqs. 25-34 (:mod:`rowbot_baselines.estimator`). The two are independent parts
 (modular design): the estimator only reads the observation, including the command
 actually applied (``last_command``), so it does not care which controller produced it.
 """
@@ -14,9 +14,9 @@ from typing import Any
 
 import numpy as np
 
-from baselines.base import BaselineController, BatchMemory, ControllerContext, Fields
-from baselines.dynamic import DynamicController
-from baselines.estimator import ParameterEstimator
+from .base import BaselineController, BatchMemory, ControllerContext, Fields
+from .dynamic import DynamicController
+from .estimator import ParameterEstimator
 
 
 class AdaptiveDynamicController(BaselineController):
@@ -24,9 +24,9 @@ class AdaptiveDynamicController(BaselineController):
 
     Arguments:
         context: the environment's declared configuration.
-        **gains: those of :class:`~baselines.dynamic.DynamicController` (``k_1, k_2``,
+        **gains: those of :class:`~rowbot_baselines.dynamic.DynamicController` (``k_1, k_2``,
             ``k_x, k_y, l_x, l_y``) and of
-            :class:`~baselines.estimator.ParameterEstimator` (``gamma, lam, theta_min``);
+            :class:`~rowbot_baselines.estimator.ParameterEstimator` (``gamma, lam, theta_min``);
             ``theta_hat`` is the initial estimate theta_hat(0) (default the paper's
             theta_hat_0 = [1, 1, 0, 1, 0, 1]).
     """

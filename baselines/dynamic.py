@@ -10,7 +10,7 @@ With ``theta_hat = theta`` the velocity error obeys ``nu_tilde_dot = -K nu_tilde
 (eq. 22).
 
 ``d(nu_ref^c)/dt`` is computed analytically
-(:meth:`baselines.kinematic.KinematicController.reference`): differentiating
+(:meth:`rowbot_baselines.kinematic.KinematicController.reference`): differentiating
 ``nu_ref^c = A^{-1}(psi) (hd_dot + L tanh(L^{-1} K h_tilde))`` needs ``psi_dot = omega``,
 ``hd_ddot`` (obs ``reference_acceleration_world``) and ``h_tilde_dot = hd_dot - A(psi)
 [u, omega]`` (eq. 6, measured u, omega), all in the observation. A numerical derivative
@@ -25,8 +25,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from baselines.base import BaselineController, ControllerContext, Fields, positive_gain
-from baselines.kinematic import KinematicController
+from .base import BaselineController, ControllerContext, Fields, positive_gain
+from .kinematic import KinematicController
 from rowbot_env.model import THETA_PRESETS, resolve_theta
 
 PAPER_THETA_HAT0: tuple[float, ...] = THETA_PRESETS["paper_initial_estimate"]

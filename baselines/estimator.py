@@ -54,7 +54,7 @@ from typing import Any
 
 import numpy as np
 
-from baselines.base import (
+from .base import (
     BatchMemory,
     Component,
     ControllerContext,
@@ -65,7 +65,7 @@ from baselines.base import (
     positive_gain,
     positive_gains,
 )
-from baselines.dynamic import PAPER_THETA_HAT0
+from .dynamic import PAPER_THETA_HAT0
 from rowbot_env.model import resolve_theta
 
 
@@ -74,7 +74,7 @@ class ParameterEstimator(Component):
 
     Arguments:
         context: the environment's declared configuration (or an env, see
-            :func:`baselines.base.controller_context`).
+            :func:`rowbot_baselines.base.controller_context`).
         theta_hat: initial estimate theta_hat(0) (6 numbers or a preset name); default
             the paper's theta_hat_0 = [1, 1, 0, 1, 0, 1].
         gamma: the diagonal of Gamma (eq. 34), one number for all or 6, > 0.

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from baselines.base import BaselineController, ControllerContext, Fields, positive_gain
+from .base import BaselineController, ControllerContext, Fields, positive_gain
 
 
 class KinematicController(BaselineController):

@@ -83,15 +83,15 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from baselines.base import (
+from .base import (
     BaselineController,
     BatchMemory,
     ControllerContext,
     Fields,
     positive_gain,
 )
-from baselines.dynamic import PAPER_THETA_HAT0
-from baselines.kinematic import KinematicController
+from .dynamic import PAPER_THETA_HAT0
+from .kinematic import KinematicController
 from rowbot_env.model import resolve_theta
 from rowbot_env.validation import float_vector
 
@@ -103,7 +103,7 @@ PAPER_START_GAINS: dict[str, Any] = {
 }
 """The first study's setting (the defaults before the designer-tuned ones): gains from
 0.5 as in the paper's Fig. 5, reference models of 20 and 12 1/s. Reachable as
-``baselines.make("mrac", env, **PAPER_START_GAINS)``. It settles at about 6 cm on the
+``rowbot_baselines.make("mrac", env, **PAPER_START_GAINS)``. It settles at about 6 cm on the
 figure eight because the gains stay far below eq. 42's values (module docstring)."""
 
 

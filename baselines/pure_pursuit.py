@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from baselines.base import BaselineController, ControllerContext, Fields, positive_gain
+from .base import BaselineController, ControllerContext, Fields, positive_gain
 
 
 def _non_negative(name: str, value: float) -> float:

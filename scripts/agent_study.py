@@ -1,20 +1,20 @@
 """The learned agents in the study: user agents, plant sets and learning curves.
 
-Used by ``rowbot-compare`` (:mod:`scripts.compare`):
+Used by ``rowbot-compare`` (:mod:`rowbot_scripts.compare`):
 
 * :func:`user_agents`: ``--agent PATH.zip`` (repeatable) as controllers, loaded with
-  ``agents.load(path, trust=True)``: naming the file on the command line is the user's
+  ``rowbot_agents.load(path, trust=True)``: naming the file on the command line is the user's
   explicit choice to trust it;
 * :func:`plant_records` and :func:`plant_table`: ``--plants held_out`` (or
   ``validation``) runs every controller on a fixed set of randomised plants
-  (:mod:`agents.plants`) instead of the nominal robot, and tabulates per policy and
+  (:mod:`rowbot_agents.plants`) instead of the nominal robot, and tabulates per policy and
   dynamics the median settled error, the time in the band, the runaways and the command
   total variation;
 * :func:`learning_curve`: one figure per shipped agent, the median settled error on the
   validation plants of its task against training steps (from ``agents/pretrained/<name>_curve.npz``,
   written from the run's ``tracking.npz``), the baselines on the same plants as
-  horizontal lines (their levels stored in the same file by ``agents.ship``; ``python -m
-  agents.ship all --curve-levels`` recomputes them). Also ``python -m scripts.agent_study --out DIR``.
+  horizontal lines (their levels stored in the same file by ``rowbot_agents.ship``; ``python -m
+  rowbot_agents.ship all --curve-levels`` recomputes them). Also ``python -m rowbot_scripts.agent_study --out DIR``.
 """
 
 from __future__ import annotations
@@ -25,13 +25,16 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-if __package__ in (None, ""):  # run as a file
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+if __package__ in (None, ""):  # run as a file (python scripts/agent_study.py): the installed module
+    import runpy
+
+    runpy.run_module("rowbot_scripts.agent_study", run_name="__main__", alter_sys=True)
+    raise SystemExit(0)
 
 import numpy as np
 
-from agents.plants import PLANT_SETS, evaluate_plants, plant_summary
-from agents.ship import baseline_levels
+from rowbot_agents.plants import PLANT_SETS, evaluate_plants, plant_summary
+from rowbot_agents.ship import baseline_levels
 
 PLANT_CHOICES = ("nominal", *PLANT_SETS)
 
@@ -39,7 +42,7 @@ PLANT_CHOICES = ("nominal", *PLANT_SETS)
 def user_agents(paths: Sequence[str]) -> dict[str, Callable[[Any], Any]]:
     """Policy factories for the user's own SB3 zips, by file stem (``ValueError`` for a
     missing file or a clash of names)."""
-    import agents
+    import rowbot_agents
 
     found: dict[str, Callable[[Any], Any]] = {}
     for path in paths:
@@ -49,7 +52,7 @@ def user_agents(paths: Sequence[str]) -> dict[str, Callable[[Any], Any]]:
         name = f"user:{p.stem}"
         if name in found:
             raise ValueError(f"two --agent files are named {p.stem!r}; rename one")
-        found[name] = lambda env, p=p: agents.load(str(p), env, trust=True)
+        found[name] = lambda env, p=p: rowbot_agents.load(str(p), env, trust=True)
     return found
 
 
@@ -65,7 +68,7 @@ def plant_records(policies: Mapping[str, Any], tasks: Sequence[str], plants: str
 
 def plant_table(records: Sequence[Any], labels: Mapping[str, str]) -> str:
     """Markdown: per policy and dynamics, the plant-set metrics of
-    :func:`agents.plants.plant_summary`."""
+    :func:`rowbot_agents.plants.plant_summary`."""
     lines = ["| dynamics | controller | plants | settled median [cm] | in ±2.5 cm [%] | "
              "runaways | TV median | RMS median [cm] |", "|" + "---|" * 8]
     rows = sorted(plant_summary(records), key=lambda r: (r["dynamics"] == "all", r["dynamics"]))
@@ -80,8 +83,8 @@ def learning_curve(name: str, out: Path, levels: Mapping[str, float] | None = No
                    task: str = "figure_eight") -> Path | None:
     """The learning-curve figure of the shipped agent ``name`` (``None`` without a curve),
     trained on ``task``, with the baselines' ``levels`` on the same validation plants
-    (default: those stored in the curve file by ``agents.ship``, else computed)."""
-    from agents.pretrained import DIRECTORY
+    (default: those stored in the curve file by ``rowbot_agents.ship``, else computed)."""
+    from rowbot_agents.pretrained import DIRECTORY
 
     path = DIRECTORY / f"{name}_curve.npz"
     if not path.exists():
@@ -120,19 +123,19 @@ def learning_curve(name: str, out: Path, levels: Mapping[str, float] | None = No
 
 def learning_curves(out: Path, names: Sequence[str] | None = None) -> list[Path]:
     """One learning-curve figure per shipped agent (of ``names``, default all) in ``out``."""
-    from agents.pretrained import available
+    from rowbot_agents.pretrained import available
 
     names = [n for n in (available() if names is None else names) if n in available()]
     if not names:
         return []
-    from agents.ship import task_of
+    from rowbot_agents.ship import task_of
 
     return [p for p in (learning_curve(n, out, None, task_of(n)) for n in names)
             if p is not None]
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m scripts.agent_study",
+    p = argparse.ArgumentParser(prog="python -m rowbot_scripts.agent_study",
                                 description="learning-curve figures of the shipped agents")
     p.add_argument("--out", default="results", help="output folder (default results/)")
     args = p.parse_args(argv)

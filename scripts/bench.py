@@ -14,9 +14,9 @@ Measures, in one process:
     CartPole run; the headline rows draw a different random theta per robot at every
     reset (``theta_spread=0.3``), beside a fixed-theta row;
 (c) each paper baseline's ``predict`` on a batch of 1024 observations (if the
-    ``baselines`` package is importable);
+    ``rowbot_baselines`` package is importable);
 (d) Stable-Baselines3 PPO training steps/s on our task (native vector env through
-    :class:`agents.sb3_vec.SB3VecEnv` and ``VecMonitor``, without and with the per-env
+    :class:`rowbot_agents.sb3_vec.SB3VecEnv` and ``VecMonitor``, without and with the per-env
     info dicts PPO does not read) against the same PPO settings on ``Pendulum-v1``
     (SB3's ``make_vec_env``), CPU, fixed torch threads.
 
@@ -26,7 +26,7 @@ once from the action space and cycled); episodes reset as they end. Prints a Mar
 table of absolute rates and ratios and writes it to ``--out`` (default
 ``results/bench.md``) with the numbers as JSON beside it (``.json``).
 
-Usage: ``rowbot-bench``, ``python -m scripts.bench`` or ``python scripts/bench.py``
+Usage: ``rowbot-bench``, ``python -m rowbot_scripts.bench`` or ``python scripts/bench.py``
 (``--quick`` for a setting that runs in seconds; ``--help`` for the options).
 """
 
@@ -45,15 +45,18 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-if __package__ in (None, ""):  # run as a file: python scripts/bench.py
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+if __package__ in (None, ""):  # run as a file (python scripts/bench.py): the installed module
+    import runpy
+
+    runpy.run_module("rowbot_scripts.bench", run_name="__main__", alter_sys=True)
+    raise SystemExit(0)
 
 import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode
 
 import rowbot_env
-from scripts.outputs import writable_dir
+from .outputs import writable_dir
 
 ENV_ID = rowbot_env.FIGURE_EIGHT_ID
 REFERENCE_ID = "CartPole-v1"
@@ -270,7 +273,7 @@ def bench_vector(s: Settings) -> list[Row]:
 def bench_baselines(s: Settings) -> tuple[list[Row], list[str]]:
     """``predict`` of every baseline on a batch of observations of the vector env."""
     try:
-        import baselines
+        import rowbot_baselines
     except ImportError as err:
         return [], [f"baselines not importable ({err}): all of {list(BASELINE_NAMES)} missing"]
     venv = gym.make_vec(ENV_ID, num_envs=s.predict_batch, vectorization_mode="vector_entry_point")
@@ -282,7 +285,7 @@ def bench_baselines(s: Settings) -> tuple[list[Row], list[str]]:
     not_start = np.zeros(len(obs), dtype=bool)
     for name in BASELINE_NAMES:
         try:
-            controller = baselines.make(name, venv)
+            controller = rowbot_baselines.make(name, venv)
             controller.predict(obs, episode_start=np.ones(len(obs), dtype=bool))
         except Exception as err:  # noqa: BLE001  (any failure: report it, measure the rest)
             missing.append(f"baseline {name!r} missing or failing: {type(err).__name__}: {err}")
@@ -322,7 +325,7 @@ def bench_ppo(s: Settings) -> list[Row]:
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import VecMonitor
 
-    from agents.sb3_vec import make_sb3_vec_env
+    from rowbot_agents.sb3_vec import make_sb3_vec_env
 
     torch.set_num_threads(s.torch_threads)
 

@@ -1,10 +1,10 @@
 """Compare training runs at the same step count on a plant set (e.g. with and without
-frame stacking): ``python -m scripts.checkpoint_study RUN_DIR [RUN_DIR ...] --steps N``.
+frame stacking): ``python -m rowbot_scripts.checkpoint_study RUN_DIR [RUN_DIR ...] --steps N``.
 
 Each run folder of ``rowbot-train`` gives its checkpoint ``rl_model_<N>_steps.zip`` (with
 its ``VecNormalize`` statistics), exported to a temporary folder and evaluated with
-:func:`agents.plants.evaluate_plants` beside the baselines it names (``--baselines``).
-Prints a Markdown table (:func:`scripts.agent_study.plant_table`).
+:func:`rowbot_agents.plants.evaluate_plants` beside the baselines it names (``--baselines``).
+Prints a Markdown table (:func:`rowbot_scripts.agent_study.plant_table`).
 """
 
 from __future__ import annotations
@@ -16,17 +16,20 @@ import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
-if __package__ in (None, ""):  # run as a file
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+if __package__ in (None, ""):  # run as a file (python scripts/checkpoint_study.py): the installed module
+    import runpy
 
-from agents.plants import PLANT_SETS, evaluate_plants
-from scripts.agent_study import plant_table
+    runpy.run_module("rowbot_scripts.checkpoint_study", run_name="__main__", alter_sys=True)
+    raise SystemExit(0)
+
+from rowbot_agents.plants import PLANT_SETS, evaluate_plants
+from .agent_study import plant_table
 
 
 def export_checkpoint(run_dir: Path, steps: int, out: Path, name: str) -> None:
     """Copy the checkpoint at ``steps`` as the run's ``best`` files in a scratch copy of
     the run folder and export it as ``name`` into ``out``."""
-    from agents.policy import export
+    from rowbot_agents.policy import export
 
     ckpt = run_dir / "checkpoints"
     scratch = out / f"run_{name}"
@@ -47,16 +50,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     import torch
 
     torch.set_num_threads(1)
-    p = argparse.ArgumentParser(prog="python -m scripts.checkpoint_study",
+    p = argparse.ArgumentParser(prog="python -m rowbot_scripts.checkpoint_study",
                                 description=__doc__.split("\n\n")[0])
     p.add_argument("runs", nargs="+", help="run folders of rowbot-train")
     p.add_argument("--steps", type=int, required=True, help="checkpoint step count")
     p.add_argument("--plants", default="held_out", choices=sorted(PLANT_SETS))
     p.add_argument("--baselines", nargs="*", default=["adaptive_dynamic"])
     args = p.parse_args(argv)
-    import baselines
+    import rowbot_baselines
 
-    from agents.policy import load_shipped
+    from rowbot_agents.policy import load_shipped
 
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp)
@@ -69,7 +72,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 p.error(str(err))
             policies[name] = lambda env, name=name: load_shipped(out, name, env)
         for b in args.baselines:
-            policies[b] = lambda env, b=b: baselines.make(b, env)
+            policies[b] = lambda env, b=b: rowbot_baselines.make(b, env)
         records = evaluate_plants(policies, args.plants)
     print(f"Checkpoints at {args.steps} steps on the {args.plants!r} plants:\n")
     print(plant_table(records, {}))

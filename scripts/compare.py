@@ -2,7 +2,7 @@
 
 Runs every paper baseline (kinematic, dynamic with θ̂0, dynamic with the true θ,
 adaptive dynamic, MRAC), pure pursuit and every shipped learned agent on each task, over
-several seeds, all through one evaluation harness (:mod:`agents.evaluation`): the figure
+several seeds, all through one evaluation harness (:mod:`rowbot_agents.evaluation`): the figure
 eight under the slow and the fast dynamics for two laps, the row crop over its whole
 default field to the route's end (:data:`STUDY_PLANS`). Writes to ``--out`` (default
 ``results/``):
@@ -14,20 +14,20 @@ default field to the route's end (:data:`STUDY_PLANS`). Writes to ``--out`` (def
   (θ̂ of the adaptive dynamic controller, true θ dashed), ``fig5_<task>.png`` (MRAC
   gains), ``fig7_<task>.png`` (commands of MRAC and adaptive dynamic) for the figure
   eight; ``field_row_crop.png`` (paths and missed weeds) and ``lateral_row_crop.png``
-  (lateral error along each row) for the row crop (:mod:`scripts.figures_rowcrop`).
+  (lateral error along each row) for the row crop (:mod:`rowbot_scripts.figures_rowcrop`).
 
 ``--plants held_out`` (or ``validation``) runs every controller on a fixed set of
-randomised plants instead (:mod:`agents.plants`; one table per plant set, no θ̂ table or
+randomised plants instead (:mod:`rowbot_agents.plants`; one table per plant set, no θ̂ table or
 findings), and ``--agent PATH.zip`` (repeatable) adds a user's own SB3 model, loaded
 because the user named it. With shipped agents in the run, ``learning_<name>.png`` is
-each one's learning curve (:mod:`scripts.agent_study`).
+each one's learning curve (:mod:`rowbot_scripts.agent_study`).
 
 It prints the tables and a "Findings" section: each of the paper's findings checked
 against the figure eight's table, and the row-crop task's bars (findings 7-9) against
 its table. Everything but the wall time is deterministic: the same command gives
 the same table.
 
-Usage: ``rowbot-compare``, ``python -m scripts.compare`` or ``python scripts/compare.py``
+Usage: ``rowbot-compare``, ``python -m rowbot_scripts.compare`` or ``python scripts/compare.py``
 (``--help`` for the options).
 """
 
@@ -47,12 +47,15 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-if __package__ in (None, ""):  # run as a file: python scripts/compare.py
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+if __package__ in (None, ""):  # run as a file (python scripts/compare.py): the installed module
+    import runpy
+
+    runpy.run_module("rowbot_scripts.compare", run_name="__main__", alter_sys=True)
+    raise SystemExit(0)
 
 import numpy as np
 
-from agents.evaluation import (
+from rowbot_agents.evaluation import (
     EpisodeRecord,
     PolicySpec,
     aggregate,
@@ -62,8 +65,8 @@ from agents.evaluation import (
     resolve_task,
 )
 from rowbot_env import metrics as M
-from scripts.outputs import publish, staged_dir
-from scripts.agent_study import PLANT_CHOICES, learning_curves, plant_records, plant_table, \
+from .outputs import publish, staged_dir
+from .agent_study import PLANT_CHOICES, learning_curves, plant_records, plant_table, \
     user_agents
 
 # ------------------------------------------------------------------- controllers
@@ -72,9 +75,9 @@ MRAC_GAINS = ("k_u", "l_u", "k_omega", "l_omega")
 
 def _baseline(name: str, **gains: Any) -> Callable[[Any], Any]:
     def factory(env: Any) -> Any:
-        import baselines
+        import rowbot_baselines
 
-        return baselines.make(name, env, **gains)
+        return rowbot_baselines.make(name, env, **gains)
 
     factory.__name__ = name
     return factory
@@ -82,9 +85,9 @@ def _baseline(name: str, **gains: Any) -> Callable[[Any], Any]:
 
 def _known_model(env: Any) -> Any:
     """The dynamic controller given the true θ of the environment (the reference case)."""
-    import baselines
+    import rowbot_baselines
 
-    return baselines.make("dynamic", env, theta_hat=env.unwrapped.config["theta"])
+    return rowbot_baselines.make("dynamic", env, theta_hat=env.unwrapped.config["theta"])
 
 
 @dataclass(frozen=True)
@@ -129,18 +132,18 @@ ROLES = {"kinematic": "kinematic", "dynamic": "dynamic", "dynamic_true": "dynami
 
 
 def learned_agents() -> tuple[dict[str, Controller], str]:
-    """The shipped learned agents, from ``agents.pretrained.available()`` if that exists
+    """The shipped learned agents, from ``rowbot_agents.pretrained.available()`` if that exists
     (a mapping name -> policy or factory, or names loaded with
-    ``agents.pretrained.load(name, env=env)``), and a sentence saying what was found."""
+    ``rowbot_agents.pretrained.load(name, env=env)``), and a sentence saying what was found."""
     try:
-        pretrained = importlib.import_module("agents.pretrained")
+        pretrained = importlib.import_module("rowbot_agents.pretrained")
     except ModuleNotFoundError as err:
-        if err.name not in ("agents.pretrained",):
+        if err.name not in ("rowbot_agents.pretrained",):
             raise
-        return {}, "Learned agents: none shipped (there is no agents.pretrained registry yet)."
+        return {}, "Learned agents: none shipped (there is no rowbot_agents.pretrained registry yet)."
     available = getattr(pretrained, "available", None)
     if available is None:
-        return {}, "Learned agents: none (agents.pretrained has no available() function)."
+        return {}, "Learned agents: none (rowbot_agents.pretrained has no available() function)."
     found = available()
     if isinstance(found, Mapping):
         entries = dict(found)
@@ -150,8 +153,8 @@ def learned_agents() -> tuple[dict[str, Controller], str]:
                                tasks=_agent_tasks(pretrained, name))
               for name, policy in entries.items()}
     if not agents:
-        return {}, "Learned agents: none shipped (agents.pretrained.available() is empty)."
-    return agents, f"Learned agents: {', '.join(agents)} (from agents.pretrained.available())."
+        return {}, "Learned agents: none shipped (rowbot_agents.pretrained.available() is empty)."
+    return agents, f"Learned agents: {', '.join(agents)} (from rowbot_agents.pretrained.available())."
 
 
 def _agent_tasks(pretrained: Any, name: str) -> tuple[str, ...] | None:
@@ -260,7 +263,7 @@ def build_parser(controllers: Sequence[str], tasks: Sequence[str]) -> argparse.A
                         help="constant disturbance δ of eq. 3 for every run: δx, δy [m/s], 0, "
                              "δu [m/s²], δω [rad/s²] (default: none, as the paper's simulation)")
     parser.add_argument("--delay", type=int, default=0, metavar="PERIODS",
-                        help="actuator delay in control periods (agents.wrappers.ActionDelay; "
+                        help="actuator delay in control periods (rowbot_agents.wrappers.ActionDelay; "
                              "default 0)")
     parser.add_argument("--agent", action="append", default=[], metavar="PATH.zip",
                         help="add your own SB3 model to the study (repeatable). Loading it "
@@ -315,7 +318,7 @@ class Settings:
                                              self.duration))
 
     def wrappers(self) -> list[Callable[[Any], Any]]:
-        from agents.wrappers import ActionDelay
+        from rowbot_agents.wrappers import ActionDelay
 
         return [lambda env: ActionDelay(env, self.delay)] if self.delay else []
 
@@ -503,14 +506,14 @@ def run_rows(records: Sequence[EpisodeRecord]) -> list[dict[str, Any]]:
 # ----------------------------------------------------------------------- figures
 def write_figures(records: Sequence[EpisodeRecord], settings: Settings,
                   labels: Mapping[str, str], out: Path) -> list[Path]:
-    from scripts import figures  # matplotlib is imported here only
+    from . import figures  # matplotlib is imported here only
 
     written: list[Path] = []
     for task in settings.tasks:
         recs = [r for r in records if r.task == task]
         dynamics = settings.plan(task).dynamics
         if task == "row_crop":
-            from scripts import figures_rowcrop
+            from . import figures_rowcrop
 
             written += figures_rowcrop.write(recs, labels, out, task)
             continue
@@ -549,7 +552,7 @@ def mrac_ideal_gains(records: Sequence[EpisodeRecord]) -> dict[str, float] | Non
     first run), for Fig. 5."""
     import inspect
 
-    from baselines.mrac import MRACController, ideal_gains
+    from rowbot_baselines.mrac import MRACController, ideal_gains
 
     runs = [r for r in records if r.policy == ROLES["mrac"]]
     if not runs:
@@ -609,7 +612,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         agents_note += " Not in this run (--quick runs the baselines; name agents with --controllers)."
     labels = {name: c.label for name, c in controllers.items()}
     final = Path(settings.out)
-    out = staged_dir(final)  # written whole, then renamed onto --out (scripts.outputs)
+    out = staged_dir(final)  # written whole, then renamed onto --out (rowbot_scripts.outputs)
 
     policies = {name: controllers[name].spec() for name in settings.controllers}
 
@@ -637,7 +640,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                                     tolerance=settings.tolerance, progress=progress,
                                     wrappers=settings.wrappers())
         else:  # one run per plant of the set; --seeds and --dynamics do not apply
-            from agents.plants import plant_set
+            from rowbot_agents.plants import plant_set
 
             n_runs = sum(len(task_policies(t)) for t in settings.tasks) * len(
                 plant_set(args.plants))
@@ -650,7 +653,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         add_theta_metrics(r)
     rows = aggregate(records)
 
-    from scripts.findings import check_task_findings, findings_markdown
+    from .findings import check_task_findings, findings_markdown
 
     sections = [f"# Comparison study ({'quick' if settings.quick else 'default'} setting)", "",
                 f"Tolerance band ±{100 * settings.tolerance:g} cm"
@@ -675,7 +678,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             if thetas:
                 sections += ["", "Final θ̂ of the adaptive controllers:", "", thetas]
     else:
-        sections[2] = (f"Plant set {args.plants!r} (agents.plants.plant_set): "
+        sections[2] = (f"Plant set {args.plants!r} (rowbot_agents.plants.plant_set): "
                        f"{len({r.config['plant'] for r in records})} randomised plants, each "
                        "with its own start; run length "
                        + (f"{settings.duration:g} s. " if settings.duration else "two laps. ")

@@ -1,6 +1,6 @@
 """Figures of the comparison study, like the paper's Figs. 5-8 (matplotlib, Agg backend).
 
-Each function takes the :class:`agents.evaluation.EpisodeRecord` objects of one task and
+Each function takes the :class:`rowbot_agents.evaluation.EpisodeRecord` objects of one task and
 writes one PNG, returning its path (or ``None`` when the records it needs are missing,
 e.g. no MRAC run for Fig. 5). Only the first seed of each (dynamics, controller) pair is
 drawn, as the paper shows single runs.

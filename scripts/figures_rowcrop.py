@@ -5,7 +5,7 @@
 * :func:`lateral_along_rows`: the true lateral error against the distance along each row,
   one panel per row, one curve per controller, for the same seed.
 
-Both read only :class:`agents.evaluation.EpisodeRecord` objects (their ``state`` and
+Both read only :class:`rowbot_agents.evaluation.EpisodeRecord` objects (their ``state`` and
 ``task_data``); :func:`write` draws both into a folder, as ``rowbot-compare`` does.
 """
 
@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from scripts.figures import DPI, LINE_STYLES, PNG_METADATA, plt
+from .figures import DPI, LINE_STYLES, PNG_METADATA, plt
 
 COLORS = ("tab:red", "tab:blue", "tab:green", "tab:orange", "tab:purple", "tab:brown",
           "tab:pink", "tab:gray", "tab:olive", "tab:cyan")

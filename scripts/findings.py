@@ -1,6 +1,6 @@
 """The paper's findings (sec. IV) and its conclusion (sec. V, finding 6), each checked against the study's table.
 
-Each check reads the aggregated rows of :func:`agents.evaluation.aggregate` for one task
+Each check reads the aggregated rows of :func:`rowbot_agents.evaluation.aggregate` for one task
 and returns a :class:`Finding`: ``reproduced``, ``partly reproduced``, ``not
 reproduced`` or ``not checked`` (the study lacks a controller or dynamics it needs),
 with the numbers it compared. Tracking errors are compared on the median over seeds of

@@ -2,10 +2,10 @@
 
 The N robots run in one batched core (``gym.make_vec(..., vectorization_mode=
 "vector_entry_point")``), handed to Stable-Baselines3 through
-:func:`agents.sb3_vec.make_sb3_vec_env` (SAME_STEP autoreset) and ``VecMonitor``
+:func:`rowbot_agents.sb3_vec.make_sb3_vec_env` (SAME_STEP autoreset) and ``VecMonitor``
 (episode returns in the log).
 Saves the model as ``<out>/ppo_<task>.zip`` and the settings and the final evaluation
-as ``<out>/ppo_<task>.json``. A minimal example: ``rowbot-train`` (:mod:`agents.train`)
+as ``<out>/ppo_<task>.json``. A minimal example: ``rowbot-train`` (:mod:`rowbot_agents.train`)
 is the full training command (configs, checkpoints, resume, validation plants).
 
 Usage: ``python scripts/train.py --quick`` (seconds), ``python scripts/train.py
@@ -16,16 +16,18 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
 
-if __package__ in (None, ""):  # run as a file: python scripts/train.py
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+if __package__ in (None, ""):  # run as a file (python scripts/train.py): the installed module
+    import runpy
+
+    runpy.run_module("rowbot_scripts.train", run_name="__main__", alter_sys=True)
+    raise SystemExit(0)
 
 import rowbot_env
-from scripts.outputs import writable_dir
+from .outputs import writable_dir
 
 
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
@@ -63,7 +65,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from stable_baselines3.common.evaluation import evaluate_policy
     from stable_baselines3.common.vec_env import VecMonitor
 
-    from agents.sb3_vec import make_sb3_vec_env
+    from rowbot_agents.sb3_vec import make_sb3_vec_env
 
     torch.set_num_threads(args.torch_threads)
     quick = args.quick

@@ -15,7 +15,7 @@ Gains are tied where the paper's structure is symmetric: ``k_x = k_y``, ``l_x = 
 ``d_m = c_m`` (eq. 38), ``gamma_2 = gamma_1``, ``gamma_4 = gamma_3`` (Table I) and
 ``beta = alpha`` (eq. 56). The adaptive dynamic controller starts from the paper's
 theta_hat_0; the MRAC's gains start at eq. 42's values for that same prior (its default
-``initial_gains=None``; the paper's start at 0.5 is ``baselines.mrac.PAPER_START_GAINS``,
+``initial_gains=None``; the paper's start at 0.5 is ``rowbot_baselines.mrac.PAPER_START_GAINS``,
 which the MRAC grid does not search: see ``baselines/mrac.py`` for why).
 
 Usage::
@@ -43,17 +43,18 @@ from __future__ import annotations
 import argparse
 import itertools
 import math
-import sys
 import time
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any
 
-if __package__ in (None, ""):  # run as a file: this checkout's packages first
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+if __package__ in (None, ""):  # run as a file (python scripts/tune_baselines.py): the installed module
+    import runpy
 
-import baselines
-from agents.evaluation import run_episode
+    runpy.run_module("rowbot_scripts.tune_baselines", run_name="__main__", alter_sys=True)
+    raise SystemExit(0)
+
+import rowbot_baselines
+from rowbot_agents.evaluation import run_episode
 from rowbot_env.metrics import rms, total_variation
 
 TIES: dict[str, tuple[str, ...]] = {
@@ -89,7 +90,7 @@ QUICK_GRIDS: dict[str, dict[str, Sequence[float]]] = {
 
 
 def expand(point: dict[str, float]) -> dict[str, float]:
-    """Grid point -> gains of ``baselines.make`` (tied axes set all their gains)."""
+    """Grid point -> gains of ``rowbot_baselines.make`` (tied axes set all their gains)."""
     gains: dict[str, float] = {}
     for axis, value in point.items():
         for name in TIES.get(axis, (axis,)):
@@ -102,9 +103,9 @@ def evaluate(
 ) -> tuple[float, float, float]:
     """``(whole-episode RMS [m], second-lap RMS [m], second-lap command total variation)``
     of baseline ``name`` on the figure eight (two laps, started on the reference), run
-    through the evaluation harness (``agents.evaluation.run_episode``); ``inf`` if the
+    through the evaluation harness (``rowbot_agents.evaluation.run_episode``); ``inf`` if the
     episode terminated."""
-    record = run_episode(lambda env: baselines.make(name, env, **gains), "figure_eight",
+    record = run_episode(lambda env: rowbot_baselines.make(name, env, **gains), "figure_eight",
                          dynamics=dynamics, name=name,
                          env_kwargs={"start_position_std": 0.0, "start_heading_std": 0.0})
     if record.terminated:

@@ -15,12 +15,12 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
-import agents  # noqa: E402
-import baselines  # noqa: E402
+import rowbot_agents  # noqa: E402
+import rowbot_baselines  # noqa: E402
 import rowbot_env  # noqa: E402
-from agents import plants, pretrained  # noqa: E402
-from agents.train import load_hyperparams, parse_override, train  # noqa: E402
-from agents.wrappers import ResidualWrapper  # noqa: E402
+from rowbot_agents import plants, pretrained  # noqa: E402
+from rowbot_agents.train import load_hyperparams, parse_override, train  # noqa: E402
+from rowbot_agents.wrappers import ResidualWrapper  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SHORT = {"env_kwargs": {"max_episode_steps": 40}, "policy_kwargs": {"net_arch": [16]},
@@ -65,7 +65,7 @@ def test_residual_zero_action_is_the_baseline():
     env = ResidualWrapper(gym.make(rowbot_env.FIGURE_EIGHT_ID, dynamics="slow"),
                           baseline="adaptive_dynamic")
     ref_env = gym.make(rowbot_env.FIGURE_EIGHT_ID, dynamics="slow")
-    controller = baselines.make("adaptive_dynamic", ref_env)
+    controller = rowbot_baselines.make("adaptive_dynamic", ref_env)
     obs, _ = env.reset(seed=1)
     ref_obs, _ = ref_env.reset(seed=1)
     assert obs.shape == (ref_obs.size + 2,) and env.observation_space.contains(obs) is not None
@@ -164,7 +164,7 @@ def test_rl_zoo_trains_with_our_config(tmp_path):
 
 # -------------------------------------------------------------------- load, ship
 def test_a_direct_agent_trained_in_rescale_action_commands_like_the_wrapper(tmp_path):
-    from agents.policy import export, pipeline_of
+    from rowbot_agents.policy import export, pipeline_of
 
     conf = {"RowBot/FigureEight-v0": {**load_hyperparams(
         ROOT / "agents/configs/ppo.yml", "RowBot/FigureEight-v0", "ppo"),
@@ -189,13 +189,13 @@ def test_a_direct_agent_trained_in_rescale_action_commands_like_the_wrapper(tmp_
     bad = json.loads((result.run_dir / "config.json").read_text())
     bad["hyperparams"]["env_wrapper"] = [{"gymnasium.wrappers.RescaleAction":
                                           {"min_action": -1, "max_action": 1}},
-                                         {"agents.plants.RandomPlant": {}}]
+                                         {"rowbot_agents.plants.RandomPlant": {}}]
     with pytest.raises(ValueError, match="outermost"):
         pipeline_of(bad, 22)
 
 
 def test_save_load_round_trip_and_agent_policy(tmp_path):
-    from agents.policy import export, load_model
+    from rowbot_agents.policy import export, load_model
 
     result = train("sac", conf_file=ROOT / "agents/configs/residual_sac.yml",
                    overrides=small(learning_starts=50, n_envs=1, frame_stack=2),
@@ -209,8 +209,8 @@ def test_save_load_round_trip_and_agent_policy(tmp_path):
     agent = export(result.run_dir, tmp_path / "ship", "mine", which="final")
     assert agent.residual is not None and agent.stack == 2
     with pytest.raises(PermissionError, match="trust=True"):
-        agents.load(str(tmp_path / "ship" / "mine.zip"))
-    mine = agents.load(str(tmp_path / "ship" / "mine.zip"), trust=True)
+        rowbot_agents.load(str(tmp_path / "ship" / "mine.zip"))
+    mine = rowbot_agents.load(str(tmp_path / "ship" / "mine.zip"), trust=True)
     env = gym.make(rowbot_env.FIGURE_EIGHT_ID)
     obs, _ = env.reset(seed=0)
     for k in range(20):
@@ -219,7 +219,7 @@ def test_save_load_round_trip_and_agent_policy(tmp_path):
         np.testing.assert_array_equal(a[0], b)
         obs, *_ = env.step(b)
     with pytest.raises(ValueError, match="unknown agent 'nope'"):
-        agents.load("nope")
+        rowbot_agents.load("nope")
 
 
 @pytest.mark.parametrize("name", pretrained.available())
@@ -284,7 +284,7 @@ def test_shipped_agent_matches_its_sb3_model(name):
 
 @pytest.mark.parametrize("task", ["figure_eight", "row_crop"])
 def test_model_card_check_is_regenerated_by_its_command(task):
-    from agents.ship import evaluation, task_of
+    from rowbot_agents.ship import evaluation, task_of
 
     names = [n for n in pretrained.available() if task_of(n) == task]
     if not names:
@@ -298,7 +298,7 @@ def test_model_card_check_is_regenerated_by_its_command(task):
 
 
 def test_compare_runs_shipped_and_user_agents_on_a_plant_set(tmp_path, capsys):
-    from scripts import compare
+    from rowbot_scripts import compare
 
     names = pretrained.available()
     if not names:
@@ -334,7 +334,7 @@ def test_direct_rowcrop_agents_fail_in_the_first_turn(name):
     # turn, beyond row 0's exit, long before the route's end.
     if name not in pretrained.available():
         pytest.skip(f"{name} is not shipped")
-    from agents.evaluation import run_episode
+    from rowbot_agents.evaluation import run_episode
 
     record = run_episode(lambda env: pretrained.load(name, env), "row_crop", seed=0,
                          dynamics="slow", name=name)
@@ -356,13 +356,13 @@ def test_time_out_of_the_band_is_the_start_transient_for_residual_and_adaptive()
     # or if the two differ by more than one sample.
     if "residual_ppo_adaptive" not in pretrained.available():
         pytest.skip("residual_ppo_adaptive is not shipped")
-    import baselines
-    from agents.plants import evaluate_plants, plant_set
+    import rowbot_baselines
+    from rowbot_agents.plants import evaluate_plants, plant_set
 
-    policies = {"adaptive": lambda env: baselines.make("adaptive_dynamic", env),
-                "residual": lambda env: agents.load("residual_ppo_adaptive", env)}
+    policies = {"adaptive": lambda env: rowbot_baselines.make("adaptive_dynamic", env),
+                "residual": lambda env: rowbot_agents.load("residual_ppo_adaptive", env)}
     if "ppo" in pretrained.available():  # the direct agent: its start is slower at times
-        policies["ppo"] = lambda env: agents.load("ppo", env)
+        policies["ppo"] = lambda env: rowbot_agents.load("ppo", env)
     records = evaluate_plants(policies, plant_set("held_out")[:4])
     counts: dict[str, list[int]] = {name: [] for name in policies}
     for r in records:
@@ -375,9 +375,9 @@ def test_time_out_of_the_band_is_the_start_transient_for_residual_and_adaptive()
 
 
 def test_stored_learning_curve_levels_are_the_baselines_on_the_validation_plants():
-    # agents.ship stores the baselines' levels in each curve file (the row crop's take a
+    # rowbot_agents.ship stores the baselines' levels in each curve file (the row crop's take a
     # minute to compute); recomputing them on the figure eight must give the same numbers.
-    from agents.ship import baseline_levels, task_of
+    from rowbot_agents.ship import baseline_levels, task_of
 
     names = [n for n in pretrained.available() if task_of(n) == "figure_eight"
              and (pretrained.DIRECTORY / f"{n}_curve.npz").exists()]

@@ -7,7 +7,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-import baselines
+import rowbot_baselines
 from rowbot_env import FIGURE_EIGHT_ID
 
 
@@ -18,12 +18,12 @@ def env():
 
 def test_estimator_gain_past_the_euler_bound_is_refused(env):
     with pytest.raises(ValueError, match=r"dt \* max\(gamma\) < 2.*valid gamma < 40"):
-        baselines.make("adaptive_dynamic", env, gamma=200)
-    baselines.make("adaptive_dynamic", env, gamma=39.0)  # inside the bound
+        rowbot_baselines.make("adaptive_dynamic", env, gamma=200)
+    rowbot_baselines.make("adaptive_dynamic", env, gamma=39.0)  # inside the bound
 
 
 def test_the_largest_accepted_gain_keeps_the_estimate_finite(env):
-    policy = baselines.make("adaptive_dynamic", env, gamma=39.0)
+    policy = rowbot_baselines.make("adaptive_dynamic", env, gamma=39.0)
     obs, _ = env.reset(seed=0)
     start = True
     for _ in range(600):
@@ -37,7 +37,7 @@ def test_the_largest_accepted_gain_keeps_the_estimate_finite(env):
 
 @pytest.mark.parametrize("name", ["kinematic", "dynamic", "adaptive_dynamic", "mrac"])
 def test_predict_refuses_to_return_a_non_finite_command(env, name):
-    policy = baselines.make(name, env)
+    policy = rowbot_baselines.make(name, env)
     obs, _ = env.reset(seed=0)
     huge = np.full(obs.shape, 1e200)
     with pytest.raises(ValueError, match="non-finite command .* for env 0"):
@@ -48,6 +48,6 @@ def test_predict_refuses_to_return_a_non_finite_command(env, name):
 
 def test_mrac_leakage_past_the_euler_bound_is_refused(env):
     with pytest.raises(ValueError, match=r"alpha must satisfy dt \* alpha < 2.*valid alpha < 40"):
-        baselines.make("mrac", env, alpha=41)
+        rowbot_baselines.make("mrac", env, alpha=41)
     with pytest.raises(ValueError, match=r"beta must satisfy"):
-        baselines.make("mrac", env, beta=100)
+        rowbot_baselines.make("mrac", env, beta=100)

@@ -15,10 +15,10 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-import baselines
+import rowbot_baselines
 import rowbot_env
-from agents.evaluation import EpisodeRecord, run_episode
-from baselines import ControllerContext, ParameterEstimator, controller_context
+from rowbot_agents.evaluation import EpisodeRecord, run_episode
+from rowbot_baselines import ControllerContext, ParameterEstimator, controller_context
 from rowbot_env.metrics import rms
 
 THETA = np.array(rowbot_env.THETA_PRESETS["paper"])  # [1.0, 0.4, 0.2, 1.1, 0.2, 0.9]
@@ -45,8 +45,8 @@ def run(name: str, dynamics: str | None = None, laps: float = 2, record=None,
     gives spreads), keeping the observations and, if ``record`` is given, the internal
     ``internals["recorded"]`` (``record(controller)`` after each ``predict``). The
     controller built is appended to ``built`` if given."""
-    def factory(env: gym.Env) -> baselines.BaselineController:
-        controller = baselines.make(name, env, **gains)
+    def factory(env: gym.Env) -> rowbot_baselines.BaselineController:
+        controller = rowbot_baselines.make(name, env, **gains)
         if built is not None:
             built.append(controller)
         return controller
@@ -80,7 +80,7 @@ def slow_runs() -> dict:
 
 # ------------------------------------------------------------------ packaging
 def test_import_pulls_in_neither_torch_nor_stable_baselines3():
-    code = ("import sys, baselines; "
+    code = ("import sys, rowbot_baselines; "
             "bad = [m for m in ('torch', 'stable_baselines3', 'matplotlib') if m in sys.modules]; "
             "assert not bad, bad")
     subprocess.run([sys.executable, "-c", code], check=True)
@@ -101,7 +101,7 @@ def test_make_builds_every_name_from_every_kind_of_env():
         assert ctx.layout.slices == single.unwrapped.observation_layout.slices
     for name in NAMES:
         for env in (single, vec, gym_vec):
-            assert isinstance(baselines.make(name, env), baselines.CONTROLLERS[name])
+            assert isinstance(rowbot_baselines.make(name, env), rowbot_baselines.CONTROLLERS[name])
 
 
 def test_context_from_a_vector_env_exposing_the_attributes_itself():
@@ -128,13 +128,13 @@ def test_context_rejects_foreign_or_inconsistent_envs():
 # ---------------------------------------------------------------- bad input
 def test_unknown_name_lists_the_valid_ones():
     with pytest.raises(ValueError, match="valid names.*kinematic.*mrac"):
-        baselines.make("pid", make_env())
+        rowbot_baselines.make("pid", make_env())
 
 
 @pytest.mark.parametrize("name", NAMES)
 def test_unknown_gain_lists_the_valid_ones(name):
     with pytest.raises(TypeError, match=r"unknown gain\(s\) \['k_z'\].*valid gains.*'k_x'"):
-        baselines.make(name, make_env(), k_z=1.0)
+        rowbot_baselines.make(name, make_env(), k_z=1.0)
 
 
 @pytest.mark.parametrize("name, gains", [
@@ -151,17 +151,17 @@ def test_unknown_gain_lists_the_valid_ones(name):
 def test_bad_gain_values_are_value_errors_naming_the_gain(name, gains):
     key = next(iter(gains))
     with pytest.raises(ValueError, match=key if key != "theta_min" else "theta_min"):
-        baselines.make(name, make_env(), **gains)
+        rowbot_baselines.make(name, make_env(), **gains)
 
 
 def test_kinematic_controller_needs_a_positive():
     with pytest.raises(ValueError, match="a > 0"):
-        baselines.make("kinematic", make_env(a=0.0))
+        rowbot_baselines.make("kinematic", make_env(a=0.0))
 
 
 @pytest.mark.parametrize("name", NAMES)
 def test_wrong_observations_are_clear_errors(name):
-    controller = baselines.make(name, make_env())
+    controller = rowbot_baselines.make(name, make_env())
     obs, _ = make_env().reset(seed=0)
     for bad in (obs[:-1], obs[None, None], np.zeros((0, obs.size)), np.r_[obs, 0.0]):
         shape = f"shape \\({obs.size},\\) or \\(n_envs, {obs.size}\\)"
@@ -177,7 +177,7 @@ def test_wrong_observations_are_clear_errors(name):
 def test_kinematic_controller_is_eq_8_and_saturates_to_the_command_limits():
     env = make_env()
     layout = env.unwrapped.observation_layout
-    controller = baselines.make("kinematic", env, k_x=2.0, k_y=3.0, l_x=0.5, l_y=0.4)
+    controller = rowbot_baselines.make("kinematic", env, k_x=2.0, k_y=3.0, l_x=0.5, l_y=0.4)
     obs = np.zeros(layout.size, dtype=np.float32)
     obs[layout["heading_cos_sin"]] = (1.0, 0.0)  # psi = 0: A^-1 = diag(1, 1/a)
     obs[layout["position_error_world"]] = (0.1, 0.02)
@@ -196,7 +196,7 @@ def test_analytic_derivative_of_nu_ref_c_matches_finite_differences():
     dt = 0.01
     env = make_env(dt=dt, start_position_std=0.05, start_heading_std=0.3)
     layout = env.unwrapped.observation_layout
-    kinematic = baselines.make("kinematic", env, k_x=1.0, k_y=2.0, l_x=0.3, l_y=0.2)
+    kinematic = rowbot_baselines.make("kinematic", env, k_x=1.0, k_y=2.0, l_x=0.3, l_y=0.2)
     obs, _ = env.reset(seed=4)
     rows = []
     for k in range(400):
@@ -388,7 +388,7 @@ MRAC_GAINS = ("k_u", "l_u", "k_omega", "l_omega")
 
 def mrac_run(dynamics, theta=LINEAR, seconds=120.0, **gains) -> EpisodeRecord:
     """MRAC through the harness from the study's start of seed 0, gains recorded."""
-    return run_episode(lambda env: baselines.make("mrac", env, **gains), seed=0,
+    return run_episode(lambda env: rowbot_baselines.make("mrac", env, **gains), seed=0,
                        dynamics=dynamics, duration=seconds, env_kwargs={"theta": theta},
                        recorders={g: (lambda c, g=g: getattr(c, g)) for g in MRAC_GAINS})
 
@@ -401,7 +401,7 @@ def gain_track(out: EpisodeRecord) -> np.ndarray:
 def paper_start_runs() -> dict:
     """The first study's MRAC setting (gains from 0.5, reference models 20 and 12 1/s),
     120 s, on the linear plant and the paper's."""
-    from baselines.mrac import PAPER_START_GAINS
+    from rowbot_baselines.mrac import PAPER_START_GAINS
 
     runs = {(d, "linear"): mrac_run(d, **PAPER_START_GAINS) for d in ("paper", "slow", "fast")}
     runs["slow", "paper_theta"] = mrac_run("slow", theta="paper", **PAPER_START_GAINS)
@@ -436,7 +436,7 @@ def test_mrac_error_is_the_gains_far_below_eq_42(paper_start_runs):
     gains back toward 0.5: with it negligible (1e-6) they climb further (k_u 2.05) and the
     error falls (5.1 cm); with the gains started at eq. 42's values the error is 1.1 cm on
     slow and on fast, and the gains stay there."""
-    from baselines.mrac import PAPER_START_GAINS, ideal_gains
+    from rowbot_baselines.mrac import PAPER_START_GAINS, ideal_gains
 
     ideal = ideal_gains(LINEAR, 20.0, 20.0, 12.0, 12.0)
     np.testing.assert_allclose(ideal, [18.9, 20.0, 3.9, 4.8])
@@ -457,9 +457,9 @@ def _linear_plant_square_wave(seconds: float = 120.0, **gains) -> tuple[np.ndarr
     """The MRAC law (:meth:`MRACController.adapt`) on the linear plant of eq. 37 (exact
     zero-order-hold discretisation, LINEAR's a, b, c, d) driven by square waves of period
     4 s in u and omega (content near the model bandwidth); the gain track and eq. 42."""
-    from baselines.mrac import ideal_gains
+    from rowbot_baselines.mrac import ideal_gains
 
-    controller = baselines.make("mrac", make_env(), **gains)
+    controller = rowbot_baselines.make("mrac", make_env(), **gains)
     th = np.array(LINEAR)
     pole = np.array([-th[3] / th[0], -th[5] / th[1]])
     gain = np.array([1.0 / th[0], 1.0 / th[1]])
@@ -525,13 +525,13 @@ def test_evaluate_policy_on_a_single_env_and_a_vec_env_resets_memories(name):
         return Monitor(make_env(laps=100 / LAP))
 
     env = short_env()
-    controller = baselines.make(name, env)
+    controller = rowbot_baselines.make(name, env)
     returns, lengths = evaluate_policy(controller, env, n_eval_episodes=2,
                                        return_episode_rewards=True)
     assert lengths == [100, 100]
     np.testing.assert_allclose(returns[1], returns[0], rtol=1e-12)
     vec = DummyVecEnv([short_env] * 4)
-    vec_controller = baselines.make(name, vec)
+    vec_controller = rowbot_baselines.make(name, vec)
     vec_returns, _ = evaluate_policy(vec_controller, vec, n_eval_episodes=8,
                                      return_episode_rewards=True)
     assert len(vec_returns) == 8
@@ -544,7 +544,7 @@ def test_evaluate_policy_on_a_single_env_and_a_vec_env_resets_memories(name):
 def test_without_episode_starts_the_memory_carries_over(name):
     """The negative control of the test above: never resetting changes episode 2."""
     env = make_env(laps=100 / LAP)
-    controller = baselines.make(name, env)
+    controller = rowbot_baselines.make(name, env)
     returns = []
     for _ in range(2):
         obs, _ = env.reset()
@@ -560,8 +560,8 @@ def test_without_episode_starts_the_memory_carries_over(name):
 @pytest.mark.parametrize("name", NAMES)
 def test_batched_predict_equals_one_at_a_time(name):
     envs = [make_env(start_position_std=0.05, start_heading_std=0.1) for _ in range(4)]
-    batch = baselines.make(name, envs[0])
-    singles = [baselines.make(name, e) for e in envs]
+    batch = rowbot_baselines.make(name, envs[0])
+    singles = [rowbot_baselines.make(name, e) for e in envs]
     obs = [e.reset(seed=s)[0] for s, e in enumerate(envs)]
     for k in range(60):
         batch_actions, _ = batch.predict(np.stack(obs), episode_start=np.full(4, k == 0))
@@ -578,7 +578,7 @@ def test_batched_predict_equals_one_at_a_time(name):
 
 def test_partial_episode_starts_reset_only_those_envs():
     env = make_env()
-    controller = baselines.make("adaptive_dynamic", env, gamma=20.0)
+    controller = rowbot_baselines.make("adaptive_dynamic", env, gamma=20.0)
     obs, _ = env.reset(seed=0)
     controller.predict(np.stack([obs] * 3), episode_start=np.ones(3, bool))
     for _ in range(40):
@@ -597,7 +597,7 @@ def test_a_batch_of_1024_observations_is_one_vectorised_call():
     env = make_env(start_position_std=0.2, start_heading_std=0.5)
     obs = np.stack([env.reset(seed=s)[0] for s in range(1024)])
     for name in NAMES:
-        actions, _ = baselines.make(name, env).predict(obs, episode_start=np.ones(1024, bool))
+        actions, _ = rowbot_baselines.make(name, env).predict(obs, episode_start=np.ones(1024, bool))
         assert actions.shape == (1024, 2) and np.all(np.isfinite(actions))
         assert np.all(np.abs(actions) <= np.array(env.unwrapped.command_limit, np.float32))
 
@@ -622,7 +622,7 @@ def test_fig7_start_transient_comes_from_theta_hat_0_and_the_saturated_start():
     the start is saturated: on slow the adaptive controller reaches -0.89 m/s and the
     true-theta one -0.83, with no cap both stay above -0.15 m/s."""
     def start(name, dynamics, **gains):
-        out = run_episode(lambda env: baselines.make(name, env, **gains), seed=0,
+        out = run_episode(lambda env: rowbot_baselines.make(name, env, **gains), seed=0,
                           dynamics=dynamics, duration=4.0)
         omega = out.command[1:21, 1]
         return np.abs(np.diff(omega)).sum(), out.command[1:, 0].min()
@@ -637,12 +637,12 @@ def test_fig7_start_transient_comes_from_theta_hat_0_and_the_saturated_start():
 
 
 @pytest.mark.parametrize("call, match", [
-    (lambda: __import__("baselines.mrac").mrac.ideal_gains([0.0, 0.4, 0, 1, 0, 1], 8, 8, 8, 8),
+    (lambda: __import__("rowbot_baselines.mrac").mrac.ideal_gains([0.0, 0.4, 0, 1, 0, 1], 8, 8, 8, 8),
      r"theta\[0\] .* must be > 0 for eq. 42, got 0.0"),
-    (lambda: __import__("baselines.mrac").mrac.ideal_gains([1, 0.4, 0, 1, 0, 1], 8, -1, 8, 8),
+    (lambda: __import__("rowbot_baselines.mrac").mrac.ideal_gains([1, 0.4, 0, 1, 0, 1], 8, -1, 8, 8),
      "b_m"),
-    (lambda: __import__("baselines.mrac").mrac.ideal_gains([1, 0.4, 0], 8, 8, 8, 8), "theta"),
-    (lambda: baselines.make("mrac", make_env(), theta_prior="nope"), "theta_prior"),
+    (lambda: __import__("rowbot_baselines.mrac").mrac.ideal_gains([1, 0.4, 0], 8, 8, 8, 8), "theta"),
+    (lambda: rowbot_baselines.make("mrac", make_env(), theta_prior="nope"), "theta_prior"),
 ])
 def test_mrac_eq_42_bad_input(call, match):
     with pytest.raises(ValueError, match=match):
@@ -650,12 +650,12 @@ def test_mrac_eq_42_bad_input(call, match):
 
 
 def test_mrac_default_initial_gains_are_eq_42_for_the_prior_and_paper_start_is_reachable():
-    from baselines.mrac import PAPER_START_GAINS, ideal_gains
+    from rowbot_baselines.mrac import PAPER_START_GAINS, ideal_gains
 
-    controller = baselines.make("mrac", make_env())
+    controller = rowbot_baselines.make("mrac", make_env())
     np.testing.assert_allclose(np.r_[controller.k0[0], controller.l0[0], controller.k0[1],
                                      controller.l0[1]],
                                ideal_gains(THETA_HAT0, 8.0, 8.0, 8.0, 8.0))  # (7, 8, 7, 8)
-    first = baselines.make("mrac", make_env(), **PAPER_START_GAINS)
+    first = rowbot_baselines.make("mrac", make_env(), **PAPER_START_GAINS)
     assert np.all(first.k0 == 0.5) and np.all(first.l0 == 0.5)
     assert list(first.model_pole) == [20.0, 12.0] and first.kinematic.k[0] == 0.5

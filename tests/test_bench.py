@@ -7,7 +7,7 @@ import json
 
 import pytest
 
-from scripts import bench
+from rowbot_scripts import bench
 
 
 def test_quick_bench_writes_table_and_json(tmp_path, capsys):

@@ -1,4 +1,4 @@
-"""The evaluation harness (agents.evaluation), the findings and the rowbot-compare command."""
+"""The evaluation harness (rowbot_agents.evaluation), the findings and the rowbot-compare command."""
 
 from __future__ import annotations
 
@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from agents import evaluation as E
-from scripts import compare, findings
+from rowbot_agents import evaluation as E
+from rowbot_scripts import compare, findings
 
 ROOT = Path(__file__).resolve().parents[1]
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -43,9 +43,9 @@ def proportional_factory(env):
 
 
 def adaptive_factory(env):
-    import baselines
+    import rowbot_baselines
 
-    return baselines.make("adaptive_dynamic", env)
+    return rowbot_baselines.make("adaptive_dynamic", env)
 
 
 # ------------------------------------------------------------------------- harness
@@ -314,9 +314,9 @@ def test_bad_arguments_exit_with_a_clear_message(argv, match, capsys, tmp_path):
 
 
 def test_learned_agents_are_discovered_from_the_registry(monkeypatch, tmp_path, capsys):
-    fake = types.ModuleType("agents.pretrained")
+    fake = types.ModuleType("rowbot_agents.pretrained")
     fake.available = lambda: {"zero_agent": lambda env: Zero()}
-    monkeypatch.setitem(sys.modules, "agents.pretrained", fake)
+    monkeypatch.setitem(sys.modules, "rowbot_agents.pretrained", fake)
     assert compare.main(["--controllers", "zero_agent", "kinematic", "--dynamics", "fast",
                          "--seeds", "0", "--duration", "1", "--out", str(tmp_path),
                          "--no-progress", "--no-figures"]) == 0
@@ -325,7 +325,7 @@ def test_learned_agents_are_discovered_from_the_registry(monkeypatch, tmp_path, 
     assert "not checked" in out.lower()  # the findings need controllers not run
 
 
-@pytest.mark.parametrize("launcher", [["-m", "scripts.compare"], ["scripts/compare.py"]])
+@pytest.mark.parametrize("launcher", [["-m", "rowbot_scripts.compare"], ["scripts/compare.py"]])
 def test_help_from_both_launchers(launcher):
     out = subprocess.run([sys.executable, *launcher, "--help"], cwd=ROOT, capture_output=True,
                          text=True, check=True).stdout
@@ -341,15 +341,15 @@ def test_very_slow_is_left_out_of_the_findings_because_the_defaults_fail_there()
     very_slow's 0.8725 rad/s², and with the default gains (tuned on slow) MRAC and the
     adaptive dynamic controller lose the reference from every start there (10/10 of seeds
     0-9, measured; here seeds 0-1)."""
-    import baselines
+    import rowbot_baselines
 
-    known = E.run_episode(lambda env: baselines.make("dynamic", env,
+    known = E.run_episode(lambda env: rowbot_baselines.make("dynamic", env,
                                                      theta_hat=env.unwrapped.config["theta"]),
                           seed=0, dynamics="paper")
     half = len(known.state) // 2
     yaw_acc = np.abs(np.diff(known.state[half:, 4])) / known.dt
     assert yaw_acc.max() > 1.2 > 0.8725  # measured 1.31 rad/s²
-    records = E.evaluate({n: (lambda env, n=n: baselines.make(n, env))
+    records = E.evaluate({n: (lambda env, n=n: rowbot_baselines.make(n, env))
                           for n in ("mrac", "adaptive_dynamic")}, dynamics=["very_slow"],
                          seeds=[0, 1])
     assert all(r.terminated for r in records)
@@ -359,9 +359,9 @@ def test_very_slow_is_left_out_of_the_findings_because_the_defaults_fail_there()
 
 def _settled(name, dynamics, theta="paper", duration=None, **gains):
     """Settled RMS [m] of baseline ``name`` from the study's start of seed 0."""
-    import baselines
+    import rowbot_baselines
 
-    return E.run_episode(lambda env: baselines.make(name, env, **gains), seed=0,
+    return E.run_episode(lambda env: rowbot_baselines.make(name, env, **gains), seed=0,
                          dynamics=dynamics, duration=duration,
                          env_kwargs={"theta": theta}).metrics["settled_rms"]
 
@@ -393,9 +393,9 @@ def test_finding_3_explanation_the_saturated_start_biases_theta_hat_on_slow():
     """Finding 3: the adaptive dynamic controller settles at 0.12 cm on slow but 0.03 cm
     on fast after two laps because the saturated start biases θ̂ on slow (θ̂1 overshoots
     to 1.38 against 1.09 on fast); after ten laps it is 0.03 cm on slow too (measured)."""
-    import baselines
+    import rowbot_baselines
 
-    runs = {d: E.run_episode(lambda env: baselines.make("adaptive_dynamic", env), seed=0,
+    runs = {d: E.run_episode(lambda env: rowbot_baselines.make("adaptive_dynamic", env), seed=0,
                              dynamics=d, recorders={"theta_hat": lambda p: p.theta_hat})
             for d in ("slow", "fast")}
     slow, fast = (runs[d].metrics["settled_rms"] for d in ("slow", "fast"))
@@ -438,7 +438,7 @@ def test_figures_show_what_the_findings_rest_on(monkeypatch, tmp_path):
     axis; Fig. 5: eq. 42 lines; Fig. 7: the start transient's note."""
     import matplotlib.pyplot as plt
 
-    from scripts import figures
+    from rowbot_scripts import figures
 
     seen = {}
 
@@ -476,9 +476,9 @@ QUICK_FIELD = {"field": compare.QUICK_FIELD}
 
 
 def _baseline_factory(name):
-    import baselines
+    import rowbot_baselines
 
-    return lambda env: baselines.make(name, env)
+    return lambda env: rowbot_baselines.make(name, env)
 
 
 def test_row_crop_run_goes_to_the_routes_end_and_records_what_the_figures_need():
@@ -629,7 +629,7 @@ def test_row_crop_figures_label_every_panel_and_name_hidden_curves(monkeypatch, 
     naming the curves that coincide (hide each other)."""
     import matplotlib.pyplot as plt
 
-    from scripts import figures_rowcrop
+    from rowbot_scripts import figures_rowcrop
 
     seen = {}
     monkeypatch.setattr(figures_rowcrop, "_save", lambda fig, path: seen.setdefault(

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from scripts import bench, compare, outputs
+from rowbot_scripts import bench, compare, outputs
 
 
 @pytest.fixture

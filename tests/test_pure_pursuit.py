@@ -1,4 +1,4 @@
-"""Pure pursuit (``baselines.make("pure_pursuit", env)``) on the figure eight and on the
+"""Pure pursuit (``rowbot_baselines.make("pure_pursuit", env)``) on the figure eight and on the
 row-crop route, through the observation only. Measured values next to each threshold."""
 
 from __future__ import annotations
@@ -9,10 +9,10 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-import baselines
+import rowbot_baselines
 import rowbot_env
-from agents.evaluation import run_episode
-from baselines.pure_pursuit import PurePursuitController
+from rowbot_agents.evaluation import run_episode
+from rowbot_baselines.pure_pursuit import PurePursuitController
 from rowbot_env.metrics import rms
 from rowbot_env.route import RowRoute
 
@@ -21,7 +21,7 @@ LAP = round(2 * math.pi / 0.3 / 0.05)  # 419 steps of 0.05 s: one lap of eq. 57
 
 def figure_eight(dynamics, seed=0, on_reference=True, laps=2):
     spread = {"start_position_std": 0.0, "start_heading_std": 0.0} if on_reference else {}
-    return run_episode(lambda env: baselines.make("pure_pursuit", env), seed=seed,
+    return run_episode(lambda env: rowbot_baselines.make("pure_pursuit", env), seed=seed,
                        dynamics=dynamics, duration=laps * LAP * 0.05, env_kwargs=spread)
 
 
@@ -43,7 +43,7 @@ def test_pure_pursuit_follows_the_row_route_inside_the_rows():
     steps = math.ceil(route.duration_s / 0.05)
     env = gym.make(rowbot_env.FIGURE_EIGHT_ID, trajectory=route, dynamics="slow",
                    max_episode_steps=steps, start_position_std=0.0, start_heading_std=0.0)
-    controller = baselines.make("pure_pursuit", env)
+    controller = rowbot_baselines.make("pure_pursuit", env)
     obs, _ = env.reset(seed=0)
     lateral, done, first = [], False, True
     while not done:
@@ -61,17 +61,17 @@ def test_pure_pursuit_follows_the_row_route_inside_the_rows():
 def test_pure_pursuit_needs_the_preview_and_checks_its_gains():
     env = gym.make(rowbot_env.FIGURE_EIGHT_ID, preview_steps=0)
     with pytest.raises(ValueError, match="preview"):
-        baselines.make("pure_pursuit", env)
+        rowbot_baselines.make("pure_pursuit", env)
     env = gym.make(rowbot_env.FIGURE_EIGHT_ID)
     for gains in ({"lookahead": 0.0}, {"lookahead_time": -1.0}, {"k_velocity": math.nan}):
         with pytest.raises(ValueError, match=next(iter(gains))):
-            baselines.make("pure_pursuit", env, **gains)
-    assert isinstance(baselines.make("pure_pursuit", env), PurePursuitController)
+            rowbot_baselines.make("pure_pursuit", env, **gains)
+    assert isinstance(rowbot_baselines.make("pure_pursuit", env), PurePursuitController)
 
 
 def test_goal_is_the_lookahead_crossing_and_the_arc_passes_h_through_it():
     env = gym.make(rowbot_env.FIGURE_EIGHT_ID)
-    c = baselines.make("pure_pursuit", env)
+    c = rowbot_baselines.make("pure_pursuit", env)
     pts = np.array([[[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]]])
     np.testing.assert_allclose(c.goal(pts, np.array([1.2])), [[1.0, math.sqrt(1.2**2 - 1)]])
     np.testing.assert_allclose(c.goal(pts, np.array([5.0])), [[1.0, 1.0]])  # all inside

@@ -136,13 +136,13 @@ def test_the_true_theta_dynamic_controller_follows_the_route_inside_the_limits(r
     accelerations stay below the motor's caps (measured 0.24 m/s^2, 1.09 rad/s^2)."""
     import gymnasium as gym
 
-    import baselines
+    import rowbot_baselines
     import rowbot_env
 
     steps = math.ceil(route.duration_s / 0.05)
     env = gym.make(rowbot_env.FIGURE_EIGHT_ID, trajectory=route, dynamics="slow",
                    max_episode_steps=steps, start_position_std=0.0, start_heading_std=0.0)
-    controller = baselines.make("dynamic", env, theta_hat=env.unwrapped.config["theta"])
+    controller = rowbot_baselines.make("dynamic", env, theta_hat=env.unwrapped.config["theta"])
     obs, _ = env.reset(seed=0)
     errors, velocity, first, done = [], [], True, False
     while not done:

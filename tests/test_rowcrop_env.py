@@ -20,7 +20,7 @@ from gymnasium.utils.env_checker import check_env as gym_check_env
 from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
-import baselines
+import rowbot_baselines
 import rowbot_env
 from rowbot_env import FIGURE_EIGHT_ID, ROW_CROP_ID
 from rowbot_env.render import (
@@ -117,7 +117,7 @@ def clean():
     """The clean task on the small field, the true-theta dynamic controller from the
     route's start, with rendering."""
     env = gym.make(ROW_CROP_ID, field=SMALL, render_mode="rgb_array", **OFF)
-    controller = baselines.make("dynamic", env, theta_hat=PAPER_THETA)
+    controller = rowbot_baselines.make("dynamic", env, theta_hat=PAPER_THETA)
     start = route_start(env)
     return env, start, drive(env, controller, start)
 
@@ -127,7 +127,7 @@ def real():
     """The default realities on the small field, the true-theta dynamic controller on
     the noisy observation."""
     env = gym.make(ROW_CROP_ID, field=SMALL)
-    controller = baselines.make("dynamic", env, theta_hat=PAPER_THETA)
+    controller = rowbot_baselines.make("dynamic", env, theta_hat=PAPER_THETA)
     return env, drive(env, controller, seed=7)
 
 
@@ -201,7 +201,7 @@ def test_clean_task_is_tracking_the_route_on_the_figure_eight_env(clean):
     u = env.unwrapped
     fig = gym.make(FIGURE_EIGHT_ID, trajectory=u.route, dynamics="slow",
                    max_error=u.config["max_error"], episode_steps=u.task.episode_steps)
-    controller = baselines.make("dynamic", fig, theta_hat=PAPER_THETA)
+    controller = rowbot_baselines.make("dynamic", fig, theta_hat=PAPER_THETA)
     other = drive(fig, controller, start, actions=None)
     steps = len(run["infos"])
     assert len(other["infos"]) >= steps
@@ -361,7 +361,7 @@ def test_vector_env_equals_single_envs_across_terminations(mode):
     assert ours.unwrapped.autoreset_mode is mode
     obs, info = ours.reset(seed=20)
     same((obs, info), theirs.reset(seed=20), atol=1e-9)
-    controller = baselines.make("dynamic", ours, theta_hat=PAPER_THETA)
+    controller = rowbot_baselines.make("dynamic", ours, theta_hat=PAPER_THETA)
     rng = np.random.default_rng(2)
     # robot 0 follows the route to its end, robot 1 with noisy commands, robot 2 lags
     # (commands at 40 %) past max_error, again and again
@@ -388,7 +388,7 @@ def test_vector_env_equals_single_envs_across_terminations(mode):
 def test_sb3_adapter_equals_sb3_dummy_vec_env_of_single_envs():
     from stable_baselines3.common.vec_env import DummyVecEnv
 
-    from agents.sb3_vec import make_sb3_vec_env
+    from rowbot_agents.sb3_vec import make_sb3_vec_env
 
     kwargs = {"field": TINY, "max_error": 0.3}
     ours = make_sb3_vec_env(ROW_CROP_ID, 2, **kwargs)

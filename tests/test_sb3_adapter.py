@@ -1,4 +1,4 @@
-"""agents.sb3_vec.SB3VecEnv: Stable-Baselines3's VecEnv API over the native vector env,
+"""rowbot_agents.sb3_vec.SB3VecEnv: Stable-Baselines3's VecEnv API over the native vector env,
 checked against SB3's own DummyVecEnv of single envs and by SB3 itself (PPO.learn,
 evaluate_policy)."""
 
@@ -18,7 +18,7 @@ from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecMonitor
 
-from agents.sb3_vec import SB3VecEnv, make_sb3_vec_env, unbatch_infos
+from rowbot_agents.sb3_vec import SB3VecEnv, make_sb3_vec_env, unbatch_infos
 from rowbot_env import FIGURE_EIGHT_ID
 
 SHORT = {"max_episode_steps": 30, "max_error": 0.4}
@@ -116,9 +116,9 @@ def test_evaluate_policy_of_policy_objects_tells_them_apart():
 
 
 def test_evaluate_policy_of_a_baseline():
-    baselines = pytest.importorskip("baselines")
+    rowbot_baselines = pytest.importorskip("rowbot_baselines")
     env = VecMonitor(adapter(2, max_episode_steps=100, max_error=1.0))
-    controller = baselines.make("kinematic", env)
+    controller = rowbot_baselines.make("kinematic", env)
     env.seed(1)
     mean, _ = evaluate_policy(controller, env, n_eval_episodes=2)
     env.seed(1)

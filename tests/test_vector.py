@@ -351,13 +351,13 @@ def test_stateful_baseline_in_next_step_mode_sees_the_same_episodes_as_in_same_s
     """The documented loop: in NEXT_STEP mode an observation is an episode's first where
     the *previous* step ended an episode; the adaptive controller's memory then resets
     at the same observations as in SAME_STEP mode, and the episodes are the same."""
-    import baselines
+    import rowbot_baselines
 
     n, kwargs = 3, {"max_episode_steps": 25, "max_error": 0.3, "dynamics": "slow"}
     rewards = {}
     for mode in (AutoresetMode.SAME_STEP, AutoresetMode.NEXT_STEP):
         venv = native(n, autoreset_mode=mode, **kwargs)
-        controller = baselines.make("adaptive_dynamic", venv)
+        controller = rowbot_baselines.make("adaptive_dynamic", venv)
         obs, _ = venv.reset(seed=4)
         starts, ended = np.ones(n, dtype=bool), np.zeros(n, dtype=bool)
         per_env = [[] for _ in range(n)]

@@ -1,4 +1,4 @@
-"""Unmodelled effects (agents.wrappers.ActionDelay, the disturbance δ of eq. 3) and what
+"""Unmodelled effects (rowbot_agents.wrappers.ActionDelay, the disturbance δ of eq. 3) and what
 they do to the paper's conclusion (finding 6 of scripts/findings.py)."""
 
 from __future__ import annotations
@@ -7,10 +7,10 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-import baselines
+import rowbot_baselines
 import rowbot_env
-from agents.evaluation import evaluate, run_episode
-from agents.wrappers import ActionDelay
+from rowbot_agents.evaluation import evaluate, run_episode
+from rowbot_agents.wrappers import ActionDelay
 
 
 def test_action_delay_applies_each_action_one_period_late():
@@ -44,11 +44,11 @@ def test_action_delay_bad_steps(steps):
 
 
 def test_harness_passes_wrappers_and_rejects_non_callables():
-    rec = run_episode(lambda env: baselines.make("kinematic", env), seed=0, duration=0.5,
+    rec = run_episode(lambda env: rowbot_baselines.make("kinematic", env), seed=0, duration=0.5,
                       wrappers=[lambda env: ActionDelay(env, 2)])
     assert np.all(rec.command[1:3] == 0.0) and np.any(rec.command[3:] != 0.0)
     with pytest.raises(TypeError, match="wrappers must be callables"):
-        run_episode(lambda env: baselines.make("kinematic", env), duration=0.5, wrappers=[3])
+        run_episode(lambda env: rowbot_baselines.make("kinematic", env), duration=0.5, wrappers=[3])
 
 
 DISTURBANCE = (0.01, 0.01, 0.0, -0.05, 0.1)
@@ -63,7 +63,7 @@ def test_the_ranking_of_finding_6_survives_a_disturbance_and_a_delay():
     settled medians (rowbot-compare, seeds 0-9): δ: adaptive 0.66, dynamic 0.87, MRAC
     1.83 cm; delay: 0.14, 0.50, 1.24 cm (MRAC fails from 1 of 10 starts); both: 0.66,
     0.84, 1.86 cm. Here seeds 0-1."""
-    policies = {n: (lambda env, n=n: baselines.make(n, env))
+    policies = {n: (lambda env, n=n: rowbot_baselines.make(n, env))
                 for n in ("dynamic", "adaptive_dynamic", "mrac")}
     for env_kwargs, wrappers in (({"disturbance": DISTURBANCE}, []),
                                  ({}, [lambda env: ActionDelay(env, 1)])):
@@ -82,7 +82,7 @@ def test_mrac_error_is_its_reference_model_lag():
     tracking error falls as the reference model gets faster: measured settled RMS on the
     plant with theta_3 = theta_5 = 0 (where eq. 42 is exact), slow, 60 s, adaptation
     off: 3.6 cm at a_m = c_m = 4, 1.5 cm at 8, 0.7 cm at 16 1/s."""
-    from baselines.mrac import ideal_gains
+    from rowbot_baselines.mrac import ideal_gains
 
     linear = (1.0, 0.4, 0.0, 1.1, 0.0, 0.9)
     settled = []
@@ -90,7 +90,7 @@ def test_mrac_error_is_its_reference_model_lag():
         gains = {"a_m": pole, "b_m": pole, "c_m": pole, "d_m": pole,
                  "initial_gains": tuple(ideal_gains(linear, pole, pole, pole, pole)),
                  **{f"gamma_{i}": 1e-9 for i in range(1, 5)}}
-        out = run_episode(lambda env, g=gains: baselines.make("mrac", env, **g), seed=0,
+        out = run_episode(lambda env, g=gains: rowbot_baselines.make("mrac", env, **g), seed=0,
                           dynamics="slow", duration=60.0, env_kwargs={"theta": linear})
         settled.append(out.metrics["settled_rms"])
     assert settled[0] > 1.8 * settled[1] > 1.8 * 1.8 * settled[2]

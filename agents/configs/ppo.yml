@@ -1,7 +1,7 @@
 # PPO on the figure eight, RL Baselines3 Zoo format (rowbot-train --algo ppo, or
 # python -m rl_zoo3.train --algo ppo --env RowBot/FigureEight-v0 --gym-packages rowbot_env
 # --conf-file agents/configs/ppo.yml). A new randomised plant every episode (domain
-# randomisation, agents.plants.RandomPlant); the direct command is the action, scaled to
+# randomisation, rowbot_agents.plants.RandomPlant); the direct command is the action, scaled to
 # [-1, 1] by Gymnasium's RescaleAction (without it PPO's Gaussian explores omega_ref with
 # the same 0.22 standard deviation on a +-3 rad/s range as u_ref on +-1 m/s, and did not
 # learn the task: README, Learned agents).
@@ -12,7 +12,7 @@ RowBot/FigureEight-v0:
   policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.5)"
   normalize: "dict(norm_obs=True, norm_reward=False)"
   env_wrapper:
-    - agents.plants.RandomPlant: {}
+    - rowbot_agents.plants.RandomPlant: {}
     - gymnasium.wrappers.RescaleAction: {min_action: -1.0, max_action: 1.0}
   n_steps: 512
   batch_size: 256

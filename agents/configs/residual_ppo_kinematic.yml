@@ -1,5 +1,5 @@
 # Residual PPO: the action, in [-1, 1]^2, times scale (0.3 m/s, 1.0 rad/s) is added to
-# the kinematic controller's command (eq. 8) (agents.wrappers.ResidualWrapper). Randomised
+# the kinematic controller's command (eq. 8) (rowbot_agents.wrappers.ResidualWrapper). Randomised
 # plants. rowbot-train --algo ppo --conf-file agents/configs/residual_ppo_kinematic.yml
 RowBot/FigureEight-v0:
   n_envs: 8
@@ -8,8 +8,8 @@ RowBot/FigureEight-v0:
   policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.5)"
   normalize: "dict(norm_obs=True, norm_reward=False)"
   env_wrapper:
-    - agents.plants.RandomPlant: {}
-    - agents.wrappers.ResidualWrapper: {baseline: kinematic, scale: [0.3, 1.0]}
+    - rowbot_agents.plants.RandomPlant: {}
+    - rowbot_agents.wrappers.ResidualWrapper: {baseline: kinematic, scale: [0.3, 1.0]}
   n_steps: 512
   batch_size: 256
   n_epochs: 10

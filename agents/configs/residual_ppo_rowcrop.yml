@@ -1,6 +1,6 @@
 # Residual PPO on the row-crop task: the action, in [-1, 1]^2, times scale (0.05 m/s,
 # 0.15 rad/s) is added to the adaptive dynamic controller's command
-# (agents.wrappers.ResidualWrapper). The task's own realities (tank, drift, slip, bumps,
+# (rowbot_agents.wrappers.ResidualWrapper). The task's own realities (tank, drift, slip, bumps,
 # RTK-GNSS errors) randomise every episode; no plant wrapper.
 # rowbot-train --algo ppo --env RowBot/RowCrop-v0 --conf-file agents/configs/residual_ppo_rowcrop.yml
 RowBot/RowCrop-v0:
@@ -10,7 +10,7 @@ RowBot/RowCrop-v0:
   policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-2.0)"
   normalize: "dict(norm_obs=True, norm_reward=False)"
   env_wrapper:
-    - agents.wrappers.ResidualWrapper: {baseline: adaptive_dynamic, scale: [0.05, 0.15]}
+    - rowbot_agents.wrappers.ResidualWrapper: {baseline: adaptive_dynamic, scale: [0.05, 0.15]}
   n_steps: 512
   batch_size: 256
   n_epochs: 10

@@ -1,5 +1,5 @@
 # Residual SAC: the action, in [-1, 1]^2, times scale (0.1 m/s, 0.3 rad/s) is added to the
-# adaptive dynamic controller's command (agents.wrappers.ResidualWrapper). Randomised
+# adaptive dynamic controller's command (rowbot_agents.wrappers.ResidualWrapper). Randomised
 # plants. rowbot-train --algo sac --conf-file agents/configs/residual_sac.yml
 RowBot/FigureEight-v0:
   n_envs: 4
@@ -8,8 +8,8 @@ RowBot/FigureEight-v0:
   policy_kwargs: "dict(net_arch=[128, 128])"
   normalize: "dict(norm_obs=True, norm_reward=False)"
   env_wrapper:
-    - agents.plants.RandomPlant: {}
-    - agents.wrappers.ResidualWrapper: {baseline: adaptive_dynamic, scale: [0.1, 0.3]}
+    - rowbot_agents.plants.RandomPlant: {}
+    - rowbot_agents.wrappers.ResidualWrapper: {baseline: adaptive_dynamic, scale: [0.1, 0.3]}
   learning_rate: 0.0007
   buffer_size: 300000
   batch_size: 256

@@ -6,7 +6,7 @@ RowBot/FigureEight-v0:
   policy_kwargs: "dict(net_arch=[128, 128])"
   normalize: "dict(norm_obs=True, norm_reward=False)"
   env_wrapper:
-    - agents.plants.RandomPlant: {}
+    - rowbot_agents.plants.RandomPlant: {}
   noise_type: normal
   noise_std: 0.1
   learning_rate: 0.0007

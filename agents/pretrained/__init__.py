@@ -3,7 +3,7 @@
 Each agent is ``<name>.zip`` (the SB3 model, no replay buffer), ``<name>.npz``
 (observation normalisation), ``<name>.json`` (pipeline, training settings and evaluation)
 and ``<name>.md`` (the model card). They are the project's own files; a user's own zip
-goes through ``agents.load(path, trust=True)`` instead.
+goes through ``rowbot_agents.load(path, trust=True)`` instead.
 """
 
 from __future__ import annotations
@@ -20,12 +20,12 @@ def available() -> list[str]:
 
 
 def load(name: str, env: Any = None) -> Any:
-    """The shipped agent ``name`` as an :class:`agents.policy.AgentPolicy` (``env``: the
+    """The shipped agent ``name`` as an :class:`rowbot_agents.policy.AgentPolicy` (``env``: the
     environment a residual agent's baseline runs on; default the task's nominal one)."""
     names = available()
     if name not in names:
         raise ValueError(f"unknown agent {name!r}; shipped agents: {names}")
-    from agents.policy import load_shipped
+    from ..policy import load_shipped
 
     return load_shipped(DIRECTORY, name, env)
 

@@ -93,7 +93,7 @@ class TrackingVectorEnv(TaskAttributes, VectorEnv):
               episode; that step returns the reset observation, and the last one of the
               episode is in ``infos["final_obs"]``, its info in ``infos["final_info"]``
               (masks ``_final_obs``, ``_final_info``). Stable-Baselines3 needs this one
-              (:class:`agents.sb3_vec.SB3VecEnv`).
+              (:class:`rowbot_agents.sb3_vec.SB3VecEnv`).
             * ``AutoresetMode.DISABLED``: no reset; call ``reset(options={"reset_mask":
               ...})`` for the robots that finished.
         integrator: how the RK4 of eq. 1 runs on the batch: ``"auto"`` (default)
