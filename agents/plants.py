@@ -14,12 +14,18 @@ Three disjoint uses, with disjoint seeds:
 * **held-out test**: the fixed set ``plant_set("held_out")`` (60 plants), whose start
   seeds are >= :data:`MAX_TRAINING_SEED` and never used in training or validation.
 
-:class:`RandomPlant` rebuilds the environment under the wrapper chain for each plant
-through the public ``gym.make`` keywords (``theta``, ``dynamics``,
-``start_position_std``); a few microseconds per episode. The core's own randomisation
-keywords (``theta_spread``, ``theta_choices``, ...) draw from other distributions; the
-plant sets here keep their fixed definitions, so every shipped agent's validation and
-held-out numbers stay comparable.
+:class:`RandomPlant` gives each plant to the environment it wraps at run time:
+``env.unwrapped.configure_plant(theta=..., dynamics=..., start_position_std=...)``
+(:meth:`rowbot_env.envs.tracking.TrackingEnv.configure_plant`) sets the core's plant
+and start spread and makes the environment the one ``gym.make`` builds with those
+keywords, so an agent sees the same numbers as in that environment, and ``info`` carries
+``plant`` only at reset (from :class:`RandomPlant`), as there. An environment without
+``configure_plant`` (``RowBot/RowCrop-v0``, whose route depends on the acceleration
+limits and whose tank refills to the configured robot at every reset) is rebuilt under
+the wrapper chain with those ``gym.make`` keywords instead. The core's own
+randomisation keywords (``theta_spread``, ``theta_choices``, ...) draw from other
+distributions; the plant sets here keep their fixed definitions, so every shipped
+agent's validation and held-out numbers stay comparable.
 """
 
 from __future__ import annotations
@@ -164,7 +170,9 @@ class RandomPlant(gym.Wrapper):
 
     The plant generator is seeded by the first ``reset(seed=s)``; each plant's start seed
     is drawn from it, so a run is determined by its seed. ``info["plant"]`` holds the
-    plant at reset.
+    plant at reset. The plant goes to the wrapped environment at run time
+    (``configure_plant``), or the environment is rebuilt if it has no such method (see
+    the module docstring).
     """
 
     def __init__(self, env: gym.Env, spread: float = DEFAULT_SPREAD,
@@ -205,8 +213,12 @@ class RandomPlant(gym.Wrapper):
             elif self._rng is None:
                 self._rng = np.random.default_rng()
             plant = self._sampler(self._rng)
-        _replace_base_env(self.env, gym.make(self._env_id, **self._kwargs,
-                                             **plant.env_kwargs()).unwrapped)
+        base = self.env.unwrapped
+        if callable(getattr(base, "configure_plant", None)):
+            base.configure_plant(**plant.env_kwargs())  # the gym.make of these keywords
+        else:
+            _replace_base_env(self.env, gym.make(self._env_id, **self._kwargs,
+                                                 **plant.env_kwargs()).unwrapped)
         self.plant = plant
         obs, info = self.env.reset(seed=plant.seed, options=options)
         info["plant"] = plant.as_dict()

@@ -232,6 +232,36 @@ class TrackingCore:
         self.report_plant = True  # from now on info says which plant each robot has
         self._plant_changed()
 
+    CONFIGURED_PLANT_FIELDS = ("model", "dynamics", "plants", "start_position_std",
+                               "start_heading_std")
+    """The fields of a :class:`TaskConfig` that :meth:`configure_plant` may change."""
+
+    def configure_plant(self, config: TaskConfig) -> None:
+        """Take the robot and the start spread of ``config``, a checked configuration
+        that differs from :attr:`config` only in :data:`CONFIGURED_PLANT_FIELDS`
+        (``ValueError`` naming any other field that differs): every robot gets
+        ``config.model``'s plant (:meth:`set_plant`, the numbers of a core made with
+        ``config``), the next starts are drawn with its ``start_position_std`` and
+        ``start_heading_std``, and :attr:`report_plant` is ``config.plants.enabled``, as
+        in a core made with ``config``. For a new robot between episodes."""
+        import dataclasses
+
+        other = [f.name for f in dataclasses.fields(config)
+                 if f.name not in self.CONFIGURED_PLANT_FIELDS
+                 and getattr(config, f.name) is not getattr(self.config, f.name)
+                 and getattr(config, f.name) != getattr(self.config, f.name)]
+        if other:
+            raise ValueError(f"configure_plant() changes only {list(self.CONFIGURED_PLANT_FIELDS)}"
+                             f"; the configuration also differs in {other}")
+        model = config.model
+        self.set_plant(theta=model.theta,
+                       accel_limit=(math.inf, math.inf) if model.accel_limit is None
+                       else model.accel_limit,
+                       disturbance=model.disturbance or (0.0,) * 5)
+        self.config = config
+        self.report_plant = config.plants.enabled
+        self._start = None  # drawn again with the new spread
+
     def write_plant(self, block: np.ndarray, index: Any = None) -> None:
         """:meth:`set_plant` without the checks, for parameters known valid: ``block``
         ``(13, n)`` (:meth:`rowbot_env.dynamics.Plant.write`)."""

@@ -130,6 +130,39 @@ class TrackingEnv(TaskAttributes, gym.Env[np.ndarray, np.ndarray]):
         self._path: list[tuple[float, float]] = []
         self._window: Any = None
 
+    CONFIGURED_PLANT_KEYWORDS = ("theta", "dynamics", "accel_limit", "disturbance",
+                                 "start_position_std", "start_heading_std")
+    """The ``gym.make`` keywords :meth:`configure_plant` takes."""
+
+    def configure_plant(self, **keywords: Any) -> None:
+        """Make this environment the one ``gym.make(id, **config, **keywords)`` would
+        make, without building it: ``keywords`` among :data:`CONFIGURED_PLANT_KEYWORDS`
+        (the robot, its motor controller and the start spread), checked as ``gym.make``
+        checks them (``TypeError`` for another keyword, ``ValueError`` for a bad value;
+        nothing changes then). ``dynamics`` without ``accel_limit`` replaces the
+        configured acceleration limit, and the other way round. :attr:`config` and
+        :attr:`task` then say the new robot, which runs from the next step (call it
+        between episodes: the next ``reset`` draws its start with the new spread); the
+        domain randomisation keywords keep their values, and ``info`` carries ``plant``
+        exactly when it would in the environment ``gym.make`` builds.
+        (:class:`rowbot_agents.plants.RandomPlant` sets its plants through this.)"""
+        import dataclasses
+
+        unknown = sorted(set(keywords) - set(self.CONFIGURED_PLANT_KEYWORDS))
+        if unknown:
+            raise TypeError(f"configure_plant() takes {list(self.CONFIGURED_PLANT_KEYWORDS)}, "
+                            f"got {unknown}")
+        config = {**self.config, **keywords}
+        if "dynamics" in keywords and "accel_limit" not in keywords:
+            config["accel_limit"] = None
+        elif "accel_limit" in keywords and "dynamics" not in keywords:
+            config["dynamics"] = None
+        new = resolve_config(self.default_config(), config)
+        task = dataclasses.replace(self.task, **{
+            name: getattr(new, name) for name in TrackingCore.CONFIGURED_PLANT_FIELDS})
+        self.core.configure_plant(task)
+        self.task = task
+
     # --------------------------------------------------------------------- gym API
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
