@@ -297,7 +297,10 @@ class FigureEightEnv(TrackingEnv):
     drawn), ``disturbance_range`` (``(low, high)`` 5-vectors, delta of eq. 3 uniform in
     between). When any of them is on, ``info["plant"]`` says which ``theta``,
     ``accel_limit`` (``inf``: none) and ``disturbance`` the episode got (a fixed plant
-    is ``env.unwrapped.config``'s).
+    is ``env.unwrapped.config``'s). Between episodes,
+    ``env.unwrapped.configure_plant(theta=..., dynamics=..., start_position_std=...)``
+    makes the environment the one ``gym.make`` builds with those keywords, without
+    building it.
 
     ## Version History
 
