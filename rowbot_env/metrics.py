@@ -21,10 +21,14 @@ an empty series raises ``ValueError``.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
-from typing import Any
+
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+if TYPE_CHECKING:  # this module imports only NumPy at run time (not the package)
+    from rowbot_env._typing import FloatArray
 
 DEFAULT_TOLERANCE_M = 0.025
 """Half-width of the tolerance band [m]: the nozzle margin of the row-crop task (the
@@ -48,7 +52,7 @@ METRIC_INFO: dict[str, tuple[str, str]] = {
 """Name -> (unit, formula) of every metric :func:`summarize` returns."""
 
 
-def _series(values: Any, name: str, ndim: int = 1) -> np.ndarray:
+def _series(values: ArrayLike, name: str, ndim: int = 1) -> FloatArray:
     arr = np.asarray(values, dtype=np.float64)
     if ndim == 1 and arr.ndim != 1:
         raise ValueError(f"{name} must be a 1-D series, got shape {arr.shape}")
@@ -69,30 +73,30 @@ def _dt(dt: float) -> float:
     return dt
 
 
-def rms(error: Sequence[float]) -> float:
+def rms(error: ArrayLike) -> float:
     """Root mean square ``sqrt((1/T) sum_k e_k^2)`` [m]. With a constant period this is
     the time-RMS ``sqrt((1/D) integral e^2 dt)`` over the run's duration D = T dt."""
     e = _series(error, "error")
     return float(np.sqrt(np.mean(e * e)))
 
 
-def max_abs(error: Sequence[float]) -> float:
+def max_abs(error: ArrayLike) -> float:
     """Maximum ``max_k |e_k|`` [m]."""
     return float(np.max(np.abs(_series(error, "error"))))
 
 
-def iae(error: Sequence[float], dt: float) -> float:
+def iae(error: ArrayLike, dt: float) -> float:
     """Integral of the absolute error ``integral |e| dt ~ dt sum_k |e_k|`` [m s]."""
     return float(_dt(dt) * np.sum(np.abs(_series(error, "error"))))
 
 
-def ise(error: Sequence[float], dt: float) -> float:
+def ise(error: ArrayLike, dt: float) -> float:
     """Integral of the squared error ``integral e^2 dt ~ dt sum_k e_k^2`` [m^2 s]."""
     e = _series(error, "error")
     return float(_dt(dt) * np.sum(e * e))
 
 
-def itae(time: Sequence[float], error: Sequence[float], dt: float) -> float:
+def itae(time: ArrayLike, error: ArrayLike, dt: float) -> float:
     """Integral of the time-weighted absolute error ``integral t |e| dt ~ dt sum_k t_k
     |e_k|`` [m s^2]: late errors weigh more, so it rewards settling."""
     t, e = _series(time, "time"), _series(error, "error")
@@ -101,7 +105,7 @@ def itae(time: Sequence[float], error: Sequence[float], dt: float) -> float:
     return float(_dt(dt) * np.sum(t * np.abs(e)))
 
 
-def control_effort(command: Sequence[Sequence[float]], dt: float) -> float:
+def control_effort(command: ArrayLike, dt: float) -> float:
     """Control effort ``integral (u_ref^2 + omega_ref^2) dt = dt sum_k (u_ref_k^2 +
     omega_ref_k^2)`` (exact for commands held over each period). Mixed units: m^2/s for
     the speed part plus rad^2/s for the yaw-rate part, as in the paper's plain sum."""
@@ -109,7 +113,7 @@ def control_effort(command: Sequence[Sequence[float]], dt: float) -> float:
     return float(_dt(dt) * np.sum(c * c))
 
 
-def total_variation(command: Sequence[Sequence[float]]) -> float:
+def total_variation(command: ArrayLike) -> float:
     """Command smoothness as total variation ``sum_{k=2}^{T} (|u_ref_k - u_ref_{k-1}| +
     |omega_ref_k - omega_ref_{k-1}|)`` [m/s + rad/s]: 0 for constant commands, larger for
     chattering ones. The jump from rest to the first command is not counted (it is the
@@ -118,7 +122,7 @@ def total_variation(command: Sequence[Sequence[float]]) -> float:
     return float(np.sum(np.abs(np.diff(c, axis=0))))
 
 
-def fraction_within(error: Sequence[float], tolerance: float = DEFAULT_TOLERANCE_M) -> float:
+def fraction_within(error: ArrayLike, tolerance: float = DEFAULT_TOLERANCE_M) -> float:
     """Fraction of the run's samples with ``|e_k| <= tolerance`` (default 2.5 cm), i.e. the
     fraction of time inside the band (each sample stands for one period dt)."""
     tol = float(tolerance)
@@ -127,7 +131,7 @@ def fraction_within(error: Sequence[float], tolerance: float = DEFAULT_TOLERANCE
     return float(np.mean(np.abs(_series(error, "error")) <= tol))
 
 
-def settled_rms(error: Sequence[float]) -> float:
+def settled_rms(error: ArrayLike) -> float:
     """RMS error over the second half of the run, samples ``k > floor(T/2)`` (the last
     ``ceil(T/2)``): what remains once start transients and adaptation have settled."""
     e = _series(error, "error")
@@ -135,9 +139,9 @@ def settled_rms(error: Sequence[float]) -> float:
 
 
 def summarize(
-    time: Sequence[float],
-    error: Sequence[float],
-    command: Sequence[Sequence[float]],
+    time: ArrayLike,
+    error: ArrayLike,
+    command: ArrayLike,
     dt: float,
     terminated: bool = False,
     tolerance: float = DEFAULT_TOLERANCE_M,
@@ -167,7 +171,7 @@ def summarize(
     }
 
 
-def mean_std(values: Sequence[float]) -> tuple[float, float]:
+def mean_std(values: ArrayLike) -> tuple[float, float]:
     """Mean and population standard deviation (ddof = 0) of a sample, e.g. one metric over
     seeds; the standard deviation of a single value is 0."""
     v = _series(values, "values")
@@ -197,7 +201,7 @@ ROWCROP_METRIC_INFO: dict[str, tuple[str, str]] = {
 entries ``lateral_rms_row0``, ``lateral_rms_row1``, ... for each row of the field)."""
 
 
-def _rows_series(row: Any, lateral_error: Any) -> tuple[np.ndarray, np.ndarray]:
+def _rows_series(row: ArrayLike, lateral_error: ArrayLike) -> tuple[NDArray[np.int64], FloatArray]:
     r = _series(row, "row")
     e = _series(lateral_error, "lateral_error")
     if r.shape != e.shape:
@@ -208,7 +212,7 @@ def _rows_series(row: Any, lateral_error: Any) -> tuple[np.ndarray, np.ndarray]:
     return r.astype(np.int64), e
 
 
-def lateral_per_row(row: Any, lateral_error: Any, n_rows: int) -> np.ndarray:
+def lateral_per_row(row: ArrayLike, lateral_error: ArrayLike, n_rows: int) -> FloatArray:
     """RMS lateral error [m] inside each of rows ``0..n_rows-1`` ``(n_rows,)``: over the
     samples with ``row_k == i``; NaN for a row without samples (not reached)."""
     r, e = _rows_series(row, lateral_error)
@@ -223,8 +227,8 @@ def lateral_per_row(row: Any, lateral_error: Any, n_rows: int) -> np.ndarray:
 
 
 def rowcrop_summary(
-    row: Any,
-    lateral_error: Any,
+    row: ArrayLike,
+    lateral_error: ArrayLike,
     weeds_total: float,
     weeds_treated: float,
     weeds_passed: float,
@@ -272,7 +276,7 @@ def rowcrop_summary(
     return out
 
 
-def nan_mean_std(values: Sequence[float]) -> tuple[float, float]:
+def nan_mean_std(values: ArrayLike) -> tuple[float, float]:
     """Mean and population standard deviation over the finite values (e.g. the completion
     time of the runs that finished); ``(nan, nan)`` if there is none."""
     v = np.asarray(values, dtype=np.float64).reshape(-1)

@@ -10,11 +10,13 @@ no number is drawn, so the episodes of a seed are those of a fixed plant.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
+
+from rowbot_env._typing import FloatArray
 
 from rowbot_env.dynamics import substeps_for, theta_checked
 from rowbot_env.model import RobotModel, resolve_theta
@@ -51,13 +53,13 @@ class PlantDistribution:
     def as_config(self) -> dict[str, Any]:
         return dict(self.config)
 
-    def sample(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def sample(self, rng: np.random.Generator) -> tuple[FloatArray, FloatArray, FloatArray]:
         """``(theta (6,), accel_limit (2,), disturbance (5,))`` of one episode
         (:meth:`sample_block` of one generator)."""
         block = self.sample_block([rng])[:, 0]
         return block[0:6], block[6:8], block[8:13]
 
-    def sample_block(self, rngs: Sequence[np.random.Generator]) -> np.ndarray:
+    def sample_block(self, rngs: Sequence[np.random.Generator]) -> FloatArray:
         """The plants of one episode per generator, as the ``(13, n)`` block of
         :meth:`rowbot_env.dynamics.Plant.write` (theta, accel_limit, disturbance rows).
 
@@ -88,14 +90,18 @@ class PlantDistribution:
             theta = theta * (1.0 + spread * (2.0 * r_theta - 1.0))
         block[0:6] = theta.T if theta.ndim == 2 else theta[:, None]
         block[6:8] = accels[accel_pick].T if pick_accel else accels[0][:, None]
-        block[8:13] = 0.0 if r_delta is None else (
-            low + (self.disturbance_high - low) * r_delta).T
+        if r_delta is None:
+            block[8:13] = 0.0
+        else:
+            high = self.disturbance_high
+            assert low is not None and high is not None  # set together, with r_delta
+            block[8:13] = (low + (high - low) * r_delta).T
         return block
 
 
 def plant_distribution(model: RobotModel, *, dynamics: str | None, dt: float,
-                       theta_choices: Any, theta_spread: Any, dynamics_choices: Any,
-                       disturbance_range: Any,
+                       theta_choices: object, theta_spread: object, dynamics_choices: object,
+                       disturbance_range: object,
                        presets: dict[str, tuple[float, float] | None]) -> PlantDistribution:
     """Check the randomisation keywords of a task and resolve them (``ValueError``
     naming the keyword for a bad one). Every plant the options can draw is checked
@@ -136,13 +142,15 @@ def plant_distribution(model: RobotModel, *, dynamics: str | None, dt: float,
                              f"{sorted(presets)}, got {dynamics_choices!r}")
         accels = np.array([presets[choice(f"dynamics_choices[{i}]", d, list(presets))]
                            or NO_LIMIT for i, d in enumerate(dynamics_choices)])
-    low = high = None
+    low: FloatArray | None = None
+    high: FloatArray | None = None
     if disturbance_range is not None:
-        try:
-            low, high = (np.asarray(v, dtype=np.float64) for v in disturbance_range)
+        try:  # a TypeError for a value that is not iterable
+            low, high = (np.asarray(v, dtype=np.float64)
+                         for v in cast(Iterable[object], disturbance_range))
         except (TypeError, ValueError):
             low = None
-        if (low is None or low.shape != (5,) or high.shape != (5,)
+        if (low is None or high is None or low.shape != (5,) or high.shape != (5,)
                 or not np.all(np.isfinite(low)) or not np.all(np.isfinite(high))
                 or np.any(low > high) or low[2] != 0.0 or high[2] != 0.0):
             raise ValueError(

@@ -9,8 +9,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from rowbot_env.field import CropField
 
 REFERENCE_COLOR = (170, 170, 170)
 PATH_COLOR = (31, 119, 180)
@@ -113,7 +117,7 @@ NOZZLE_COLOR = (148, 103, 189)
 
 
 def draw_field_scene(
-    field: object,
+    field: CropField,
     route: np.ndarray,
     travelled_path: Sequence[Sequence[float]],
     state: Sequence[float],
@@ -129,7 +133,7 @@ def draw_field_scene(
     crop rows, the weeds (grey ahead, green treated, red missed), the route, the
     travelled path of h, the robot (axle, wheels ``track_width`` apart, heading) with its
     nozzle array (``nozzle_width`` across at h), and a 1 m scale bar."""
-    lines = field.row_lines()  # type: ignore[attr-defined]  (R, 2, 2)
+    lines = field.row_lines()  # (R, 2, 2)
     corners = np.concatenate([lines.reshape(-1, 2), np.asarray(route).reshape(-1, 2)])
     margin = 0.5
     bounds = (corners[:, 0].min() - margin, corners[:, 0].max() + margin,

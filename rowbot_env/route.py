@@ -50,11 +50,14 @@ from __future__ import annotations
 import math
 from bisect import bisect_right
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
+from rowbot_env._typing import FloatArray
+
 from rowbot_env.field import CropField
-from rowbot_env.trajectories import Components, Trajectory
+from rowbot_env.trajectories import ComponentsOf, ScalarComponents, Trajectory
 from rowbot_env.turns import GL_NODES, Piece, advance, integrate, quarter_tangent, turn_pieces
 from rowbot_env.validation import choice, positive_float
 
@@ -320,15 +323,15 @@ class RowRoute(Trajectory):
         sig = s - self._s0[j]
         k0, dk = self._k0[j], self._dk[j]
         x, y = integrate(self._x0[j], self._y0[j], self._th0[j], k0, dk, sig)
-        return x, y, self._th0[j] + sig * (k0 + dk * sig / 2.0), k0 + dk * sig
+        return cast(FloatArray, x), cast(FloatArray, y), self._th0[j] + sig * (k0 + dk * sig / 2.0), k0 + dk * sig
 
-    def evaluate(self, t: np.ndarray) -> Components:
+    def evaluate(self, t: np.ndarray) -> ComponentsOf[FloatArray]:
         s, sd, sdd = self.progress(t)
         x, y, th, k = self.geometry(s)
         c, sn = np.cos(th), np.sin(th)
         return (x, y, c * sd, sn * sd, c * sdd - sn * k * sd * sd, sn * sdd + c * k * sd * sd)
 
-    def evaluate_scalar(self, t: float) -> Components:
+    def evaluate_scalar(self, t: float) -> ScalarComponents:
         """:meth:`evaluate` at one time, as Python floats (the same formulas in ``math``)."""
         L, t = self._lists, float(t)
         tc = min(max(t, 0.0), self.duration_s)

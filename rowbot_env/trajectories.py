@@ -14,15 +14,24 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
 from rowbot_env._ops import NUMPY, SCALAR
+from rowbot_env._typing import Backend, FloatArray, R, Real
 from rowbot_env.validation import float_vector, positive_float, real_array
 
-Components = tuple[Any, Any, Any, Any, Any, Any]
-"""``(x, y, vx, vy, ax, ay)``, each a float or an array shaped like ``t``."""
+Components = tuple[Real, Real, Real, Real, Real, Real]
+"""``(x, y, vx, vy, ax, ay)``, each a float or a float64 array shaped like ``t``."""
+ScalarComponents = tuple[float, float, float, float, float, float]
+"""``(x, y, vx, vy, ax, ay)`` at one time, as Python floats."""
+ComponentsOf = tuple[R, R, R, R, R, R]
+"""``(x, y, vx, vy, ax, ay)`` of the kind of ``t``: ``ComponentsOf[float]`` for a float,
+``ComponentsOf[FloatArray]`` for an array."""
+
+_SCALAR = cast(Backend[float], SCALAR)
+_NUMPY = cast(Backend[FloatArray], NUMPY)
 
 
 class Trajectory:
@@ -38,11 +47,12 @@ class Trajectory:
         """Return ``(x, y, vx, vy, ax, ay)`` at times ``t`` [s] (a NumPy array)."""
         raise NotImplementedError
 
-    def evaluate_scalar(self, t: float) -> Components:
+    def evaluate_scalar(self, t: float) -> ScalarComponents:
         """:meth:`evaluate` at one time, as Python floats."""
-        return tuple(float(v) for v in self.evaluate(np.asarray(t, dtype=np.float64)))
+        x, y, vx, vy, ax, ay = (float(v) for v in self.evaluate(np.asarray(t, dtype=np.float64)))
+        return x, y, vx, vy, ax, ay
 
-    def sample(self, t: float | np.ndarray) -> np.ndarray:
+    def sample(self, t: float | np.ndarray) -> FloatArray:
         """Position, velocity and acceleration as an array of shape ``t.shape + (3, 2)``."""
         t = np.asarray(t, dtype=np.float64)
         x, y, vx, vy, ax, ay = (np.broadcast_to(v, t.shape) for v in self.evaluate(t))
@@ -63,14 +73,14 @@ class Trajectory:
 class _AnalyticTrajectory(Trajectory):
     """A trajectory whose formulas are written once against an elementwise back-end."""
 
-    def _evaluate(self, t: Any, ops: Any) -> Components:
+    def _evaluate(self, t: R, ops: Backend[R]) -> ComponentsOf[R]:
         raise NotImplementedError
 
-    def evaluate(self, t: np.ndarray) -> Components:
-        return self._evaluate(np.asarray(t, dtype=np.float64), NUMPY)
+    def evaluate(self, t: np.ndarray) -> ComponentsOf[FloatArray]:
+        return self._evaluate(np.asarray(t, dtype=np.float64), _NUMPY)
 
-    def evaluate_scalar(self, t: float) -> Components:
-        return self._evaluate(float(t), SCALAR)
+    def evaluate_scalar(self, t: float) -> ScalarComponents:
+        return self._evaluate(float(t), _SCALAR)
 
 
 class FigureEight(_AnalyticTrajectory):
@@ -89,7 +99,7 @@ class FigureEight(_AnalyticTrajectory):
         self.omega_e = positive_float("omega_e", omega_e)
         self.period_s = 2.0 * math.pi / self.omega_e
 
-    def _evaluate(self, t: Any, ops: Any) -> Components:
+    def _evaluate(self, t: R, ops: Backend[R]) -> ComponentsOf[R]:
         r, w = self.r_e, self.omega_e
         s2, c2 = ops.sin(2.0 * w * t), ops.cos(2.0 * w * t)
         s1, c1 = ops.sin(w * t), ops.cos(w * t)
@@ -122,7 +132,7 @@ class Circle(_AnalyticTrajectory):
         self.angular_speed = w
         self.period_s = 2.0 * math.pi / abs(w)
 
-    def _evaluate(self, t: Any, ops: Any) -> Components:
+    def _evaluate(self, t: R, ops: Backend[R]) -> ComponentsOf[R]:
         r, w = self.radius, self.angular_speed
         s, c = ops.sin(w * t), ops.cos(w * t)
         return (r * s, r * (1.0 - c), r * w * c, r * w * s, -r * w * w * s, r * w * w * c)
@@ -144,7 +154,7 @@ class StraightLine(_AnalyticTrajectory):
         self.heading = float_vector("heading", [heading], 1)[0]
         self.start = float_vector("start", start, 2)
 
-    def _evaluate(self, t: Any, ops: Any) -> Components:
+    def _evaluate(self, t: R, ops: Backend[R]) -> ComponentsOf[R]:
         vx = self.speed * math.cos(self.heading)
         vy = self.speed * math.sin(self.heading)
         zero = 0.0 * t
@@ -210,7 +220,7 @@ class Waypoints(Trajectory):
         b = slope - h * (2 * M[:-1] + M[1:]) / 6
         return np.stack([y[:-1], b, M[:-1] / 2, (M[1:] - M[:-1]) / (6 * h)], axis=-1)
 
-    def evaluate(self, t: np.ndarray) -> Components:
+    def evaluate(self, t: np.ndarray) -> ComponentsOf[FloatArray]:
         t = np.asarray(t, dtype=np.float64)
         tc = np.clip(t, 0.0, self.duration_s)
         i = np.clip(np.searchsorted(self.knots, tc, side="right") - 1, 0, len(self.knots) - 2)

@@ -9,9 +9,10 @@ next row to the left (+y).
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import numpy as np
+
+from rowbot_env._typing import Real
 
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(24)
 _NODES, _WEIGHTS = (_GL_X + 1.0) / 2.0, _GL_W / 2.0
@@ -22,9 +23,11 @@ Piece = tuple[float, float, float]
 """``(length [m], kappa_0 [1/m], kappa_1 [1/m])``: curvature linear in arc length."""
 
 
-def integrate(x0: Any, y0: Any, th0: Any, k0: Any, dk: Any, sigma: Any) -> tuple[Any, Any]:
+def integrate(x0: Real, y0: Real, th0: Real, k0: Real, dk: Real,
+              sigma: Real) -> tuple[Real, Real]:
     """Position after arc length ``sigma`` from ``(x0, y0)`` with heading ``th0`` and
-    curvature ``k0 + dk s`` (arrays broadcast), by Gauss-Legendre quadrature."""
+    curvature ``k0 + dk s`` (arrays broadcast), by Gauss-Legendre quadrature: float64
+    arrays of the broadcast shape (NumPy floats for float arguments)."""
     tau = np.asarray(sigma)[..., None] * _NODES
     th = np.asarray(th0)[..., None] + tau * (np.asarray(k0)[..., None]
                                              + np.asarray(dk)[..., None] * tau / 2.0)

@@ -1,0 +1,42 @@
+"""Type aliases for annotations (nothing here runs at simulation time).
+
+``FloatArray`` is a float64 NumPy array of any shape. ``Real`` is the type of the values
+that formulas written once for both back-ends of :mod:`rowbot_env._ops` take and give:
+a Python float for one robot (``SCALAR``), a float64 array for a batch (``NUMPY``).
+Where one call keeps the kind it is given, use the constrained ``TypeVar`` ``R``
+(a float in, a float out; an array in, an array out).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Protocol, TypeAlias, TypeVar, Union
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray: TypeAlias = NDArray[np.float64]
+"""A float64 array of any shape."""
+
+Real: TypeAlias = Union[float, FloatArray]
+"""A Python float or a float64 array (elementwise formulas written once for both)."""
+
+R = TypeVar("R", float, FloatArray)
+"""A float or a float64 array, the same kind in and out."""
+
+
+class Backend(Protocol[R]):
+    """What a back-end of :mod:`rowbot_env._ops` gives a formula written once: elementwise
+    functions on one kind of value (``SCALAR``: ``Backend[float]``, ``NUMPY``:
+    ``Backend[FloatArray]``). ``cos_sin`` is left out: its result differs by kind (a
+    pair of floats, a ``(2, n)`` array)."""
+
+    name: str
+    sin: Callable[[R], R]
+    cos: Callable[[R], R]
+    tanh: Callable[[R], R]
+    exp: Callable[[R], R]
+    sqrt: Callable[[R], R]
+    atan2: Callable[[R, R], R]
+    clip: Callable[[R, float, float], R]
+    constant: Callable[[float], R]
