@@ -27,7 +27,7 @@ This package imports only numpy, gymnasium and rowbot_env.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from baselines.adaptive_dynamic import AdaptiveDynamicController
 from baselines.base import BaselineController, ControllerContext, controller_context
@@ -44,8 +44,11 @@ CONTROLLERS: dict[str, type[BaselineController]] = {
 }
 """The baselines by name."""
 
+if TYPE_CHECKING:
+    from baselines.base import EnvLike
 
-def make(name: str, env: Any, **gains: Any) -> BaselineController:
+
+def make(name: str, env: EnvLike, **gains: Any) -> BaselineController:
     """Build the baseline ``name`` for ``env`` (a gym ``Env``, possibly wrapped, a
     Gymnasium ``VectorEnv``, a Stable-Baselines3 ``VecEnv`` or a
     :class:`ControllerContext`) with ``gains`` overriding its defaults.

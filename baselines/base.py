@@ -11,12 +11,13 @@ on the true state or the true theta in ``info``.
 from __future__ import annotations
 
 import inspect
-from collections.abc import Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Protocol, TypeVar, Union, cast
 
 import gymnasium as gym
 import numpy as np
+from numpy.typing import ArrayLike
 
 from rowbot_env.observation import BASE_FIELDS, ObservationLayout
 from rowbot_env.validation import float_vector, positive_float
@@ -25,6 +26,22 @@ Fields = Mapping[str, np.ndarray]
 """The observation of a batch by field name, each of shape ``(n_envs, size)``, float64."""
 
 CONTEXT_ATTRIBUTES = ("dt", "a", "command_limit", "observation_layout")
+_T = TypeVar("_T")
+
+
+class AttributeSource(Protocol):
+    """A vector environment read through ``get_attr``: one value per sub-environment
+    (Gymnasium's ``SyncVectorEnv``/``AsyncVectorEnv``, a Stable-Baselines3 ``VecEnv``)."""
+
+    def get_attr(self, name: str, /) -> Sequence[Any]: ...
+
+
+class VecEnvLike(AttributeSource, Protocol):
+    """A Stable-Baselines3 ``VecEnv`` as :func:`controller_context` duck-types it (SB3 is
+    not imported): ``get_attr``, ``env_method`` and ``num_envs``."""
+
+    num_envs: int
+    env_method: Callable[..., Any]
 
 
 @dataclass(frozen=True)
@@ -58,20 +75,21 @@ class ControllerContext:
             raise ValueError(f"the observation layout lacks the fields {missing}")
 
 
-def _same_everywhere(name: str, values: Any) -> Any:
+def _same_everywhere(name: str, values: Iterable[_T]) -> _T:
     """The one value of a per-environment attribute list, or ``ValueError``."""
     values = list(values)
     if not values:
         raise ValueError(f"the vector environment returned no value for {name!r}")
-    key = (lambda v: (v.size, tuple(v.slices.items()))) if name == "observation_layout" \
-        else (lambda v: v)
+    key: Callable[[Any], object] = (  # an ObservationLayout compares by its slices
+        (lambda v: (v.size, tuple(v.slices.items()))) if name == "observation_layout"
+        else (lambda v: v))
     if any(key(v) != key(values[0]) for v in values[1:]):
         raise ValueError(f"the sub-environments differ in {name!r} ({values!r}); a baseline "
                          f"needs one configuration for the whole batch")
     return values[0]
 
 
-def _read_attributes(source: Any, getter: Any) -> dict[str, Any]:
+def _read_attributes(source: object, getter: Callable[[str], Any]) -> dict[str, Any]:
     try:
         return {name: getter(name) for name in CONTEXT_ATTRIBUTES}
     except AttributeError as err:
@@ -79,7 +97,11 @@ def _read_attributes(source: Any, getter: Any) -> dict[str, Any]:
                         f"is it a rowbot_env environment?") from None
 
 
-def controller_context(env: Any) -> ControllerContext:
+EnvLike = Union[ControllerContext, gym.Env, gym.vector.VectorEnv, VecEnvLike]
+"""What :func:`controller_context` reads a configuration from."""
+
+
+def controller_context(env: EnvLike) -> ControllerContext:
     """Extract the :class:`ControllerContext` from any of
 
     * a ``ControllerContext`` (returned as is);
@@ -98,7 +120,11 @@ def controller_context(env: Any) -> ControllerContext:
         if all(hasattr(base, name) for name in CONTEXT_ATTRIBUTES):
             values = _read_attributes(env, lambda name: getattr(base, name))
         else:
-            values = _read_attributes(env, lambda name: _same_everywhere(name, env.get_attr(name)))
+            # a VectorEnv whose sub-environments hold the attributes has get_attr (the
+            # base class declares none)
+            source = cast(AttributeSource, env)
+            values = _read_attributes(
+                env, lambda name: _same_everywhere(name, source.get_attr(name)))
     elif isinstance(env, gym.Env):
         values = _read_attributes(env, lambda name: getattr(env.unwrapped, name))
     elif hasattr(env, "get_attr") and hasattr(env, "env_method") and hasattr(env, "num_envs"):
@@ -112,7 +138,7 @@ def controller_context(env: Any) -> ControllerContext:
 
 
 # --------------------------------------------------------------------- batches
-def as_batch(observation: Any, layout: ObservationLayout) -> tuple[np.ndarray, bool]:
+def as_batch(observation: ArrayLike, layout: ObservationLayout) -> tuple[np.ndarray, bool]:
     """``observation`` as a float64 array ``(n_envs, obs_dim)`` and whether it was a single
     ``(obs_dim,)`` observation; ``ValueError`` for a wrong shape or a non-finite entry."""
     obs = np.asarray(observation, dtype=np.float64)
@@ -128,7 +154,7 @@ def as_batch(observation: Any, layout: ObservationLayout) -> tuple[np.ndarray, b
     return obs, single
 
 
-def episode_starts(episode_start: Any, n_envs: int) -> np.ndarray:
+def episode_starts(episode_start: ArrayLike | None, n_envs: int) -> np.ndarray:
     """``episode_start`` (``None``, a bool, or one bool per env) as a bool array
     ``(n_envs,)``; ``None`` means no env starts (a memory is still sized on first use)."""
     if episode_start is None:
@@ -150,7 +176,7 @@ class BatchMemory:
     value. Read and write them as ``memory["name"]``.
     """
 
-    def __init__(self, **initial: Any) -> None:
+    def __init__(self, **initial: ArrayLike) -> None:
         self._initial = {k: np.asarray(v, dtype=np.float64) for k, v in initial.items()}
         self._arrays: dict[str, np.ndarray] = {}
         self.n_envs = 0
@@ -182,14 +208,14 @@ class BatchMemory:
 
 
 # ----------------------------------------------------------------------- gains
-def positive_gain(name: str, value: Any) -> float:
+def positive_gain(name: str, value: object) -> float:
     """A gain that must be a finite float > 0 (``ValueError`` otherwise)."""
     if isinstance(value, bool):
         raise ValueError(f"{name} must be a finite number > 0, got {value!r}")  # noqa: TRY004
     return positive_float(name, value)
 
 
-def positive_gains(name: str, value: Any, length: int) -> np.ndarray:
+def positive_gains(name: str, value: ArrayLike, length: int) -> np.ndarray:
     """A scalar (used for all) or ``length`` gains, each finite and > 0, as an array."""
     if np.ndim(value) == 0:
         value = [positive_gain(name, value)] * length
@@ -223,7 +249,7 @@ class Component:
         return tuple(sorted(set(own)))
 
     @classmethod
-    def check_gains(cls, gains: Mapping[str, Any]) -> None:
+    def check_gains(cls, gains: Mapping[str, object]) -> None:
         """``TypeError`` naming the unknown gains and listing the valid ones."""
         unknown = sorted(set(gains) - set(cls.gain_names()))
         if unknown:

@@ -80,8 +80,8 @@ class DynamicController(BaselineController):
         # (it is eq. 14 plus the estimator of eq. 34).
         k_1: float = 8.0,  # scripts/tune_baselines.py: slow, episode RMS 0.0311 m
         k_2: float = 8.0,  # scripts/tune_baselines.py: 0.0311 m (k_1 = k_2 on the grid)
-        theta_hat: str | Sequence[float] = PAPER_THETA_HAT0,
-        **kinematic_gains: Any,
+        theta_hat: str | Sequence[float] | np.ndarray = PAPER_THETA_HAT0,
+        **kinematic_gains: float,
     ) -> None:
         super().__init__(context)
         self.kinematic = KinematicController(context, **self.with_part_defaults(kinematic_gains))

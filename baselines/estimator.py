@@ -50,9 +50,10 @@ controller by calling :meth:`ParameterEstimator.observe` with each observation.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from baselines.base import (
     BatchMemory,
@@ -67,6 +68,9 @@ from baselines.base import (
 )
 from baselines.dynamic import PAPER_THETA_HAT0
 from rowbot_env.model import resolve_theta
+
+if TYPE_CHECKING:
+    from baselines.base import EnvLike
 
 
 class ParameterEstimator(Component):
@@ -84,9 +88,9 @@ class ParameterEstimator(Component):
 
     def __init__(
         self,
-        context: Any,
+        context: EnvLike,
         *,
-        theta_hat: str | Sequence[float] = PAPER_THETA_HAT0,
+        theta_hat: str | Sequence[float] | np.ndarray = PAPER_THETA_HAT0,
         # scripts/tune_baselines.py (adaptive dynamic controller, slow), with the dynamic
         # controller's default gains (k = 3, l = 0.2, k_12 = 8): episode RMS 0.0305 m,
         # lap 2 0.0012 m, the best gamma there; no failure from seeds 0-39 of the study's
@@ -172,7 +176,8 @@ class ParameterEstimator(Component):
             mem["theta_hat"] = theta
         return mem["theta_hat"]
 
-    def observe(self, observation: np.ndarray, episode_start: Any = None) -> np.ndarray:
+    def observe(self, observation: ArrayLike,
+                episode_start: ArrayLike | None = None) -> np.ndarray:
         """Run beside any policy: feed each observation (``(obs_dim,)`` or
         ``(n_envs, obs_dim)``) with the policy's ``episode_start``; returns theta_hat
         ``(n_envs, 6)`` (``(6,)`` for a single observation)."""

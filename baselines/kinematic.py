@@ -11,7 +11,7 @@ with ``A^{-1}(psi) = [[cos psi, sin psi], [-sin psi / a, cos psi / a]]`` (eq. 7)
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Literal, overload
 
 import numpy as np
 
@@ -50,7 +50,15 @@ class KinematicController(BaselineController):
         self.k = np.array([positive_gain("k_x", k_x), positive_gain("k_y", k_y)])
         self.l = np.array([positive_gain("l_x", l_x), positive_gain("l_y", l_y)])
 
-    def reference(self, fields: Fields, derivative: bool = False) -> Any:
+    @overload
+    def reference(self, fields: Fields, derivative: Literal[False] = False) -> np.ndarray: ...
+
+    @overload
+    def reference(self, fields: Fields,
+                  derivative: Literal[True]) -> tuple[np.ndarray, np.ndarray]: ...
+
+    def reference(self, fields: Fields,
+                  derivative: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
         """``nu_ref^c`` of eq. 8, shape ``(n_envs, 2)``; with ``derivative`` also its time
         derivative ``d(nu_ref^c)/dt`` (eq. 13), computed analytically.
 

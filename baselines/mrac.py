@@ -176,8 +176,8 @@ class MRACController(BaselineController):
         alpha: float = 0.01,  # [1/s] "0 < alpha << 1" (eq. 56): a 100 s pull to the prior
         beta: float = 0.01,  # [1/s] "0 < beta << 1" (eq. 56)
         initial_gains: Sequence[float] | None = None,  # eq. 42 for theta_prior
-        theta_prior: str | Sequence[float] = PAPER_THETA_HAT0,
-        **kinematic_gains: Any,
+        theta_prior: str | Sequence[float] | np.ndarray = PAPER_THETA_HAT0,
+        **kinematic_gains: float,
     ) -> None:
         super().__init__(context)
         self.kinematic = KinematicController(context, **self.with_part_defaults(kinematic_gains))

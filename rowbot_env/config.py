@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -202,7 +202,7 @@ def resolve_config(defaults: dict[str, Any], overrides: dict[str, Any]) -> TaskC
         model=model,
         trajectory=trajectory,
         dt=dt,
-        command_limit=command_limit,  # type: ignore[arg-type]
+        command_limit=cast("tuple[float, float]", command_limit),  # checked: 2 floats
         dynamics=dynamics,
         max_error=max_error,
         episode_steps=episode_steps,

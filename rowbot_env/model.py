@@ -75,7 +75,8 @@ THETA_PRESETS: dict[str, tuple[float, float, float, float, float, float]] = {
 }
 
 
-def resolve_theta(theta: str | Sequence[float], name: str = "theta") -> tuple[float, ...]:
+def resolve_theta(theta: str | Sequence[float] | np.ndarray,
+                  name: str = "theta") -> tuple[float, ...]:
     """Return the 6 parameters theta1..theta6 of eq. 1 from a preset name or 6 numbers.
 
     Raises ``ValueError`` for an unknown preset, a wrong length, a non-finite entry,

@@ -5,18 +5,20 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Any
+from typing import SupportsFloat, cast
 
 import numpy as np
 
+from rowbot_env._typing import FloatArray
 
-def positive_float(name: str, value: Any, *, allow_zero: bool = False) -> float:
+
+def positive_float(name: str, value: object, *, allow_zero: bool = False) -> float:
     """Return ``value`` as a finite float > 0 (or >= 0), else raise ``ValueError``
     (a string or a bool is not a number here)."""
     if isinstance(value, (str, bytes, bool, np.bool_)):
         raise ValueError(f"{name} must be a real number, got {value!r}")
     try:
-        out = float(value)
+        out = float(cast(SupportsFloat, value))  # anything else raises TypeError
     except (TypeError, ValueError):
         raise ValueError(f"{name} must be a real number, got {value!r}") from None
     bound_ok = out >= 0.0 if allow_zero else out > 0.0
@@ -26,7 +28,7 @@ def positive_float(name: str, value: Any, *, allow_zero: bool = False) -> float:
     return out
 
 
-def integer(name: str, value: Any, low: int, high: int) -> int:
+def integer(name: str, value: object, low: int, high: int) -> int:
     """Return ``value`` as an int in ``[low, high]`` (NumPy integers too, not bools),
     else raise ``ValueError``."""
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
@@ -36,7 +38,7 @@ def integer(name: str, value: Any, low: int, high: int) -> int:
     return int(value)
 
 
-def real_array(name: str, value: Any, what: str) -> np.ndarray:
+def real_array(name: str, value: object, what: str) -> FloatArray:
     """``value`` as a float64 array if it holds only real numbers (ints, floats; not
     strings, bytes, bools, dicts or objects), else ``ValueError`` saying ``what`` is
     valid."""
@@ -51,7 +53,7 @@ def real_array(name: str, value: Any, what: str) -> np.ndarray:
     return arr.astype(np.float64, copy=False)
 
 
-def float_vector(name: str, value: Any, length: int) -> tuple[float, ...]:
+def float_vector(name: str, value: object, length: int) -> tuple[float, ...]:
     """Return ``value`` as a tuple of ``length`` finite floats, else raise ``ValueError``."""
     arr = real_array(name, value, f"{length} finite numbers")
     if arr.shape != (length,):
@@ -62,7 +64,7 @@ def float_vector(name: str, value: Any, length: int) -> tuple[float, ...]:
     return tuple(float(v) for v in arr)
 
 
-def choice(name: str, value: Any, valid: Sequence[str]) -> str:
+def choice(name: str, value: object, valid: Sequence[str]) -> str:
     """Return ``value`` if it is one of ``valid``, else raise ``ValueError`` listing them."""
     if not isinstance(value, str) or value not in valid:
         raise ValueError(f"{name} must be one of {sorted(valid)}, got {value!r}")
