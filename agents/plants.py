@@ -1,6 +1,6 @@
 """Randomised plants: the robots an agent is trained, validated and tested on.
 
-A :class:`Plant` is one robot and one start: θ of eq. 1, a dynamics preset, the spread of
+A :class:`PlantCase` is one robot and one start: θ of eq. 1, a dynamics preset, the spread of
 the start around the reference and the seed of the start. :func:`sample_plant` draws one
 around the paper's robot and the published sets of :data:`rowbot_env.THETA_PRESETS`
 (each θ_i times ``exp(N(0, spread))``), under the slow or the fast dynamics.
@@ -16,7 +16,7 @@ Three disjoint uses, with disjoint seeds:
 
 :class:`RandomPlant` gives each plant to the environment it wraps at run time:
 ``env.unwrapped.configure_plant(theta=..., dynamics=..., start_position_std=...)``
-(:meth:`rowbot_env.envs.tracking.TrackingEnv.configure_plant`) sets the core's plant
+(:meth:`rowbot_env.envs.tracking_env.TrackingEnv.configure_plant`) sets the core's plant
 and start spread and makes the environment the one ``gym.make`` builds with those
 keywords, so an agent sees the same numbers as in that environment, and ``info`` carries
 ``plant`` only at reset (from :class:`RandomPlant`), as there. An environment without
@@ -62,7 +62,7 @@ PLANT_SETS: dict[str, dict[str, int]] = {
 
 
 @dataclass(frozen=True)
-class Plant:
+class PlantCase:
     """One robot and one start.
 
     Attributes:
@@ -107,8 +107,8 @@ def sample_plant(rng: np.random.Generator, spread: float = DEFAULT_SPREAD,
                  bases: Sequence[str] = DEFAULT_BASES,
                  dynamics: Sequence[str] = DEFAULT_DYNAMICS,
                  start_position_std: Sequence[float] = DEFAULT_START_STD,
-                 seed: int | None = None) -> Plant:
-    """Draw one :class:`Plant` from ``rng``: a base preset of ``bases``, θ_i = θ_i,base ·
+                 seed: int | None = None) -> PlantCase:
+    """Draw one :class:`PlantCase` from ``rng``: a base preset of ``bases``, θ_i = θ_i,base ·
     exp(N(0, ``spread``)), a preset of ``dynamics``, a start spread uniform in
     ``start_position_std`` = (low, high) and a start seed (``seed``, else drawn below
     :data:`MAX_TRAINING_SEED`)."""
@@ -126,11 +126,11 @@ def sample_plant(rng: np.random.Generator, spread: float = DEFAULT_SPREAD,
     dyn = dynamics[int(rng.integers(len(dynamics)))]
     std = float(rng.uniform(low, high))
     start_seed = int(rng.integers(MAX_TRAINING_SEED)) if seed is None else int(seed)
-    return Plant(tuple(float(round(v, 6)) for v in theta), dyn, round(std, 4), start_seed,
+    return PlantCase(tuple(float(round(v, 6)) for v in theta), dyn, round(std, 4), start_seed,
                  base)
 
 
-def plant_set(name: str) -> list[Plant]:
+def plant_set(name: str) -> list[PlantCase]:
     """The fixed plant set ``name`` of :data:`PLANT_SETS`: the same plants and starts on
     every machine and for every policy. Plants alternate between the slow (even index)
     and the fast (odd index) dynamics, so each set holds as many of both."""
@@ -161,7 +161,7 @@ class RandomPlant(gym.Wrapper):
         env: an environment from ``gym.make`` of a rowbot-env task.
         spread, bases, dynamics, start_position_std: the distribution of
             :func:`sample_plant` (used when ``plants`` is ``None``).
-        plants: the name of a fixed set of :data:`PLANT_SETS` or a list of :class:`Plant`:
+        plants: the name of a fixed set of :data:`PLANT_SETS` or a list of :class:`PlantCase`:
             the k-th reset runs plant ``k mod len(plants)`` from its own start seed
             (evaluation), ignoring the seed passed to ``reset``.
         index, stride: with ``plants``, the plant of the first reset and the step between
@@ -179,7 +179,7 @@ class RandomPlant(gym.Wrapper):
                  bases: Sequence[str] = DEFAULT_BASES,
                  dynamics: Sequence[str] = DEFAULT_DYNAMICS,
                  start_position_std: Sequence[float] = DEFAULT_START_STD,
-                 plants: str | Sequence[Plant] | None = None, index: int = 0,
+                 plants: str | Sequence[PlantCase] | None = None, index: int = 0,
                  stride: int = 1) -> None:
         super().__init__(env)
         if env.spec is None:
@@ -187,20 +187,20 @@ class RandomPlant(gym.Wrapper):
         self._env_id = env.spec.id
         self._kwargs = {k: v for k, v in (env.spec.kwargs or {}).items()
                         if k not in ("theta", "dynamics", "accel_limit", "start_position_std")}
-        self._sampler: Callable[[np.random.Generator], Plant] = lambda rng: sample_plant(
+        self._sampler: Callable[[np.random.Generator], PlantCase] = lambda rng: sample_plant(
             rng, spread, bases, dynamics, start_position_std)
         self._sampler(np.random.default_rng(0))  # check the arguments now
         self.plants = plant_set(plants) if isinstance(plants, str) else \
             (None if plants is None else list(plants))
         if self.plants is not None and not self.plants:
-            raise ValueError("plants must hold at least one Plant")
+            raise ValueError("plants must hold at least one PlantCase")
         for name, value in (("index", index), ("stride", stride)):
             if isinstance(value, bool) or not isinstance(value, int) or value < (name == "stride"):
                 raise ValueError(f"{name} must be an integer >= {int(name == 'stride')}, got "
                                  f"{value!r}")
         self._next, self._stride = index, stride
         self._rng: np.random.Generator | None = None
-        self.plant: Plant | None = None
+        self.plant: PlantCase | None = None
 
     def reset(self, *, seed: int | None = None,
               options: Mapping[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
@@ -226,7 +226,7 @@ class RandomPlant(gym.Wrapper):
 
 
 # --------------------------------------------------------------------- evaluation
-def evaluate_plants(policies: Mapping[str, Any], plants: str | Sequence[Plant] = "held_out",
+def evaluate_plants(policies: Mapping[str, Any], plants: str | Sequence[PlantCase] = "held_out",
                     task: str = "figure_eight", duration: float | None = None,
                     tolerance: float | None = None,
                     progress: Callable[[Any], None] | None = None) -> list[Any]:

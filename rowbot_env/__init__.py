@@ -6,12 +6,13 @@ Importing this package registers the environment ids (idempotently) and imports 
 torch nor matplotlib.
 """
 
-from rowbot_env.config import DYNAMICS_PRESETS, TaskConfig, figure_eight_config, resolve_config
-from rowbot_env.core import TrackingCore
-from rowbot_env.dynamics import Integrator, Plant, make_integrator
-from rowbot_env.envs.tracking import FigureEightEnv, TrackingEnv, episode_steps
-from rowbot_env.envs.vector import FigureEightVectorEnv, TrackingVectorEnv
-from rowbot_env.model import (
+from rowbot_env.simulation.config import DYNAMICS_PRESETS, TaskConfig, figure_eight_config, resolve_config
+from rowbot_env.simulation.core import TrackingCore
+from rowbot_env.simulation.dynamics import Integrator, Plant, make_integrator
+from rowbot_env.envs.tracking_env import TrackingEnv, episode_steps
+from rowbot_env.envs.vector_env import TrackingVectorEnv
+from rowbot_env.tasks.figure_eight.figure_eight_env import FigureEightEnv, FigureEightVectorEnv
+from rowbot_env.simulation.model import (
     COMMAND_NAMES,
     STATE_NAMES,
     THETA_PRESETS,
@@ -19,12 +20,12 @@ from rowbot_env.model import (
     resolve_theta,
     theta_from_physical,
 )
-from rowbot_env.observation import ObservationLayout
-from rowbot_env.envs.rowcrop import RowCropEnv, RowCropVectorEnv
-from rowbot_env.field import CropField
+from rowbot_env.simulation.observation import ObservationLayout
+from rowbot_env.tasks.row_crop.row_crop_env import RowCropEnv, RowCropVectorEnv
+from rowbot_env.tasks.row_crop.field import CropField
 from rowbot_env.registration import ENV_SPECS, FIGURE_EIGHT_ID, ROW_CROP_ID, register_envs
-from rowbot_env.route import RowRoute
-from rowbot_env.trajectories import (
+from rowbot_env.tasks.row_crop.route import RowRoute
+from rowbot_env.simulation.trajectories import (
     TRAJECTORIES,
     Circle,
     FigureEight,

@@ -14,18 +14,18 @@ ROW_CROP_ID = "RowBot/RowCrop-v0"
 
 ENV_SPECS: dict[str, dict] = {
     FIGURE_EIGHT_ID: {
-        "entry_point": "rowbot_env.envs.tracking:FigureEightEnv",
+        "entry_point": "rowbot_env.tasks.figure_eight.figure_eight_env:FigureEightEnv",
         # gym.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point"): N robots
-        # in one batched core (rowbot_env/envs/vector.py).
-        "vector_entry_point": "rowbot_env.envs.vector:FigureEightVectorEnv",
+        # in one batched core (rowbot_env/envs/vector_env.py).
+        "vector_entry_point": "rowbot_env.tasks.figure_eight.figure_eight_env:FigureEightVectorEnv",
         # No TimeLimit in the spec: the env truncates itself after its configuration's
         # ``episode_steps``, derived from the trajectory (two laps of eq. 57 at the
         # defaults: 2 * (2 pi / 0.3 s) / 0.05 s = 837.8 -> 838 steps). Gymnasium's
         # ``max_episode_steps=`` (a TimeLimit outside the env) can only shorten that.
     },
     ROW_CROP_ID: {
-        "entry_point": "rowbot_env.envs.rowcrop:RowCropEnv",
-        "vector_entry_point": "rowbot_env.envs.rowcrop:RowCropVectorEnv",
+        "entry_point": "rowbot_env.tasks.row_crop.row_crop_env:RowCropEnv",
+        "vector_entry_point": "rowbot_env.tasks.row_crop.row_crop_env:RowCropVectorEnv",
         # Truncation follows the route (its duration plus a margin), as above.
     },
 }

@@ -68,11 +68,17 @@ TARGETS = {
     "vector_sync": (">= 50x Sync", lambda r: r >= 50.0),
     "ppo": (">= 0.8x Pendulum PPO", lambda r: r >= 0.8),
     "import": ("< 1 s", lambda r: r < 1.0),
+    "rowcrop_vector": (">= 0.15x CartPole vector", lambda r: r >= 0.15),
+    "rowcrop_single": ("<= 3x CartPole's step time", lambda r: r <= 3.0),
+    "rowcrop_field": ("<= 0.3 s CPU", lambda r: r <= 0.3),
 }
+ROW_CROP_ID = rowbot_env.ROW_CROP_ID
+FIELD_CONTROLLER = "adaptive_dynamic"
+"""The baseline that drives the row-crop rows "driven by a baseline" (no resets)."""
 
 
 @dataclass(frozen=True)
-class Settings:
+class BenchSettings:
     """What to measure and for how long."""
 
     quick: bool
@@ -114,7 +120,7 @@ class Row:
         CartPole's, as the target is worded)."""
         if self.reference is None or self.reference == 0.0 or self.ours == 0.0:
             return None
-        if self.target == "single":
+        if self.target in ("single", "rowcrop_single"):
             return self.reference / self.ours
         return self.ours / self.reference
 
@@ -178,7 +184,7 @@ def vector_runner(venv: gym.vector.VectorEnv, env_steps: int, seed: int) -> Call
 
 
 # ------------------------------------------------------------------ (a) single env
-def bench_single(s: Settings) -> list[Row]:
+def bench_single(s: BenchSettings) -> list[Row]:
     ours = gym.make(ENV_ID)
     reference = gym.make(REFERENCE_ID)
     rates = best_rates([single_runner(ours, s.single_steps, s.seed),
@@ -225,7 +231,7 @@ def bench_import() -> list[Row]:
 
 
 # -------------------------------------------------------------------- (b) vector
-def bench_vector(s: Settings) -> list[Row]:
+def bench_vector(s: BenchSettings) -> list[Row]:
     rows = []
     for n in s.vector_sizes:
         # A different random theta per robot (the paper's robot +-30 % per component),
@@ -269,8 +275,118 @@ def bench_vector(s: Settings) -> list[Row]:
     return rows
 
 
+# ------------------------------------------------------------------ (b') row crop
+def cartpole_balance(obs: np.ndarray) -> np.ndarray:
+    """A CartPole policy that rarely fails (push toward the pole's lean, ahead of its
+    rate): the "driven by a baseline" reference, batched ``(N, 4)`` -> ``(N,)``."""
+    return (obs[:, 2] + 0.5 * obs[:, 3] > 0.0).astype(np.int64)
+
+
+class DrivenRunner:
+    """Steps a vector env with ``policy``'s actions, ``steps`` a round; a round returns
+    its work (env-steps) and leaves in :attr:`spent` the time spent in ``step`` alone
+    (the policy's own time is left out)."""
+
+    def __init__(self, venv: gym.vector.VectorEnv, policy: Callable[[np.ndarray], np.ndarray],
+                 steps: int, seed: int) -> None:
+        self.venv, self.policy, self.steps = venv, policy, steps
+        self.obs, _ = venv.reset(seed=seed)
+        self.spent = 0.0
+        self()  # warm up
+
+    def __call__(self) -> float:
+        step, obs, spent = self.venv.step, self.obs, 0.0
+        for _ in range(self.steps):
+            action = self.policy(obs)
+            start = time.perf_counter()
+            obs, *_ = step(action)
+            spent += time.perf_counter() - start
+        self.obs, self.spent = obs, spent
+        return float(self.steps * self.venv.num_envs)
+
+
+def best_step_rates(runners: Sequence[DrivenRunner], repeats: int) -> list[float]:
+    """:func:`best_rates` on the time each runner spent in ``step``."""
+    best = [0.0] * len(runners)
+    for _ in range(repeats):
+        for k, run in enumerate(runners):
+            work = run()
+            best[k] = max(best[k], work / run.spent)
+    return best
+
+
+def field_run_cpu_s(seed: int) -> tuple[float, int]:
+    """CPU seconds of one whole default-field run of the single row-crop env driven by
+    :data:`FIELD_CONTROLLER` (the controller included), after a warm-up run; and its
+    steps."""
+    from rowbot_baselines import make
+
+    env = gym.make(ROW_CROP_ID)
+    controller = make(FIELD_CONTROLLER, env)
+
+    def run() -> int:
+        obs, _ = env.reset(seed=seed)
+        controller.reset()
+        steps, done = 0, False
+        while not done:
+            action, _ = controller.predict(obs, episode_start=np.array([steps == 0]))
+            obs, _, terminated, truncated, _ = env.step(action)
+            steps += 1
+            done = terminated or truncated
+        return steps
+
+    run()
+    start = time.process_time()
+    steps = run()
+    spent = time.process_time() - start
+    env.close()
+    return spent, steps
+
+
+def bench_row_crop(s: BenchSettings) -> list[Row]:
+    """The row crop against CartPole-v1: native vector env at N = 1024 (random actions,
+    resets included; and driven by a baseline, no resets), the single env, one whole
+    default-field run."""
+    from rowbot_baselines import make
+
+    n = 64 if s.quick else 1024
+    steps = 10 if s.quick else max(10, s.vector_env_steps // n)
+    rows = []
+    crop = gym.make_vec(ROW_CROP_ID, num_envs=n, vectorization_mode="vector_entry_point")
+    cartpole = gym.make_vec(REFERENCE_ID, num_envs=n, vectorization_mode="vector_entry_point")
+    rates = best_rates([vector_runner(crop, n * steps, s.seed),
+                        vector_runner(cartpole, n * steps, s.seed)], s.repeats)
+    rows.append(Row("row crop", "native vector env, random actions (resets)", n, rates[0],
+                    f"{REFERENCE_ID} native vector env", rates[1],
+                    target="rowcrop_vector" if n == 1024 else None))
+    controller = make(FIELD_CONTROLLER, crop)
+    rates = best_step_rates([DrivenRunner(crop, lambda o: controller.predict(o)[0], steps, s.seed),
+                             DrivenRunner(cartpole, cartpole_balance, steps, s.seed)], s.repeats)
+    rows.append(Row("row crop", f"native vector env, driven by {FIELD_CONTROLLER} "
+                    "(step time only)", n, rates[0],
+                    f"{REFERENCE_ID} native vector env, balanced", rates[1],
+                    target="rowcrop_vector" if n == 1024 else None))
+    crop.close()
+    cartpole.close()
+    single = gym.make(ROW_CROP_ID)
+    reference = gym.make(REFERENCE_ID)
+    rates = best_rates([single_runner(single, s.single_steps, s.seed),
+                        single_runner(reference, s.single_steps, s.seed)], s.repeats)
+    rows.append(Row("row crop", "single env, gym.make step", 1, rates[0],
+                    f"{REFERENCE_ID} gym.make", rates[1], unit="steps/s",
+                    target="rowcrop_single",
+                    notes={"us_per_step": 1e6 / rates[0],
+                           "reference_us_per_step": 1e6 / rates[1]}))
+    if not s.quick:
+        cpu, field_steps = field_run_cpu_s(s.seed)
+        rows.append(Row("row crop", f"one default-field run, single env + {FIELD_CONTROLLER}"
+                        f" ({field_steps} steps)", 1, cpu, unit="s CPU",
+                        target="rowcrop_field"))
+    return rows
+
+
 # ------------------------------------------------------------------ (c) baselines
-def bench_baselines(s: Settings) -> tuple[list[Row], list[str]]:
+def bench_baselines(s: BenchSettings) -> tuple[list[Row], list[str]]:
     """``predict`` of every baseline on a batch of observations of the vector env."""
     try:
         import rowbot_baselines
@@ -304,7 +420,7 @@ def bench_baselines(s: Settings) -> tuple[list[Row], list[str]]:
 
 
 # ---------------------------------------------------------------------- (d) PPO
-def ppo_rate(make_env: Callable[[], Any], s: Settings) -> float:
+def ppo_rate(make_env: Callable[[], Any], s: BenchSettings) -> float:
     """Timesteps/s of ``PPO.learn`` (rollouts and updates) on the VecEnv ``make_env()``."""
     from stable_baselines3 import PPO
 
@@ -320,7 +436,7 @@ def ppo_rate(make_env: Callable[[], Any], s: Settings) -> float:
     return steps / elapsed
 
 
-def bench_ppo(s: Settings) -> list[Row]:
+def bench_ppo(s: BenchSettings) -> list[Row]:
     import torch
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import VecMonitor
@@ -384,7 +500,7 @@ def _fmt(value: float | None) -> str:
 
 
 def markdown(rows: Sequence[Row], missing: Sequence[str], info: dict[str, Any],
-             s: Settings, command: str) -> str:
+             s: BenchSettings, command: str) -> str:
     lines = [f"# rowbot-bench ({'quick' if s.quick else 'default'} setting)", "",
              (f"Machine: {info['cpu']}, {info['cores']} cores, {info['platform']}; Python "
               f"{info['python']}, NumPy {info['numpy']}, Gymnasium {info['gymnasium']}, "
@@ -421,7 +537,7 @@ def markdown(rows: Sequence[Row], missing: Sequence[str], info: dict[str, Any],
     return "\n".join(lines) + "\n"
 
 
-def parse_settings(argv: Sequence[str] | None) -> Settings:
+def parse_settings(argv: Sequence[str] | None) -> BenchSettings:
     p = argparse.ArgumentParser(prog="rowbot-bench", description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--quick", action="store_true", help="a small setting (seconds)")
@@ -432,7 +548,7 @@ def parse_settings(argv: Sequence[str] | None) -> Settings:
     p.add_argument("--torch-threads", type=int, default=1)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--skip", nargs="*", default=[],
-                   choices=["single", "import", "vector", "baselines", "ppo"],
+                   choices=["single", "import", "vector", "rowcrop", "baselines", "ppo"],
                    help="sections to leave out")
     p.add_argument("--out", default="results/bench.md",
                    help="Markdown table (the JSON goes beside it)")
@@ -463,7 +579,7 @@ def parse_settings(argv: Sequence[str] | None) -> Settings:
         base["ppo_timesteps"] = a.ppo_timesteps
     if a.torch_threads < 1:
         p.error("--torch-threads must be >= 1")
-    return Settings(quick=a.quick, torch_threads=a.torch_threads, seed=a.seed, out=a.out,
+    return BenchSettings(quick=a.quick, torch_threads=a.torch_threads, seed=a.seed, out=a.out,
                     skip=tuple(a.skip), **base)
 
 
@@ -477,6 +593,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "import": lambda: (bench_import(), []),
         "single": lambda: (bench_single(s), []),
         "vector": lambda: (bench_vector(s), []),
+        "rowcrop": lambda: (bench_row_crop(s), []),
         "baselines": lambda: bench_baselines(s),
         "ppo": lambda: (bench_ppo(s), []),
     }

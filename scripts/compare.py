@@ -288,7 +288,7 @@ def _pick(parser: argparse.ArgumentParser, kind: str, asked: Sequence[str] | Non
 
 
 @dataclass(frozen=True)
-class Settings:
+class StudySettings:
     """The study's settings. ``dynamics``, ``seeds``, ``duration`` are the command line's
     (``None``/empty: each task's plan decides); ``plans`` the resolved per-task ones."""
 
@@ -324,7 +324,7 @@ class Settings:
 
 
 def parse_settings(argv: Sequence[str] | None, controllers: Mapping[str, Controller]
-                   ) -> tuple[Settings, argparse.Namespace]:
+                   ) -> tuple[StudySettings, argparse.Namespace]:
     tasks = list(available_tasks())
     parser = build_parser(list(controllers), tasks)
     args = parser.parse_args(argv)
@@ -367,7 +367,7 @@ def parse_settings(argv: Sequence[str] | None, controllers: Mapping[str, Control
             seeds=tuple(dict.fromkeys(seeds)) or base.seeds,
             duration=duration if duration is not None else base.duration,
             env_kwargs=dict(base.env_kwargs))
-    settings = Settings(
+    settings = StudySettings(
         tasks=task_names,
         # --quick is a smoke run of the baselines: the learned agents (torch, more runs)
         # only when named with --controllers
@@ -504,7 +504,7 @@ def run_rows(records: Sequence[EpisodeRecord]) -> list[dict[str, Any]]:
 
 
 # ----------------------------------------------------------------------- figures
-def write_figures(records: Sequence[EpisodeRecord], settings: Settings,
+def write_figures(records: Sequence[EpisodeRecord], settings: StudySettings,
                   labels: Mapping[str, str], out: Path) -> list[Path]:
     from . import figures  # matplotlib is imported here only
 

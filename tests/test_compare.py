@@ -427,7 +427,7 @@ def test_disturbance_and_delay_reach_every_run(tmp_path):
     assert "actuator delay 2 period(s)" in report
     # RowCrop-v0 takes the disturbance too (its realities add to it)
     crop = [r for r in data["runs"] if r["task"] == "row_crop"]
-    assert crop and compare.Settings(
+    assert crop and compare.StudySettings(
         tasks=["row_crop"], controllers=[], dynamics=[], seeds=[], duration=None,
         tolerance=0.025, out="", figures=False, quick=False,
         disturbance=(0.01, 0, 0, 0, 0)).env_kwargs("row_crop")["disturbance"][0] == 0.01
@@ -450,7 +450,7 @@ def test_figures_show_what_the_findings_rest_on(monkeypatch, tmp_path):
     monkeypatch.setattr(plt, "close", lambda *a, **k: None)
     specs = {n: compare.BASELINES[n].spec() for n in compare.BASELINES}
     records = E.evaluate(specs, dynamics=["slow", "fast"], seeds=[0], duration=2.0)
-    settings = compare.Settings(tasks=["figure_eight"], controllers=list(specs),
+    settings = compare.StudySettings(tasks=["figure_eight"], controllers=list(specs),
                                 dynamics=["slow", "fast"], seeds=[0], duration=2.0,
                                 tolerance=0.025, out=str(tmp_path), figures=True, quick=True)
     labels = {n: c.label for n, c in compare.BASELINES.items()}

@@ -12,7 +12,7 @@ import pytest
 from gymnasium.vector import AutoresetMode
 
 from rowbot_env import FIGURE_EIGHT_ID
-from rowbot_env.core import RUNAWAY_LIMITS
+from rowbot_env.simulation.core import RUNAWAY_LIMITS
 
 # The repro of item 4: theta3, theta5 large make u and omega run away under this command.
 RUNAWAY = {"theta": [1.0, 0.015, -0.4, 0.53, 0.38, 0.76], "dynamics": "paper", "dt": 0.47,

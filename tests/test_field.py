@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from rowbot_env.field import CropField
+from rowbot_env.tasks.row_crop.field import CropField
 
 
 def test_defaults_are_virtual_maize_field_figures():
@@ -81,7 +81,7 @@ def test_core_modules_do_not_import_the_environments():
     import ast
     from pathlib import Path
 
-    root = Path(__file__).resolve().parents[1] / "rowbot_env"
+    root = Path(__file__).resolve().parents[1] / "rowbot_env" / "tasks" / "row_crop"
     for name in ("field.py", "route.py", "spray.py"):
         tree = ast.parse((root / name).read_text())
         imported = [n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)]

@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rowbot_env.model import THETA_PRESETS, RobotModel, resolve_theta, theta_from_physical
+from rowbot_env.simulation.model import THETA_PRESETS, RobotModel, resolve_theta, theta_from_physical
 
 PAPER = THETA_PRESETS["paper"]
 

@@ -26,7 +26,7 @@ COMMANDS = {"rowbot-compare": "rowbot_scripts.compare:main",
             "rowbot-bench": "rowbot_scripts.bench:main",
             "rowbot-train": "rowbot_agents.train:main"}
 SKIP_DIRS = {".git", ".venv", "build", "dist", "__pycache__", ".pytest_cache", ".ruff_cache",
-             "results", "logs"}
+             "results", "logs", ".mypy_cache", ".hypothesis"}
 
 
 def project_files(*suffixes: str) -> list[Path]:

@@ -14,7 +14,7 @@ import rowbot_env
 from rowbot_agents.evaluation import run_episode
 from rowbot_baselines.pure_pursuit import PurePursuitController
 from rowbot_env.metrics import rms
-from rowbot_env.route import RowRoute
+from rowbot_env.tasks.row_crop.route import RowRoute
 
 LAP = round(2 * math.pi / 0.3 / 0.05)  # 419 steps of 0.05 s: one lap of eq. 57
 

@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from rowbot_env.config import DYNAMICS_PRESETS
-from rowbot_env.field import CropField
-from rowbot_env.route import DriveLimits, RowRoute
+from rowbot_env.simulation.config import DYNAMICS_PRESETS
+from rowbot_env.tasks.row_crop.field import CropField
+from rowbot_env.tasks.row_crop.route import DriveLimits, RowRoute
 
 
 @pytest.fixture(scope="module")
@@ -162,7 +162,7 @@ def test_the_true_theta_dynamic_controller_follows_the_route_inside_the_limits(r
 
 @pytest.mark.parametrize("gap, pattern", [(0.75, "u"), (0.3, "omega"), (0.55, "omega")])
 def test_turns_land_on_the_next_row_heading_back(gap, pattern):
-    from rowbot_env.turns import advance, quarter_tangent, turn_pieces
+    from rowbot_env.tasks.row_crop.turns import advance, quarter_tangent, turn_pieces
 
     r, c = 0.25, 0.125
     pieces = turn_pieces(gap, r, c, pattern)[1]

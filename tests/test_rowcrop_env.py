@@ -23,14 +23,14 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 import rowbot_baselines
 import rowbot_env
 from rowbot_env import FIGURE_EIGHT_ID, ROW_CROP_ID
-from rowbot_env.render import (
+from rowbot_env.rendering.frames import (
     ROW_COLOR,
     SOIL_COLOR,
     WEED_AHEAD_COLOR,
     WEED_MISSED_COLOR,
     WEED_TREATED_COLOR,
 )
-from rowbot_env.rowcrop import PHYSICAL_FULL_TANK, box_inertia
+from rowbot_env.tasks.row_crop.realities import PHYSICAL_FULL_TANK, box_inertia
 
 PAPER_THETA = (1.0, 0.4, 0.2, 1.1, 0.2, 0.9)
 """The paper's simulated robot (sec. IV)."""
@@ -528,7 +528,7 @@ def test_a_robot_behind_the_route_still_sprays_the_row_ends(clean):
 
 
 def test_episode_length_follows_the_route_and_leaving_the_field_terminates():
-    from rowbot_env.envs.rowcrop import END_MARGIN_STEPS
+    from rowbot_env.tasks.row_crop.row_crop_env import END_MARGIN_STEPS
 
     for field in (None, SMALL, TINY, {"n_rows": 3, "length": 5.0, "spacing": 0.9}):
         u = gym.make(ROW_CROP_ID, field=field).unwrapped

@@ -19,7 +19,7 @@ import pytest
 from gymnasium.vector import AutoresetMode
 
 from rowbot_env import DYNAMICS_PRESETS, FIGURE_EIGHT_ID, THETA_PRESETS, RobotModel
-from rowbot_env.dynamics import STEP_ROWS, Plant, make_integrator
+from rowbot_env.simulation.dynamics import STEP_ROWS, Plant, make_integrator
 
 ROOT = Path(__file__).resolve().parents[1]
 DISTURBANCE = ([-0.02, -0.01, 0.0, -0.2, -0.3], [0.02, 0.01, 0.0, 0.2, 0.3])

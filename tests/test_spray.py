@@ -6,9 +6,9 @@ import math
 import numpy as np
 import pytest
 
-from rowbot_env.field import CropField
-from rowbot_env.route import RowRoute
-from rowbot_env.spray import CropDamage, NozzleArray, Weeds, hit_probability, scatter_weeds
+from rowbot_env.tasks.row_crop.field import CropField
+from rowbot_env.tasks.row_crop.route import RowRoute
+from rowbot_env.tasks.row_crop.spray import CropDamage, NozzleArray, Weeds, hit_probability, scatter_weeds
 
 FIELD = CropField()  # 4 rows of 10 m, 0.75 m apart
 W = 0.15  # array width [m]

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from rowbot_env.trajectories import (
+from rowbot_env.simulation.trajectories import (
     Circle,
     FigureEight,
     StraightLine,

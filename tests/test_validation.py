@@ -14,8 +14,8 @@ import pytest
 
 import rowbot_env
 from rowbot_env import FIGURE_EIGHT_ID, Waypoints
-from rowbot_env.config import OPEN_PATH_S
-from rowbot_env.dynamics import MAX_SUBSTEPS, Plant
+from rowbot_env.simulation.config import OPEN_PATH_S
+from rowbot_env.simulation.dynamics import MAX_SUBSTEPS, Plant
 
 VECTOR = {"vectorization_mode": "vector_entry_point"}
 

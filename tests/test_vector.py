@@ -12,8 +12,8 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 
 import rowbot_env
 from rowbot_env import ENV_SPECS, FIGURE_EIGHT_ID
-from rowbot_env.envs.tracking import FigureEightEnv
-from rowbot_env.envs.vector import FigureEightVectorEnv, TrackingVectorEnv
+from rowbot_env.envs.vector_env import TrackingVectorEnv
+from rowbot_env.tasks.figure_eight.figure_eight_env import FigureEightEnv, FigureEightVectorEnv
 
 SAME_STEP = {"autoreset_mode": AutoresetMode.SAME_STEP}
 MODES = [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP, AutoresetMode.DISABLED]

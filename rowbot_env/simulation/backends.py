@@ -6,7 +6,7 @@ robots, the vector environment); :data:`SCALAR` evaluates the *same source* on P
 floats, which is several times faster than NumPy for a single robot (NumPy pays about
 a microsecond of overhead per call on tiny arrays). There is one copy of every formula:
 only the back-end differs. (The integrator of eq. 1 binds its back-ends in
-:mod:`rowbot_env.dynamics`.)
+:mod:`rowbot_env.simulation.dynamics`.)
 """
 
 from __future__ import annotations

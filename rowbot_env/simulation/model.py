@@ -28,7 +28,7 @@ hold) and ``n`` sub-steps per period. ``n`` comes from the model's fastest time 
 the robotic wheelchair (theta2 = 0.0188 s) or the Khepera III integrate as accurately as
 the paper's slow robot.
 
-The formulas and the integrator live in :mod:`rowbot_env.dynamics`, written once.
+The formulas and the integrator live in :mod:`rowbot_env.simulation.dynamics`, written once.
 """
 
 from __future__ import annotations
@@ -39,7 +39,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rowbot_env.dynamics import (
+from rowbot_env.simulation.dynamics import (
     Plant,
     coefficients_of,
     _rates_numpy,  _rk4_numpy,
@@ -75,7 +75,8 @@ THETA_PRESETS: dict[str, tuple[float, float, float, float, float, float]] = {
 }
 
 
-def resolve_theta(theta: str | Sequence[float], name: str = "theta") -> tuple[float, ...]:
+def resolve_theta(theta: str | Sequence[float] | np.ndarray,
+                  name: str = "theta") -> tuple[float, ...]:
     """Return the 6 parameters theta1..theta6 of eq. 1 from a preset name or 6 numbers.
 
     Raises ``ValueError`` for an unknown preset, a wrong length, a non-finite entry,
@@ -140,8 +141,8 @@ def theta_from_physical(
 class RobotModel:
     """Eq. 1 with one robot's parameters, for direct use (tests, studies): the
     environments hold the same parameters as run-time arrays
-    (:class:`rowbot_env.dynamics.Plant`) and integrate with the same
-    :func:`rowbot_env.dynamics.rk4`.
+    (:class:`rowbot_env.simulation.dynamics.Plant`) and integrate with the same
+    :func:`rowbot_env.simulation.dynamics.rk4`.
 
     Arguments:
         theta: theta1..theta6 of eq. 1 (use :func:`resolve_theta` for presets).
@@ -181,7 +182,7 @@ class RobotModel:
 
     def substeps(self, dt: float) -> int:
         """Number of RK4 sub-steps for a control period ``dt`` [s]
-        (:func:`rowbot_env.dynamics.substeps_for`)."""
+        (:func:`rowbot_env.simulation.dynamics.substeps_for`)."""
         return int(substeps_for(np.array([self.theta]), dt)[0])
 
     def plant(self, num_robots: int, dt: float) -> Plant:

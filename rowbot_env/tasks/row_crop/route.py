@@ -1,6 +1,6 @@
 """The row-crop route: along each row centre, a headland turn into the next row, back.
 
-The route is a :class:`~rowbot_env.trajectories.Trajectory` for the point h (Fig. 2 of
+The route is a :class:`~rowbot_env.simulation.trajectories.Trajectory` for the point h (Fig. 2 of
 the paper, a = 0.10 m ahead of the wheel axle), so every baseline follows it unchanged.
 It is a path of segments parametrised by arc length s [m] (straight lines, clothoids and
 circular arcs, all written as "curvature linear in s") plus a speed profile s(t):
@@ -29,7 +29,7 @@ straight across the headland and a CC quarter turn.
   which field machines use when the gap is narrower than their turning circle (alpha < 0
   is a U-turn whose curvature dips between its parts, and is reported as ``"u"``).
 
-The turn geometry is in :mod:`rowbot_env.turns`.
+The turn geometry is in :mod:`rowbot_env.tasks.row_crop.turns`.
 
 **Default pattern**: U-turns into the neighbouring row. The default gap of 0.75 m fits a
 flat U-turn of radius 0.30 m (clothoid length 0.5 R), above the default minimum radius
@@ -50,12 +50,15 @@ from __future__ import annotations
 import math
 from bisect import bisect_right
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
-from rowbot_env.field import CropField
-from rowbot_env.trajectories import Components, Trajectory
-from rowbot_env.turns import GL_NODES, Piece, advance, integrate, quarter_tangent, turn_pieces
+from rowbot_env._typing import FloatArray
+
+from rowbot_env.tasks.row_crop.field import CropField
+from rowbot_env.simulation.trajectories import ComponentsOf, ScalarComponents, Trajectory
+from rowbot_env.tasks.row_crop.turns import GL_NODES, Piece, advance, integrate, quarter_tangent, turn_pieces
 from rowbot_env.validation import choice, positive_float
 
 # Command limits: the environments' default command_limit (|u_ref|, |omega_ref|).
@@ -118,7 +121,7 @@ def _ramp_length(v0: float, v1: float, accel: float) -> float:
 
 # --------------------------------------------------------------------- route
 class RowRoute(Trajectory):
-    """The route over a :class:`~rowbot_env.field.CropField`: rows 0, 1, ... in order,
+    """The route over a :class:`~rowbot_env.tasks.row_crop.field.CropField`: rows 0, 1, ... in order,
     row 0 from start to end, then alternating, with a headland turn between rows.
 
     Arguments:
@@ -320,15 +323,15 @@ class RowRoute(Trajectory):
         sig = s - self._s0[j]
         k0, dk = self._k0[j], self._dk[j]
         x, y = integrate(self._x0[j], self._y0[j], self._th0[j], k0, dk, sig)
-        return x, y, self._th0[j] + sig * (k0 + dk * sig / 2.0), k0 + dk * sig
+        return cast(FloatArray, x), cast(FloatArray, y), self._th0[j] + sig * (k0 + dk * sig / 2.0), k0 + dk * sig
 
-    def evaluate(self, t: np.ndarray) -> Components:
+    def evaluate(self, t: np.ndarray) -> ComponentsOf[FloatArray]:
         s, sd, sdd = self.progress(t)
         x, y, th, k = self.geometry(s)
         c, sn = np.cos(th), np.sin(th)
         return (x, y, c * sd, sn * sd, c * sdd - sn * k * sd * sd, sn * sdd + c * k * sd * sd)
 
-    def evaluate_scalar(self, t: float) -> Components:
+    def evaluate_scalar(self, t: float) -> ScalarComponents:
         """:meth:`evaluate` at one time, as Python floats (the same formulas in ``math``)."""
         L, t = self._lists, float(t)
         tc = min(max(t, 0.0), self.duration_s)

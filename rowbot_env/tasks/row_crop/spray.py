@@ -20,9 +20,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
-from rowbot_env.field import CropField
-from rowbot_env.route import DEFAULT_A
+from rowbot_env.tasks.row_crop.field import CropField
+from rowbot_env.tasks.row_crop.route import DEFAULT_A
 from rowbot_env.validation import positive_float
 
 DEFAULT_WEED_DENSITY = 50.0
@@ -61,8 +62,8 @@ class Weeds:
     lateral: np.ndarray
 
     @classmethod
-    def at(cls, field: CropField, row: Sequence[int], along: Sequence[float],
-           lateral: Sequence[float]) -> Weeds:
+    def at(cls, field: CropField, row: ArrayLike, along: ArrayLike,
+           lateral: ArrayLike) -> Weeds:
         """Hand-placed weeds: ``row`` index, ``along`` and ``lateral`` [m] in the field frame."""
         row_a = np.asarray(row, dtype=int).reshape(-1)
         along_a = np.asarray(along, dtype=np.float64).reshape(-1)
@@ -112,7 +113,7 @@ def scatter_weeds(
 
 
 def _kernels():  # the compiled row-crop kernels (imports Numba on first use)
-    from rowbot_env import rowcrop_kernels
+    from rowbot_env.tasks.row_crop import row_crop_kernels as rowcrop_kernels
 
     return rowcrop_kernels
 
@@ -140,7 +141,7 @@ class NozzleArray:
     Each robot's weeds are held sorted by row and along the row (``xy``, ``row``,
     ``passed``, ``treated`` ``(N, M)``, padded, ``valid`` marks the weeds), so a step tests
     only the weeds the array's line can have crossed
-    (:func:`rowbot_env.rowcrop_kernels.sweep_row`, compiled).
+    (:func:`rowbot_env.tasks.row_crop.row_crop_kernels.sweep_row`, compiled).
 
     Arguments:
         weeds: one :class:`Weeds` (N = 1) or one per robot.
@@ -186,13 +187,13 @@ class NozzleArray:
         self.treated[:] = False
         self.tally[:, :2] = 0
 
-    def set_weeds(self, index: Sequence[int], weeds: Sequence[Weeds]) -> None:
+    def set_weeds(self, index: ArrayLike, weeds: Sequence[Weeds]) -> None:
         """Give robots ``index`` new ``weeds`` (one :class:`Weeds` each), nothing passed
         or treated; the other robots keep theirs and their counts."""
-        index = np.asarray(index, dtype=np.intp).reshape(-1)
+        rows = np.asarray(index, dtype=np.intp).reshape(-1)
         self._widen(max([0, *(len(w) for w in weeds)]))
         pack = _kernels().pack_weeds
-        for i, w in zip(index, weeds):
+        for i, w in zip(rows, weeds):
             if len(w) and (w.row.min() < 0 or w.row.max() >= self.n_rows):
                 raise ValueError(f"weed rows must be in [0, {self.n_rows - 1}], got "
                                  f"{w.row.min()}..{w.row.max()}")
@@ -352,15 +353,15 @@ class CropDamage:
         self.events[:] = 0
         self._run(h, psi, None, False)
 
-    def reset_rows(self, index: Sequence[int], h: np.ndarray, psi: np.ndarray) -> None:
+    def reset_rows(self, index: ArrayLike, h: np.ndarray, psi: np.ndarray) -> None:
         """:meth:`reset` of robots ``index`` only (poses ``(k, 2)``, ``(k,)``)."""
-        index = np.asarray(index, dtype=np.intp).reshape(-1)
-        self.events[index] = 0
-        self._run(h, psi, index, False)
+        rows = np.asarray(index, dtype=np.intp).reshape(-1)
+        self.events[rows] = 0
+        self._run(h, psi, rows, False)
 
     def update(self, h: np.ndarray, psi: np.ndarray) -> np.ndarray:
         """Account for the step to pose (h, psi); returns the events of this step ``(N,)``
-        (:func:`rowbot_env.rowcrop_kernels.damage_step`, compiled)."""
+        (:func:`rowbot_env.tasks.row_crop.row_crop_kernels.damage_step`, compiled)."""
         if self._prev is None:
             self.reset(h, psi)
             return np.zeros(self.n_robots, dtype=int)

@@ -14,14 +14,14 @@ import numpy as np
 from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
-from rowbot_env.config import DYNAMICS_PRESETS, figure_eight_config, resolve_config
-from rowbot_env.core import SAFE_STATE, check_action
-from rowbot_env.envs.tracking import TaskAttributes, check_render_mode, check_reset_options
-from rowbot_env.envs.vector import TrackingVectorEnv
-from rowbot_env.observation import Field, ObservationLayout
-from rowbot_env.render import draw_field_scene
-from rowbot_env.route import DriveLimits
-from rowbot_env.rowcrop import RowCropState, build_spec, rowcrop_config
+from rowbot_env.simulation.config import DYNAMICS_PRESETS, figure_eight_config, resolve_config
+from rowbot_env.simulation.core import SAFE_STATE, check_action
+from rowbot_env.envs.tracking_env import TaskAttributes, check_render_mode, check_reset_options
+from rowbot_env.envs.vector_env import TrackingVectorEnv
+from rowbot_env.simulation.observation import Field, ObservationLayout
+from rowbot_env.rendering.frames import draw_field_scene
+from rowbot_env.tasks.row_crop.route import DriveLimits
+from rowbot_env.tasks.row_crop.realities import RowCropState, build_spec, rowcrop_config
 from rowbot_env.validation import float_vector
 
 ROWCROP_FIELDS = (
@@ -51,10 +51,10 @@ def rowcrop_defaults() -> dict[str, Any]:
 
 class RowCropVectorEnv(TrackingVectorEnv):
     """``RowBot/RowCrop-v0`` for N robots at once; see :class:`RowCropEnv` for the task
-    and :class:`rowbot_env.envs.vector.TrackingVectorEnv` for the vector API."""
+    and :class:`rowbot_env.envs.vector_env.TrackingVectorEnv` for the vector API."""
 
     def __init__(self, num_envs: int = 1, **kwargs: Any) -> None:
-        """The arguments of :class:`rowbot_env.envs.vector.TrackingVectorEnv`."""
+        """The arguments of :class:`rowbot_env.envs.vector_env.TrackingVectorEnv`."""
         super().__init__(num_envs, **kwargs)
         self.observation_layout = ObservationLayout(self.task.preview_steps, ROWCROP_FIELDS)
         self.single_observation_space = self.observation_layout.space()
@@ -74,6 +74,7 @@ class RowCropVectorEnv(TrackingVectorEnv):
         tracking = {k: v for k, v in cfg.items() if k in figure_eight_config()}
         base = resolve_config(figure_eight_config(), tracking)
         accel = base.model.accel_limit or DYNAMICS_PRESETS["slow"]
+        assert accel is not None  # the "slow" preset has limits
         u_max, omega_max = base.command_limit
         limits = DriveLimits(speed=u_max, yaw_rate=omega_max, accel=accel[0],
                              yaw_accel=accel[1], a=base.a)
@@ -92,7 +93,7 @@ class RowCropVectorEnv(TrackingVectorEnv):
 
     @property
     def route(self) -> Any:
-        """The route (:class:`rowbot_env.route.RowRoute`)."""
+        """The route (:class:`rowbot_env.tasks.row_crop.route.RowRoute`)."""
         return self.field_spec.route
 
     # ------------------------------------------------------------ task extensions
@@ -139,7 +140,7 @@ class RowCropVectorEnv(TrackingVectorEnv):
     def _task_observation(self, obs: np.ndarray) -> np.ndarray:
         """The observation from the measured pose (the RTK-GNSS errors on h and psi:
         position error, heading, preview points) with the row-crop fields appended
-        (:meth:`rowbot_env.rowcrop.RowCropState.observe`)."""
+        (:meth:`rowbot_env.tasks.row_crop.realities.RowCropState.observe`)."""
         out = self._observe(None)
         assert out is not None
         return out
@@ -184,11 +185,11 @@ class RowCropEnv(TaskAttributes, gym.Env[np.ndarray, np.ndarray]):
     of a field at a working speed, turns at the headland into the next row, and sprays
     weeds with a drop-on-demand nozzle array only slightly wider than the row, while it
     gets lighter as the tank empties (theta changes through eq. 2). The reference
-    h_d(t) is the route (:class:`rowbot_env.route.RowRoute`: row centre lines joined by
+    h_d(t) is the route (:class:`rowbot_env.tasks.row_crop.route.RowRoute`: row centre lines joined by
     continuous-curvature U-turns, speed lowered in the turns within the command and
     acceleration limits), so every tracking controller runs on it unchanged.
 
-    The field's realities are on by default (see :mod:`rowbot_env.rowcrop`): the tank
+    The field's realities are on by default (see :mod:`rowbot_env.tasks.row_crop.realities`): the tank
     (30 kg of 150 kg used over the route), a slow drift of delta_u, delta_omega and the
     lateral slip (eq. 3), bumps, and RTK-GNSS errors of about 1 cm and 5 mrad on the
     observation (never on the true state in ``info``). Set ``tank_kg``,
@@ -239,7 +240,7 @@ class RowCropEnv(TaskAttributes, gym.Env[np.ndarray, np.ndarray]):
     ## Arguments
 
     The tracking keywords of ``RowBot/FigureEight-v0`` except ``trajectory`` (the route
-    is the task's) and :func:`rowbot_env.rowcrop.rowcrop_config`'s: ``field`` (None: 4
+    is the task's) and :func:`rowbot_env.tasks.row_crop.realities.rowcrop_config`'s: ``field`` (None: 4
     rows of 10 m, 0.75 m apart, 2 m headland; a :class:`rowbot_env.CropField`; or a dict
     of ``CropField.regular`` keywords), ``field_seed``, ``working_speed``, ``turn``,
     the weeds, nozzle, wheels and realities, and the reward weights.
@@ -267,7 +268,7 @@ class RowCropEnv(TaskAttributes, gym.Env[np.ndarray, np.ndarray]):
         self.observation_space = self._vector.single_observation_space
 
     @property
-    def np_random(self) -> np.random.Generator:  # type: ignore[override]
+    def np_random(self) -> np.random.Generator:
         """The robot's generator (the inner one-robot vector env's)."""
         return self._vector._rng(0)
 

@@ -8,13 +8,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
-from rowbot_env.model import RobotModel, resolve_theta
-from rowbot_env.randomization import PlantDistribution, plant_distribution
-from rowbot_env.trajectories import Trajectory, make_trajectory
+from rowbot_env.simulation.model import RobotModel, resolve_theta
+from rowbot_env.simulation.randomization import PlantDistribution, plant_distribution
+from rowbot_env.simulation.trajectories import Trajectory, make_trajectory
 from rowbot_env.validation import choice, float_vector, integer, positive_float
 
 MAX_PREVIEW_STEPS = 1000
@@ -202,7 +202,7 @@ def resolve_config(defaults: dict[str, Any], overrides: dict[str, Any]) -> TaskC
         model=model,
         trajectory=trajectory,
         dt=dt,
-        command_limit=command_limit,  # type: ignore[arg-type]
+        command_limit=cast("tuple[float, float]", command_limit),  # checked: 2 floats
         dynamics=dynamics,
         max_error=max_error,
         episode_steps=episode_steps,

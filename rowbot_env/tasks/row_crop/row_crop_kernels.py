@@ -14,7 +14,7 @@ line can have crossed, found by binary search, never a scan of all weeds. Only w
 robot's heading is within :data:`ALIGNED_MIN` (about 87 degrees) of across the row, at
 either end of the step, is every weed of that one row tested.
 
-This module imports Numba; :mod:`rowbot_env.rowcrop` imports it when a row-crop task is
+This module imports Numba; :mod:`rowbot_env.tasks.row_crop.realities` imports it when a row-crop task is
 built, so ``import rowbot_env`` stays free of it.
 """
 
@@ -26,7 +26,7 @@ import numba
 import numpy as np
 from numba.extending import register_jitable
 
-from rowbot_env.outputs import tracking_outputs
+from rowbot_env.simulation.tracking_outputs import tracking_outputs
 
 NOISE_WIDTH = 8
 """Random numbers per robot and step, in the order they are drawn from the robot's

@@ -1,8 +1,8 @@
 """The row-crop task's state for N robots: weeds, the nozzle array, crop damage, and the
 field's realities (the tank emptying, wheel slip and caster forces, RTK-GNSS noise, a
 lateral slope). Core-level: it imports no environment; the single and the vector
-row-crop environments (``rowbot_env.envs.rowcrop``) drive it around the one simulation
-core (:class:`rowbot_env.core.TrackingCore`).
+row-crop environments (``rowbot_env.tasks.row_crop.row_crop_env``) drive it around the one simulation
+core (:class:`rowbot_env.simulation.core.TrackingCore`).
 
 Every random number comes from the robot's own generator (seeded by ``reset(seed=...)``):
 at reset the weeds, then per step the disturbance and the measurement noise.
@@ -56,10 +56,10 @@ from typing import Any
 
 import numpy as np
 
-from rowbot_env.field import CropField
-from rowbot_env.model import theta_from_physical
-from rowbot_env.route import RowRoute
-from rowbot_env.spray import CropDamage, NozzleArray
+from rowbot_env.tasks.row_crop.field import CropField
+from rowbot_env.simulation.model import theta_from_physical
+from rowbot_env.tasks.row_crop.route import RowRoute
+from rowbot_env.tasks.row_crop.spray import CropDamage, NozzleArray
 from rowbot_env.validation import positive_float
 
 MASS_FULL_KG = 150.0
@@ -167,7 +167,7 @@ class RowCropSpec:
 
 def build_spec(cfg: dict[str, Any], limits: Any) -> RowCropSpec:
     """Check the row-crop keywords of ``cfg`` and build the field and the route
-    (``limits``: :class:`rowbot_env.route.DriveLimits`). ``ValueError`` naming the
+    (``limits``: :class:`rowbot_env.tasks.row_crop.route.DriveLimits`). ``ValueError`` naming the
     keyword for a bad value."""
     values: dict[str, Any] = {}
     defaults = rowcrop_config()
@@ -218,10 +218,10 @@ INFO_KEYS = ("weeds_total", "weeds_passed", "weeds_treated", "weeds_missed",
 
 
 class StepNoise:
-    """The per-step random numbers of N robots (:data:`rowbot_env.rowcrop_kernels.NOISE_WIDTH`
+    """The per-step random numbers of N robots (:data:`rowbot_env.tasks.row_crop.row_crop_kernels.NOISE_WIDTH`
     a step: drift, slip, bump, GNSS), drawn from each robot's own generator in blocks of
     ``block_steps`` steps, for every robot that needs a block in one compiled call
-    (:func:`rowbot_env.rowcrop_kernels.fill_noise`) instead of three NumPy calls per robot
+    (:func:`rowbot_env.tasks.row_crop.row_crop_kernels.fill_noise`) instead of three NumPy calls per robot
     and step.
 
     A block holds exactly the numbers a step-by-step draw would take, in its order. When
@@ -236,7 +236,7 @@ class StepNoise:
     unpickling."""
 
     def __init__(self, num_robots: int, block_steps: int = 64) -> None:
-        from rowbot_env.rowcrop_kernels import NOISE_WIDTH
+        from rowbot_env.tasks.row_crop.row_crop_kernels import NOISE_WIDTH
 
         self.block_steps = int(block_steps)
         self.values = np.zeros((num_robots, self.block_steps, NOISE_WIDTH))
@@ -271,7 +271,7 @@ class StepNoise:
     def take(self, index: np.ndarray, rngs: Sequence[np.random.Generator | None]) -> np.ndarray:
         """One step's numbers ``(len(index), NOISE_WIDTH)`` of robots ``index`` (``rngs``:
         every robot's generator, by robot)."""
-        from rowbot_env.rowcrop_kernels import fill_noise
+        from rowbot_env.tasks.row_crop.row_crop_kernels import fill_noise
 
         used = self.used[index]
         refill = index[used >= self.block_steps]
@@ -292,14 +292,14 @@ class StepNoise:
         """Robots ``index`` end their episode before their next draw from ``rngs`` (the
         generators of those robots, in order): each generator is put where a
         step-by-step draw would have left it."""
-        from rowbot_env.rowcrop_kernels import fill_noise
+        from rowbot_env.tasks.row_crop.row_crop_kernels import fill_noise
 
         rewind = [j for j, (i, rng) in enumerate(zip(index, rngs))
                   if self.used[i] < self.block_steps and self.owners[i] is rng]
         if rewind:
             robots = np.asarray(index, dtype=np.intp)[rewind]
             for i in robots:
-                self.owners[i].bit_generator.state = self._saved[i]  # type: ignore[union-attr]
+                self.owners[i].bit_generator.state = self._saved[i]
             scratch = np.empty((len(self.used), 1, self.values.shape[2]))
             fill_noise(self._native(robots, self.owners), robots, self.used[robots], scratch)
         for i in index:
@@ -310,7 +310,7 @@ class StepNoise:
 
 class RowCropState:
     """The task's state of N robots; see the module docstring. The per-step work runs
-    compiled (:mod:`rowbot_env.rowcrop_kernels`), for all robots in a few calls.
+    compiled (:mod:`rowbot_env.tasks.row_crop.row_crop_kernels`), for all robots in a few calls.
 
     Arguments:
         spec: the checked keywords, field and route.
@@ -404,14 +404,14 @@ class RowCropState:
                     rngs: Sequence[np.random.Generator | None], heading: np.ndarray,
                     columns: np.ndarray) -> np.ndarray:
         """The ``(13, k)`` plant of the next period of robots ``index``
-        (:meth:`rowbot_env.dynamics.Plant.write`): theta at the mass at the period's end
+        (:meth:`rowbot_env.simulation.dynamics.Plant.write`): theta at the mass at the period's end
         (``steps * dt + dt``: the step's ``info`` then reports the plant that ran with the
         ``mass_kg`` at its time, and the last step of the route runs with the empty
         tank), and delta of eq. 3 with one draw of the drift, the slip and the bumps from
         each robot's generator (``rngs``, by robot; ``heading`` ``(2, N)`` cos, sin psi; ``columns``
         the current plant ``(13, N)``). The step's GNSS numbers are kept for
         :meth:`measure`."""
-        from rowbot_env.rowcrop_kernels import plant_block
+        from rowbot_env.tasks.row_crop.row_crop_kernels import plant_block
 
         noise = self.noise.take(index, rngs)
         self._noise_rows, self._noise_index = noise, index
@@ -428,7 +428,7 @@ class RowCropState:
 
     def row(self, xy: np.ndarray) -> np.ndarray:
         """The row whose strip holds the points ``xy`` ``(N, 2)`` (the robot is "in a
-        row"), -1 in the headland (:meth:`rowbot_env.field.CropField.row_at`)."""
+        row"), -1 in the headland (:meth:`rowbot_env.tasks.row_crop.field.CropField.row_at`)."""
         return self.spec.field.row_at(xy)
 
     def lateral(self, xy: np.ndarray, row: np.ndarray | None = None) -> np.ndarray:
@@ -447,7 +447,7 @@ class RowCropState:
         while the robot is in a row (its h in the row's strip), off in the headland: the
         row sprayed over the step is the one h is in at the step's start, else at its end
         (neither row end is lost to a step straddling it)."""
-        from rowbot_env.rowcrop_kernels import account
+        from rowbot_env.tasks.row_crop.row_crop_kernels import account
 
         nozzles, damage, spec = self.nozzles, self.damage, self.spec
         assert damage._prev is not None and damage._inside is not None
@@ -467,7 +467,7 @@ class RowCropState:
         """Advance the GNSS errors one period for the robots that stepped (a boolean
         ``(N,)``; the others were just reset), with the numbers drawn for this step by
         :meth:`plant_block`, and return them ``(N, 3)``."""
-        from rowbot_env.rowcrop_kernels import advance_gnss
+        from rowbot_env.tasks.row_crop.row_crop_kernels import advance_gnss
 
         keep = stepped[self._noise_index]
         advance_gnss(self.gnss, self._noise_rows[keep], self._noise_index[keep],
@@ -481,7 +481,7 @@ class RowCropState:
         ``(5, N)`` plus the GNSS error), the reference rows ``table[steps]``, and the
         task's numbers of ``info`` (of the true state, never the noisy measurement). With
         ``index``, only those robots' info is updated (no observation: None)."""
-        from rowbot_env.rowcrop_kernels import observe
+        from rowbot_env.tasks.row_crop.row_crop_kernels import observe
 
         with_obs = index is None
         obs = np.empty((self.n, size) if with_obs else (0, size), dtype=np.float32)
@@ -510,6 +510,6 @@ class RowCropState:
 
 
 def _no_weeds() -> Any:
-    from rowbot_env.spray import Weeds
+    from rowbot_env.tasks.row_crop.spray import Weeds
 
     return Weeds(np.zeros((0, 2)), np.zeros(0, dtype=int), np.zeros(0), np.zeros(0))

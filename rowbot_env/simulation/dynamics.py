@@ -36,7 +36,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from rowbot_env._ops import bind
+from rowbot_env.simulation.backends import bind
 from rowbot_env.validation import positive_float
 
 SUBSTEP_FRACTION = 0.25
@@ -164,7 +164,7 @@ minimum, maximum, ceil = min, max, math.ceil
 
 
 def _bind(function: Callable, name: str, **names: Any) -> Callable:
-    """:func:`rowbot_env._ops.bind` publishing in this module."""
+    """:func:`rowbot_env.simulation.backends.bind` publishing in this module."""
     return bind(function, name, globals(), **names)
 
 
@@ -292,9 +292,11 @@ class Plant:
         per robot or one row for all of them; ``ValueError`` (nothing written) for an
         invalid one."""
         # Any NumPy index of robots (an int, a list, a boolean mask, a slice) as 1-D rows.
-        rows = (slice(None) if index is None
-                else np.atleast_1d(np.arange(self.num_robots)[index]))
-        count = self.num_robots if index is None else len(rows)
+        rows: slice | np.ndarray = slice(None)
+        count = self.num_robots
+        if index is not None:
+            rows = np.atleast_1d(np.arange(self.num_robots)[index])
+            count = len(rows)
         block = self.columns[:, rows].copy()
         if theta is not None:
             block[0:6] = np.broadcast_to(theta_checked(theta), (count, 6)).T
@@ -315,7 +317,7 @@ class Plant:
 
     def write(self, rows: Any, block: np.ndarray) -> None:
         """:meth:`set` without the checks, for parameters known valid (e.g. drawn from a
-        checked :class:`rowbot_env.randomization.PlantDistribution`): ``block`` is
+        checked :class:`rowbot_env.simulation.randomization.PlantDistribution`): ``block`` is
         ``(13, n)`` rows of theta, accel_limit, disturbance for the robots ``rows``."""
         if self.compiled_writes and type(rows) is np.ndarray:
             # one compiled loop over the robots (the same source, the same numbers)
@@ -448,7 +450,7 @@ def _numba_kernel() -> Callable:
 def fused_kernel() -> Callable:
     """One compiled loop over the robots that steps each (:func:`rk4`, as
     :class:`NumbaIntegrator`) and evaluates its outputs
-    (:func:`rowbot_env.outputs.tracking_outputs`, the single source of the observation
+    (:func:`rowbot_env.simulation.tracking_outputs.tracking_outputs`, the single source of the observation
     and the reward) while the robot's numbers are in registers: one call per vector
     step instead of some forty NumPy calls. Built on first use (``ImportError`` without
     Numba).
@@ -460,12 +462,12 @@ def fused_kernel() -> Callable:
     :data:`STEP_ROWS` rows of :meth:`Integrator.step`; its outputs read row
     ``steps[i]`` of the reference ``table`` ``(L, 6 + 2K)``: ``obs[i]`` (float32),
     ``reference[:, i]`` (the 6 reference values), ``error[i]`` and ``exponent[i]`` (of
-    :func:`rowbot_env.outputs.reward`). A diverged robot's outputs are those of its
+    :func:`rowbot_env.simulation.tracking_outputs.reward`). A diverged robot's outputs are those of its
     state with NaN as 0 and clipped to ``[-safe, safe]``."""
     kernel = _NUMBA.get("fused")
     if kernel is not None:
         return kernel
-    from rowbot_env import outputs
+    from rowbot_env.simulation import tracking_outputs as outputs
 
     jit, rk4_nb, healthy_nb = _numba_parts()
     observe = jit(_bind(outputs.tracking_outputs, "_tracking_outputs_numba_source",

@@ -1,7 +1,7 @@
 """The one simulation core shared by every environment and the vector environment.
 
 :class:`TrackingCore` holds N robots tracking one reference: their states (eq. 1), the
-clock, the last applied command; it steps them with :class:`rowbot_env.model.RobotModel`,
+clock, the last applied command; it steps them with :class:`rowbot_env.simulation.model.RobotModel`,
 evaluates the reference, and builds the observation, the reward and the info. The
 single environment runs it with N = 1 on Python floats (back-end ``SCALAR``), the vector
 environment with N robots on NumPy arrays (back-end ``NUMPY``) or compiled by Numba: the
@@ -12,11 +12,11 @@ Speed notes (see ``docs/throughput.md``):
 * one robot: everything stays Python floats until the observation and the info arrays
   are built, once per step; the model's parameters are closure constants.
 * a batch on Numba: one compiled call per step runs every robot's RK4 of eq. 1 and its
-  outputs (:func:`rowbot_env.dynamics.fused_kernel`; the observation written once in
-  :mod:`rowbot_env.outputs`, the same numbers as the NumPy path). On NumPy (no Numba),
+  outputs (:func:`rowbot_env.simulation.dynamics.fused_kernel`; the observation written once in
+  :mod:`rowbot_env.simulation.tracking_outputs`, the same numbers as the NumPy path). On NumPy (no Numba),
   the integrator and then :meth:`TrackingCore._outputs` on ``(k, N)`` blocks, ~1 us per
   NumPy call whatever N.
-* the robots' parameters are run-time arrays (:class:`rowbot_env.dynamics.Plant`): a
+* the robots' parameters are run-time arrays (:class:`rowbot_env.simulation.dynamics.Plant`): a
   new theta, acceleration limit or delta per robot at any step costs no compile.
 * a robot whose state turns non-finite or runs away (:data:`RUNAWAY_LIMITS`) ends its
   episode (``terminated``, ``info["diverged"]``) with a finite observation and reward.
@@ -36,8 +36,8 @@ from typing import Any
 
 import numpy as np
 
-from rowbot_env._ops import NUMPY, SCALAR
-from rowbot_env.dynamics import (
+from rowbot_env.simulation.backends import NUMPY, SCALAR
+from rowbot_env.simulation.dynamics import (
     RUNAWAY_POSITION_M,
     RUNAWAY_SPEED_M_S,
     RUNAWAY_YAW_RATE_RAD_S,
@@ -50,11 +50,11 @@ from rowbot_env.dynamics import (
     make_integrator,
     rk4,
 )
-from rowbot_env.config import TaskConfig
-from rowbot_env.observation import ObservationLayout
-from rowbot_env.outputs import reward as reward_of
-from rowbot_env.outputs import reward_numpy, tracking_outputs, tracking_outputs_numpy
-from rowbot_env.trajectories import Trajectory
+from rowbot_env.simulation.config import TaskConfig
+from rowbot_env.simulation.observation import ObservationLayout
+from rowbot_env.simulation.tracking_outputs import reward as reward_of
+from rowbot_env.simulation.tracking_outputs import reward_numpy, tracking_outputs, tracking_outputs_numpy
+from rowbot_env.simulation.trajectories import Trajectory
 from rowbot_env.validation import float_vector, real_array
 
 TABLE_MAX_STEPS = 1 << 16
@@ -140,7 +140,7 @@ class ReferenceTable:
 RUNAWAY_LIMITS = {"position_m": RUNAWAY_POSITION_M, "speed_m_s": RUNAWAY_SPEED_M_S,
                   "yaw_rate_rad_s": RUNAWAY_YAW_RATE_RAD_S}
 """A state past any of these (|x| or |y|, |u|, |omega|) or a non-finite one has diverged
-(:func:`rowbot_env.dynamics.healthy`): its episode terminates with ``info["diverged"] =
+(:func:`rowbot_env.simulation.dynamics.healthy`): its episode terminates with ``info["diverged"] =
 True``."""
 SAFE_STATE = 1e6
 """The bound of a diverged robot's state as its outputs see it (NaN as 0)."""
@@ -156,10 +156,10 @@ class TrackingCore:
         scalar: hold one robot as Python floats (faster for N = 1).
         integrator: batched only, how the RK4 of eq. 1 runs: ``"auto"`` (default)
             compiled by Numba if it works, else NumPy (with a warning); ``"numba"`` or
-            ``"numpy"`` (:func:`rowbot_env.dynamics.make_integrator`).
+            ``"numpy"`` (:func:`rowbot_env.simulation.dynamics.make_integrator`).
             :attr:`integrator` says which runs.
 
-    The robots' parameters are :attr:`plant` (:class:`rowbot_env.dynamics.Plant`),
+    The robots' parameters are :attr:`plant` (:class:`rowbot_env.simulation.dynamics.Plant`),
     the configuration's at first; :meth:`set_plant` changes them for some or all robots.
     """
 
@@ -181,6 +181,11 @@ class TrackingCore:
         changed (:meth:`set_plant`, :meth:`write_plant`, e.g. by the row-crop task)."""
         self._plant_changed()
         self.integrator: Integrator | None = None if scalar else make_integrator(integrator)
+        # the last step's outputs (set by _store and _step_fused)
+        self._heading: Any = None
+        self._rows: Any = None
+        self._obs: Any = None
+        self._obs_components: Any = None
         # the compiled step with its outputs, when the batch runs on Numba
         self._fused = isinstance(self.integrator, NumbaIntegrator)
         if self._fused:
@@ -229,7 +234,7 @@ class TrackingCore:
         """Change the parameters of robots ``index`` (default all) from the next step on:
         ``theta`` ``(n, 6)``, ``accel_limit`` ``(n, 2)`` (``inf`` for none),
         ``disturbance`` delta of eq. 3 ``(n, 5)``, each one row per robot or one row for
-        all (:meth:`rowbot_env.dynamics.Plant.set`)."""
+        all (:meth:`rowbot_env.simulation.dynamics.Plant.set`)."""
         self.plant.set(theta, accel_limit, disturbance, index)
         self.report_plant = True  # from now on info says which plant each robot has
         self._plant_changed()
@@ -266,7 +271,7 @@ class TrackingCore:
 
     def write_plant(self, block: np.ndarray, index: Any = None) -> None:
         """:meth:`set_plant` without the checks, for parameters known valid: ``block``
-        ``(13, n)`` (:meth:`rowbot_env.dynamics.Plant.write`)."""
+        ``(13, n)`` (:meth:`rowbot_env.simulation.dynamics.Plant.write`)."""
         self.plant.write(slice(None) if index is None else index, block)
         self.report_plant = True
         self._plant_changed()
@@ -401,7 +406,7 @@ class TrackingCore:
                             clip(command[1], -omega_max, omega_max))
             try:
                 self.state = rk4(*self.state, *self._heading, *self.command,
-                                 *self._rk4_arguments)
+                                 *self._rk4_arguments)  # type: ignore[call-arg]
             except (ValueError, OverflowError):  # math.cos(inf): the state ran away
                 self.state = (math.nan,) * 5
             self.steps += 1
@@ -413,6 +418,7 @@ class TrackingCore:
         if self._fused and self._step_fused(block, reset):
             return
         self.command = tuple(block)
+        assert self.integrator is not None  # batched
         with np.errstate(all="ignore"):  # a runaway robot is flagged, not warned about
             result = self.integrator.step(self._state_block, self._heading, block,
                                           self.plant)
@@ -429,7 +435,7 @@ class TrackingCore:
 
     def _step_fused(self, block: np.ndarray, reset: tuple[np.ndarray, Any] | None) -> bool:
         """The batched step of :meth:`step` in one compiled call
-        (:func:`rowbot_env.dynamics.fused_kernel`: RK4 and outputs per robot, the same
+        (:func:`rowbot_env.simulation.dynamics.fused_kernel`: RK4 and outputs per robot, the same
         sources and numbers as the integrator followed by :meth:`_outputs`); False
         (nothing done) if a robot is past the reference table."""
         steps = self.steps + 1
@@ -476,7 +482,7 @@ class TrackingCore:
         integrator gave them). A diverged robot's outputs are those of its state
         clipped to finite values, its reward the worst a step can give.
 
-        The numbers come from :func:`rowbot_env.outputs.tracking_outputs` (on floats
+        The numbers come from :func:`rowbot_env.simulation.tracking_outputs.tracking_outputs` (on floats
         for one robot, on arrays for a batch; the compiled vector step runs the same
         source, :meth:`_step_fused`)."""
         ops = self.ops
@@ -484,7 +490,7 @@ class TrackingCore:
             diverged = not healthy(*state)
             if diverged:
                 state = tuple(0.0 if v != v else min(max(v, -_SAFE), _SAFE) for v in state)
-            rows = self._table.row(steps)
+            rows: Any = self._table.row(steps)
             out: Any = [0.0] * self.layout.size
             observe = tracking_outputs
         else:

@@ -7,7 +7,7 @@ terminations, truncations and infos as ``SyncVectorEnv`` of N single environment
 ``s, s + 1, ...`` with the same ``autoreset_mode`` (to floating-point round-off: NumPy's
 and ``math``'s sines may differ in the last bit), at a fraction of the cost: the
 dynamics, the reference and the observation run once on arrays of N robots
-(:class:`rowbot_env.core.TrackingCore` with ``scalar=False``), not N times on floats.
+(:class:`rowbot_env.simulation.core.TrackingCore` with ``scalar=False``), not N times on floats.
 """
 
 from __future__ import annotations
@@ -20,11 +20,10 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from rowbot_env.config import resolve_config
-from rowbot_env.core import TrackingCore, check_action, info_dict
-from rowbot_env.envs.tracking import (
+from rowbot_env.simulation.config import resolve_config
+from rowbot_env.simulation.core import TrackingCore, check_action, info_dict
+from rowbot_env.envs.tracking_env import (
     RESET_OPTIONS,
-    FigureEightEnv,
     TaskAttributes,
     TrackingEnv,
     check_render_mode,
@@ -99,7 +98,7 @@ class TrackingVectorEnv(TaskAttributes, VectorEnv):
         integrator: how the RK4 of eq. 1 runs on the batch: ``"auto"`` (default)
             compiled by Numba if it works, else NumPy with a warning; ``"numba"``
             (``ImportError`` without it) or ``"numpy"``. Same numbers either way;
-            :attr:`integrator` says which runs (see :mod:`rowbot_env.dynamics`).
+            :attr:`integrator` says which runs (see :mod:`rowbot_env.simulation.dynamics`).
         **config: the task configuration, as for the single environment.
     """
 
@@ -143,10 +142,11 @@ class TrackingVectorEnv(TaskAttributes, VectorEnv):
     @property
     def integrator(self) -> str:
         """Which batched RK4 runs: ``"numba"`` or ``"numpy"``."""
+        assert self.core.integrator is not None  # a batched core
         return self.core.integrator.name
 
     # ------------------------------------------------------------------ randomness
-    @property
+    @property  # type: ignore[misc]
     def np_random(self) -> tuple[np.random.Generator, ...]:  # type: ignore[override]
         """The generator of every robot (as ``SyncVectorEnv`` gives its sub-envs')."""
         return tuple(self._rng(i) for i in range(self.num_envs))
@@ -171,7 +171,7 @@ class TrackingVectorEnv(TaskAttributes, VectorEnv):
         if isinstance(seed, (str, bytes)) or not hasattr(seed, "__len__"):
             raise ValueError(f"seed must be None, an int or {n} seeds (one per env), "
                              f"got {seed!r}")
-        seeds = list(seed)
+        seeds = list(seed)  # type: ignore[arg-type]
         for s in seeds:
             if s is not None and (isinstance(s, bool) or not isinstance(s, (int, np.integer))):
                 raise ValueError(f"seed must hold ints or None (one per env), got {seed!r}")
@@ -210,7 +210,7 @@ class TrackingVectorEnv(TaskAttributes, VectorEnv):
             starts = self.core.initial_states(rngs)
         else:
             starts = _check_starts(options["state"], n)[index]
-        self.core.reset(starts, None if mask.all() else index)
+        self.core.reset(list(starts), None if mask.all() else index)
         self._draw_plants(index)
         self._task_reset(index)
         self._needs_reset = False
@@ -372,11 +372,3 @@ def _check_starts(value: Any, n: int) -> np.ndarray:
         raise ValueError(f"options['state'] must be an array of shape ({n}, 5), one start "
                          f"[x, y, psi, u, omega] per env, got {value!r}")
     return starts
-
-
-class FigureEightVectorEnv(TrackingVectorEnv):
-    """``RowBot/FigureEight-v0`` for N robots at once; see :class:`FigureEightEnv` for
-    the task, the spaces, the reward and the keywords, and :class:`TrackingVectorEnv` for
-    the vector API."""
-
-    single_env_class = FigureEightEnv

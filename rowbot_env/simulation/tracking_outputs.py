@@ -1,7 +1,7 @@
 """The observation, tracking error and reward of a robot, written once.
 
 :func:`tracking_outputs` is plain Python on numbers, like eq. 1 in
-:mod:`rowbot_env.dynamics`, and runs on three back-ends that differ only in what the
+:mod:`rowbot_env.simulation.dynamics`, and runs on three back-ends that differ only in what the
 names ``hypot`` and ``exp`` mean:
 
 * one robot on Python floats (the single environment): ``ref`` is a row of the
@@ -9,7 +9,7 @@ names ``hypot`` and ``exp`` mean:
 * a batch on NumPy arrays (one entry per robot): ``ref`` is a ``(6 + 2K, n)`` block,
   ``out`` a ``(12 + 2K, n)`` float32 block;
 * a batch compiled by Numba, one robot at a time inside the integrator's loop
-  (:func:`rowbot_env.dynamics.fused_kernel`): ``ref`` a table row, ``out`` the robot's
+  (:func:`rowbot_env.simulation.dynamics.fused_kernel`): ``ref`` a table row, ``out`` the robot's
   row of the ``(N, 12 + 2K)`` observation; :func:`reward` then runs on NumPy.
 
 The batch back-ends use ``sqrt(x^2 + y^2)`` for the tracking error (half the time of
@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from rowbot_env._ops import bind
+from rowbot_env.simulation.backends import bind
 
 hypot, exp = math.hypot, math.exp  # the single robot's meaning of the names below
 
@@ -34,7 +34,7 @@ def tracking_outputs(x: Any, y: Any, c: Any, s: Any, u: Any, w: Any, u_ref: Any,
     """Write the observation of a robot at ``(x, y)`` [m, world frame] with heading
     ``(cos psi, sin psi) = (c, s)``, body-frame velocity ``(u, w)`` [m/s, rad/s] and last
     command ``(u_ref, w_ref)`` into ``out[0 : 12 + 2K]`` (the layout of
-    :class:`rowbot_env.observation.ObservationLayout`) and return ``(tracking_error e
+    :class:`rowbot_env.simulation.observation.ObservationLayout`) and return ``(tracking_error e
     [m], -e / e_s)``, the second the exponent of :func:`reward` (``neg_error_scale =
     -e_s``).
 

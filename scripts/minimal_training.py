@@ -8,7 +8,7 @@ Saves the model as ``<out>/ppo_<task>.zip`` and the settings and the final evalu
 as ``<out>/ppo_<task>.json``. A minimal example: ``rowbot-train`` (:mod:`rowbot_agents.train`)
 is the full training command (configs, checkpoints, resume, validation plants).
 
-Usage: ``python scripts/train.py --quick`` (seconds), ``python scripts/train.py
+Usage: ``python scripts/minimal_training.py --quick`` (seconds), ``python scripts/minimal_training.py
 --timesteps 200000 --n-envs 16 --seed 0 --out results/agents``.
 """
 
@@ -20,10 +20,10 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-if __package__ in (None, ""):  # run as a file (python scripts/train.py): the installed module
+if __package__ in (None, ""):  # run as a file (python scripts/minimal_training.py): the installed module
     import runpy
 
-    runpy.run_module("rowbot_scripts.train", run_name="__main__", alter_sys=True)
+    runpy.run_module("rowbot_scripts.minimal_training", run_name="__main__", alter_sys=True)
     raise SystemExit(0)
 
 import rowbot_env

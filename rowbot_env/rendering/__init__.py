@@ -1,0 +1,1 @@
+"""Drawing the environments' frames (``render_mode="rgb_array"``)."""

@@ -1,0 +1,1 @@
+"""The figure-eight task (``RowBot/FigureEight-v0``)."""
