@@ -356,13 +356,13 @@ def bench_row_crop(s: BenchSettings) -> list[Row]:
     cartpole = gym.make_vec(REFERENCE_ID, num_envs=n, vectorization_mode="vector_entry_point")
     rates = best_rates([vector_runner(crop, n * steps, s.seed),
                         vector_runner(cartpole, n * steps, s.seed)], s.repeats)
-    rows.append(Row("row crop", "native vector env, random actions (resets)", n, rates[0],
+    rows.append(Row("rowcrop", "native vector env, random actions (resets)", n, rates[0],
                     f"{REFERENCE_ID} native vector env", rates[1],
                     target="rowcrop_vector" if n == 1024 else None))
     controller = make(FIELD_CONTROLLER, crop)
     rates = best_step_rates([DrivenRunner(crop, lambda o: controller.predict(o)[0], steps, s.seed),
                              DrivenRunner(cartpole, cartpole_balance, steps, s.seed)], s.repeats)
-    rows.append(Row("row crop", f"native vector env, driven by {FIELD_CONTROLLER} "
+    rows.append(Row("rowcrop", f"native vector env, driven by {FIELD_CONTROLLER} "
                     "(step time only)", n, rates[0],
                     f"{REFERENCE_ID} native vector env, balanced", rates[1],
                     target="rowcrop_vector" if n == 1024 else None))
@@ -372,14 +372,14 @@ def bench_row_crop(s: BenchSettings) -> list[Row]:
     reference = gym.make(REFERENCE_ID)
     rates = best_rates([single_runner(single, s.single_steps, s.seed),
                         single_runner(reference, s.single_steps, s.seed)], s.repeats)
-    rows.append(Row("row crop", "single env, gym.make step", 1, rates[0],
+    rows.append(Row("rowcrop", "single env, gym.make step", 1, rates[0],
                     f"{REFERENCE_ID} gym.make", rates[1], unit="steps/s",
                     target="rowcrop_single",
                     notes={"us_per_step": 1e6 / rates[0],
                            "reference_us_per_step": 1e6 / rates[1]}))
     if not s.quick:
         cpu, field_steps = field_run_cpu_s(s.seed)
-        rows.append(Row("row crop", f"one default-field run, single env + {FIELD_CONTROLLER}"
+        rows.append(Row("rowcrop", f"one default-field run, single env + {FIELD_CONTROLLER}"
                         f" ({field_steps} steps)", 1, cpu, unit="s CPU",
                         target="rowcrop_field"))
     return rows

@@ -18,7 +18,10 @@ def test_quick_bench_writes_table_and_json(tmp_path, capsys):
     assert "| section |" in printed and table in printed
     payload = json.loads(out.with_suffix(".json").read_text())
     sections = {row["section"] for row in payload["rows"]}
-    assert {"import", "single", "vector", "ppo"} <= sections
+    assert {"import", "single", "vector", "rowcrop", "ppo"} <= sections
+    crop = {r["name"]: r for r in payload["rows"] if r["section"] == "rowcrop"}
+    assert any(name.startswith("native vector env, driven by") for name in crop)
+    assert crop["single env, gym.make step"]["notes"]["us_per_step"] > 0
     assert payload["settings"]["quick"] and payload["machine"]["cores"] >= 1
     for row in payload["rows"]:
         assert row["ours"] > 0, row
@@ -36,7 +39,7 @@ def test_quick_bench_writes_table_and_json(tmp_path, capsys):
 
 def test_skip_and_sizes(tmp_path):
     out = tmp_path / "b.md"
-    bench.main(["--quick", "--skip", "ppo", "baselines", "import", "--sizes", "2",
+    bench.main(["--quick", "--skip", "ppo", "baselines", "import", "rowcrop", "--sizes", "2",
                 "--repeats", "1", "--out", str(out)])
     rows = json.loads(out.with_suffix(".json").read_text())["rows"]
     assert {r["section"] for r in rows} == {"single", "vector"}

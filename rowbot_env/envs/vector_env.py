@@ -227,29 +227,8 @@ class TrackingVectorEnv(TaskAttributes, VectorEnv):
             raise RuntimeError("call reset() before step()")
         core = self.core
         n = self.num_envs
-        commands = check_action(actions, (n, 2), name="actions")
-        command = commands.T  # (2, N): u_ref, omega_ref rows
-        resets = None
-        pending = self.autoreset_mode is AutoresetMode.NEXT_STEP and self._autoreset.any()
-        self._task_before_step(self._autoreset if pending else None)
-        if pending:
-            # The robots that finished last step start again instead of stepping.
-            resets = np.flatnonzero(self._autoreset)
-            core.step(command, (resets, core.initial_states(self._starting_rngs(resets))))
-            self._draw_plants(resets)
-            self._task_reset(resets)
-        else:
-            core.step(command)
-        rewards = core.reward
-        terminated = core.terminated()
-        task_reward, task_end = self._task_account(resets)
-        if task_reward is not None:
-            rewards = rewards + task_reward
-            terminated = terminated | task_end
-        obs = self._task_observation(core.observation())
-        truncated = core.steps >= self._episode_steps
-        if resets is not None:  # a reset step: reward 0, not ended (as SyncVectorEnv)
-            rewards[resets], terminated[resets], truncated[resets] = 0.0, False, False
+        obs, rewards, terminated, truncated, resets = self._advance(
+            check_action(actions, (n, 2), name="actions"))
         done = terminated | truncated
         all_envs = np.ones(n, dtype=bool)
         time, error, columns, diverged = core.info_columns()
@@ -284,6 +263,37 @@ class TrackingVectorEnv(TaskAttributes, VectorEnv):
                      _final_info=done.copy())
         return (self._task_observation(core.observation()), rewards, terminated, truncated,
                 infos)
+
+    def _advance(self, commands: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                      np.ndarray, np.ndarray | None]:
+        """The step of :meth:`step` without its info: the robots that finished last step
+        start again (``NEXT_STEP``), the others step under ``commands`` ``(N, 2)``;
+        ``(obs, rewards, terminated, truncated, resets)``, ``resets`` the robots that
+        started again (None: none)."""
+        core = self.core
+        command = commands.T  # (2, N): u_ref, omega_ref rows
+        resets = None
+        pending = self.autoreset_mode is AutoresetMode.NEXT_STEP and self._autoreset.any()
+        self._task_before_step(self._autoreset if pending else None)
+        if pending:
+            # The robots that finished last step start again instead of stepping.
+            resets = np.flatnonzero(self._autoreset)
+            core.step(command, (resets, core.initial_states(self._starting_rngs(resets))))
+            self._draw_plants(resets)
+            self._task_reset(resets)
+        else:
+            core.step(command)
+        rewards = core.reward
+        terminated = core.terminated()
+        task_reward, task_end = self._task_account(resets)
+        if task_reward is not None:
+            rewards = rewards + task_reward
+            terminated = terminated | task_end
+        obs = self._task_observation(core.observation())
+        truncated = core.steps >= self._episode_steps
+        if resets is not None:  # a reset step: reward 0, not ended (as SyncVectorEnv)
+            rewards[resets], terminated[resets], truncated[resets] = 0.0, False, False
+        return obs, rewards, terminated, truncated, resets
 
     # ------------------------------------------------------------ task extensions
     # A task with state beyond the tracking core (the row-crop task) overrides these;

@@ -261,6 +261,7 @@ class StepNoise:
             placeholder = np.random.default_rng(0)  # for robots without one yet
             for rng in rngs:
                 self._natives.append(placeholder if rng is None else rng)
+            self._natives[0] = self._natives[0]  # compiles the item assignment here, once
             self._native_owners = list(rngs)
         for i in index:
             if self._native_owners[i] is not rngs[i]:
@@ -362,6 +363,7 @@ class RowCropState:
         self._mass_params = np.array([spec.mass_full_kg, spec.tank_kg, self.duration_s])
         self._step_treated = np.zeros(n, dtype=np.int64)
         self._step_damage = np.zeros(n, dtype=np.int64)
+        self._outside = np.zeros(n, dtype=np.bool_)
         self._info_rows = np.zeros((4, n))
 
     # ------------------------------------------------------------------ episodes
@@ -458,7 +460,8 @@ class RowCropState:
                 spec.field.length, nozzles.xy, nozzles.along, nozzles.row_start,
                 nozzles.max_lateral, nozzles.passed, nozzles.treated, nozzles.width / 2.0,
                 damage.a, damage.track_width / 2.0, damage.row_half_width, damage._prev,
-                damage._inside, counts, self._step_treated, self._step_damage)
+                damage._inside, counts, self._step_treated, self._step_damage,
+                spec.field.headland, spec.field_margin, self._outside)
         nozzles.tally[:, :2] = counts[:, :2]
         damage.events[:] = counts[:, 2]
         return self._step_treated.copy(), self._step_damage.copy()
@@ -503,10 +506,10 @@ class RowCropState:
         info["mass_kg"] = rows[3].copy()
         return obs if with_obs else None
 
-    def outside(self, state: np.ndarray) -> np.ndarray:
+    def outside(self) -> np.ndarray:
         """True where h has left the field (beyond ``field_margin`` of its headlands and
-        outer rows); ``state`` ``(5, N)``."""
-        return ~self.spec.field.contains(state[:2].T, self.spec.field_margin)
+        outer rows) after the step :meth:`account` accounted for."""
+        return self._outside.copy()
 
 
 def _no_weeds() -> Any:

@@ -15,7 +15,7 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
 from rowbot_env.simulation.config import DYNAMICS_PRESETS, figure_eight_config, resolve_config
-from rowbot_env.simulation.core import SAFE_STATE, check_action
+from rowbot_env.simulation.core import SAFE_STATE, check_action, info_dict
 from rowbot_env.envs.tracking_env import TaskAttributes, check_render_mode, check_reset_options
 from rowbot_env.envs.vector_env import TrackingVectorEnv
 from rowbot_env.simulation.observation import Field, ObservationLayout
@@ -130,7 +130,7 @@ class RowCropVectorEnv(TrackingVectorEnv):
         task.measure(stepped)
         spec = self.field_spec
         reward = spec.reward_weed_weight * treated - spec.reward_damage_weight * damage
-        outside = task.outside(state)
+        outside = task.outside()
         done = (time >= task.duration_s) | outside
         # the field done: the route's end reached on the field, not ended by the core
         success = (time >= task.duration_s) & ~outside & ~core.terminated() & stepped
@@ -300,10 +300,18 @@ class RowCropEnv(TaskAttributes, gym.Env[np.ndarray, np.ndarray]):
         return obs[0], _first(info)
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        # checked as the figure eight does (shape (2,)), not as the inner (1, 2) batch
-        obs, reward, terminated, truncated, info = self._vector.step(
-            check_action(action, (2,))[None])
-        return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), _first(info)
+        vector = self._vector
+        if vector._needs_reset:
+            raise RuntimeError("call reset() before step()")
+        # checked as the figure eight does (shape (2,)), not as the inner (1, 2) batch;
+        # the one robot's info built directly (no batched masks to take apart)
+        obs, reward, terminated, truncated, _ = vector._advance(check_action(action, (2,))[None])
+        vector._record_paths(None)
+        time, error, columns, diverged = vector.core.info_columns()
+        info = info_dict(float(time[0]), float(error[0]), columns[:, 0], bool(diverged[0]))
+        for key, value in vector.rowcrop.info.items():
+            info[key] = value[0].item()
+        return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), info
 
     def render(self) -> np.ndarray | None:
         frames = self._vector.render()

@@ -260,13 +260,16 @@ def account(state: np.ndarray, prev_pose: np.ndarray, geo: np.ndarray, offsets: 
             row_start: np.ndarray, max_lateral: np.ndarray, passed: np.ndarray,
             treated: np.ndarray, half_width: float, a: float, half_track: float,
             crop_half_width: float, damage_prev: np.ndarray, damage_inside: np.ndarray,
-            counts: np.ndarray, step_treated: np.ndarray,
-            step_damage: np.ndarray) -> None:  # pragma: no cover
+            counts: np.ndarray, step_treated: np.ndarray, step_damage: np.ndarray,
+            headland: float, side_margin: float,
+            outside: np.ndarray) -> None:  # pragma: no cover
     """Account for the step every robot just made (true states ``(5, N)``): the nozzles
     spray the row h is in at the step's start, else at its end (neither row end is lost
     to a step straddling it), off in the headland; the wheels' crop damage. ``counts``
     ``(N, 3)``: passed, treated, damage events so far (updated); ``step_treated``,
-    ``step_damage`` ``(N,)``: this step's; ``prev_pose`` ``(N, 3)`` becomes the pose."""
+    ``step_damage`` ``(N,)``: this step's; ``prev_pose`` ``(N, 3)`` becomes the pose;
+    ``outside`` ``(N,)``: whether h has left the field (beyond ``headland`` of the row
+    ends, ``side_margin`` of the outer rows)."""
     for i in range(state.shape[1]):
         x1, y1, psi1 = state[0, i], state[1, i], state[2, i]
         x0, y0, psi0 = prev_pose[i, 0], prev_pose[i, 1], prev_pose[i, 2]
@@ -289,6 +292,9 @@ def account(state: np.ndarray, prev_pose: np.ndarray, geo: np.ndarray, offsets: 
         counts[i, 2] += events
         step_treated[i] = new_treated
         step_damage[i] = events
+        along1, lat1 = to_field(x1, y1, geo)
+        outside[i] = not (along1 >= -headland and along1 <= length + headland
+                          and lat1 >= -side_margin and lat1 <= offsets[-1] + side_margin)
         prev_pose[i, 0], prev_pose[i, 1], prev_pose[i, 2] = x1, y1, psi1
 
 
