@@ -588,3 +588,65 @@ def test_copies_mid_episode_continue_bit_for_bit(how, vector):
         env.step(action)
     twin = pickle.loads(pickle.dumps(env)) if how == "pickle" else copy.deepcopy(env)
     same([env.step(a) for a in actions[30:]], [twin.step(a) for a in actions[30:]])
+
+
+# ---------------------------------------------------------- the compiled task's numbers
+NUMPY_TASK_RECORD = {
+    "steps": 251, "reward_sum": 1.5502623080153608, "weeds_treated": 3.0,
+    "weeds_passed": 15.0, "crop_damage": 2.0, "row": 1.0,
+    "lateral_error": 0.07404703613866148, "mass_kg": 146.61683141218757,
+    "last_obs": [0.7318602, -0.667149, 0.94419724, 0.32938057, 0.41349334, 0.011777407, 0.5,
+                 0.0, 0.0, 0.0, 0.5146446, 0.09073425, 0.7073238, -0.9533259, 0.94337314,
+                 -1.035671, 1.1794224, -1.1180161, 1.4154718, -1.2003614, 1.6515211,
+                 -1.2827065, 0.08285101, 1.0],
+}
+"""An episode of the default task (seed 3, a noisy open-loop drive) recorded with the
+NumPy implementation of the task that the compiled kernels replaced (commit 06355ab, on
+an AMD EPYC)."""
+
+
+def test_the_compiled_task_gives_the_numbers_of_the_numpy_task_it_replaced():
+    """The same weeds, drift, bumps and GNSS errors (the per-step noise drawn in blocks
+    is the step-by-step stream), the same accounting: the counts equal, the rewards and
+    the true lateral error to 1e-9 relative. The observation differs by at most about
+    one float32 ulp (1.2e-7 seen), because the GNSS error now enters the measured pose
+    before the observation is rounded to float32, not the float32 observation after."""
+    env = gym.make(ROW_CROP_ID)
+    obs, _ = env.reset(seed=3)
+    rng = np.random.default_rng(0)
+    rewards, steps = [], 0
+    while True:
+        obs, reward, terminated, truncated, info = env.step(
+            np.array([0.45, 0.0]) + rng.normal(0.0, [0.05, 0.2]))
+        rewards.append(reward)
+        steps += 1
+        if terminated or truncated or steps >= 2000:
+            break
+    want = NUMPY_TASK_RECORD
+    assert steps == want["steps"]
+    for key in ("weeds_treated", "weeds_passed", "crop_damage", "row"):
+        assert info[key] == want[key], key
+    for key in ("lateral_error", "mass_kg"):
+        assert info[key] == pytest.approx(want[key], rel=1e-9), key
+    assert sum(rewards) == pytest.approx(want["reward_sum"], rel=1e-9)
+    np.testing.assert_allclose(obs, want["last_obs"], rtol=0.0, atol=1e-6)
+
+
+@pytest.mark.parametrize("used", [0, 1, 17, 63, 64, 65, 130])
+def test_step_noise_in_blocks_is_the_step_by_step_stream_and_rewinds(used):
+    """StepNoise draws 64 steps at a time; the numbers are those of drawing step by step
+    (standard_normal(4), random(), standard_normal(3)), and after ``release`` the
+    generator is where the step-by-step draws would have left it."""
+    from rowbot_env.tasks.row_crop.realities import StepNoise
+
+    noise = StepNoise(2)
+    rngs = [np.random.default_rng(11), np.random.default_rng(12)]
+    reference = np.random.default_rng(12)
+    for _ in range(used):
+        rows = noise.take(np.array([1]), rngs)
+        want = [*reference.standard_normal(4), reference.random(),
+                *reference.standard_normal(3)]
+        np.testing.assert_array_equal(rows[0], want)
+    noise.release(np.array([1]), [rngs[1]])
+    assert rngs[1].random() == reference.random()
+    assert rngs[0].random() == np.random.default_rng(11).random()  # robot 0 untouched

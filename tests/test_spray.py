@@ -152,3 +152,53 @@ def test_wheels_on_a_row_count_once_and_jumps_count():
 def test_bad_parameters_are_clear_errors(build, word):
     with pytest.raises(ValueError, match=word):
         build()
+
+
+def brute_force_sweep(xy, row, valid, treated, width, h0, psi0, h1, psi1, sprayed):
+    """The nozzle array's accounting of one step written over every weed (the NumPy
+    formula the compiled window replaced): (passed, hit) flags."""
+    def frame(h, psi):
+        d = xy - h
+        c, s = np.cos(psi), np.sin(psi)
+        return d[:, 0] * c + d[:, 1] * s, -d[:, 0] * s + d[:, 1] * c
+
+    ahead0, left0 = frame(h0, psi0)
+    ahead1, left1 = frame(h1, psi1)
+    crossed = (ahead0 > 0.0) != (ahead1 > 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        frac = np.where(crossed, ahead0 / (ahead0 - ahead1), 0.0)
+    lateral = left0 + frac * (left1 - left0)
+    passing = crossed & valid & (sprayed >= 0) & (row == sprayed)
+    return passing, passing & (np.abs(lateral) <= width / 2.0) & ~treated
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_the_windowed_sweep_equals_testing_every_weed(seed):
+    """The compiled sweep tests only the weeds in the along-row window the array's line can
+    have crossed (binary search in each row's weeds sorted along it); over random steps,
+    headings across the rows included, it marks exactly the weeds a test of every weed
+    marks."""
+    rng = np.random.default_rng(seed)
+    field = CropField.regular(n_rows=3, length=6.0, spacing=0.75, heading=rng.uniform(-3, 3))
+    weeds = scatter_weeds(field, rng, density=80.0)
+    array = NozzleArray(weeds, 0.15, field)
+    valid = array.valid[0]
+    xy, row = array.xy[0][valid], array.row[0][valid]
+    passed, treated = np.zeros(len(xy), bool), np.zeros(len(xy), bool)
+    pose = np.array([*field.to_world(np.array([0.0, 0.0])), field.heading])
+    for _ in range(400):
+        step = rng.uniform(0.0, 0.06)
+        turn = rng.normal(0.0, 0.6 if rng.random() < 0.2 else 0.05)
+        new = pose + [step * np.cos(pose[2]), step * np.sin(pose[2]), turn]
+        new[:2] += rng.normal(0.0, 0.01, 2)
+        sprayed = field.row_at(pose[:2][None])
+        passing, hit = brute_force_sweep(xy, row, valid[valid], treated, 0.15, pose[:2],
+                                         pose[2], new[:2], new[2], sprayed[0])
+        passed |= passing
+        treated |= hit
+        got = array.update(pose[:2][None], pose[2:3], new[:2][None], new[2:3], sprayed)
+        assert got[0] == hit.sum()
+        np.testing.assert_array_equal(array.passed[0][valid], passed)
+        np.testing.assert_array_equal(array.treated[0][valid], treated)
+        pose = new
+    assert passed.sum() > 5  # the drive did cross weeds
