@@ -271,18 +271,12 @@ class TrackingVectorEnv(TaskAttributes, VectorEnv):
         ``(obs, rewards, terminated, truncated, resets)``, ``resets`` the robots that
         started again (None: none)."""
         core = self.core
-        command = commands.T  # (2, N): u_ref, omega_ref rows
-        resets = None
         pending = self.autoreset_mode is AutoresetMode.NEXT_STEP and self._autoreset.any()
-        self._task_before_step(self._autoreset if pending else None)
-        if pending:
-            # The robots that finished last step start again instead of stepping.
-            resets = np.flatnonzero(self._autoreset)
-            core.step(command, (resets, core.initial_states(self._starting_rngs(resets))))
+        # The robots that finished last step start again instead of stepping.
+        resets = self._step_robots(commands.T, self._autoreset if pending else None)
+        if resets is not None:
             self._draw_plants(resets)
             self._task_reset(resets)
-        else:
-            core.step(command)
         rewards = core.reward
         terminated = core.terminated()
         task_reward, task_end = self._task_account(resets)
@@ -311,8 +305,16 @@ class TrackingVectorEnv(TaskAttributes, VectorEnv):
     def _task_reset(self, index: np.ndarray) -> None:
         """Robots ``index`` start an episode (starts and plants are written)."""
 
-    def _task_before_step(self, pending: np.ndarray | None) -> None:
-        """Before the core steps (``pending``: robots reset at this step, or None)."""
+    def _step_robots(self, command: np.ndarray, pending: np.ndarray | None) -> np.ndarray | None:
+        """Advance the core one period under ``command`` ``(2, N)``; the robots of the
+        boolean ``pending`` (None: none) start an episode instead (their starts drawn
+        now). Returns their indices (None: none)."""
+        if pending is None:
+            self.core.step(command)
+            return None
+        resets = np.flatnonzero(pending)
+        self.core.step(command, (resets, self.core.initial_states(self._starting_rngs(resets))))
+        return resets
 
     def _task_account(self, resets: np.ndarray | None) -> tuple[Any, Any]:
         """After the core stepped: ``(extra rewards (N,), extra terminations (N,))`` or

@@ -390,7 +390,7 @@ class TrackingCore:
         self.steps[index] = 0
 
     # ------------------------------------------------------------------------- step
-    def step(self, command: Sequence[Any], reset: tuple[np.ndarray, Any] | None = None) -> None:
+    def step(self, command: Sequence[Any] | np.ndarray, reset: tuple[np.ndarray, Any] | None = None) -> None:
         """Saturate ``command = (u_ref, omega_ref)`` to the command limits (as the motor
         controller does) and advance every robot one control period (batched,
         ``command`` may be a ``(2, N)`` array).
@@ -412,9 +412,7 @@ class TrackingCore:
             self.steps += 1
             self._store(self._outputs(self.state, self.command, self.steps))
             return
-        block = np.empty((2, self.num_envs))  # the same numbers as ops.clip per row
-        np.maximum(command, self._command_low, out=block)
-        np.minimum(block, self._command_high, out=block)
+        block = self.saturated(np.asarray(command))
         if self._fused and self._step_fused(block, reset):
             return
         self.command = tuple(block)
@@ -438,17 +436,7 @@ class TrackingCore:
         (:func:`rowbot_env.simulation.dynamics.fused_kernel`: RK4 and outputs per robot, the same
         sources and numbers as the integrator followed by :meth:`_outputs`); False
         (nothing done) if a robot is past the reference table."""
-        steps = self.steps + 1
-        state, integrate = self._state_block, self._integrate_all
-        if reset is not None:
-            index, starts = reset
-            starts = np.asarray(starts, dtype=np.float64).reshape(-1, 5)
-            state = state.copy()
-            state[:, index] = starts.T
-            block[:, index] = 0.0
-            steps[index] = 0
-            integrate = integrate.copy()
-            integrate[index] = False
+        state, steps, integrate = self.batch_step_inputs(block, reset)
         table = self._table
         if not table.covers(int(steps.max())):
             return False
@@ -462,6 +450,48 @@ class TrackingCore:
                        plant.substep_s, plant.substeps, integrate, steps, table.table,
                        self._neg_error_scale_f, _SAFE, out_state, obs, reference, error,
                        exponent)
+        self.store_batch_step(block, out_state, steps, reference, obs, error, exponent)
+        return True
+
+    def batch_step_inputs(self, block: np.ndarray, reset: tuple[np.ndarray, Any] | None
+                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Batched: the ``(state (5, N), steps (N,), integrate (N,))`` a compiled step
+        starts from: the robots of ``reset = (index, starts)`` put at their starts at
+        step 0 with a zero command (written into ``block``, the saturated ``(2, N)``
+        command), not integrated; the others integrated to step + 1."""
+        steps = self.steps + 1
+        state, integrate = self._state_block, self._integrate_all
+        if reset is not None:
+            index, starts = reset
+            starts = np.asarray(starts, dtype=np.float64).reshape(-1, 5)
+            state = state.copy()
+            state[:, index] = starts.T
+            block[:, index] = 0.0
+            steps[index] = 0
+            integrate = integrate.copy()
+            integrate[index] = False
+        return state, steps, integrate
+
+    @property
+    def neg_error_scale(self) -> float:
+        """``-reward_error_scale`` [m]: the tracking reward's exponent is error / this."""
+        return self._neg_error_scale_f
+
+    def saturated(self, command: np.ndarray) -> np.ndarray:
+        """Batched: ``command`` ``(2, N)`` limited to the command box (a new array)."""
+        block = np.empty((2, self.num_envs))  # the same numbers as ops.clip per row
+        np.maximum(command, self._command_low, out=block)
+        np.minimum(block, self._command_high, out=block)
+        return block
+
+    def store_batch_step(self, block: np.ndarray, out_state: np.ndarray, steps: np.ndarray,
+                         reference: np.ndarray, obs: np.ndarray, error: np.ndarray,
+                         exponent: np.ndarray) -> None:
+        """Batched: take the results of a compiled step (``out_state``: the
+        :data:`rowbot_env.simulation.dynamics.STEP_ROWS` rows; the reference ``(6, N)``,
+        the observation, the tracking error and the reward's exponent) as the core's
+        state and outputs; the reward is the tracking reward, the worst for a diverged
+        robot."""
         self.command = tuple(block)
         self._set_state(out_state[:5])
         self.steps = steps
@@ -472,7 +502,6 @@ class TrackingCore:
         self.diverged = diverged = out_state[7] > 0.0
         if diverged.any():
             self.reward[diverged] = self._worst_reward
-        return True
 
     def _outputs(self, state: Sequence[Any], command: Sequence[Any], steps: Any,
                  heading: Any = None, diverged: Any = None) -> tuple:

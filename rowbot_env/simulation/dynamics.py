@@ -336,6 +336,10 @@ class Plant:
             self.substep_s = self.dt / self.substeps
             self._groups = None
 
+    def substeps_changed(self) -> None:
+        """Say that a compiled loop changed :attr:`substeps` in place."""
+        self._groups = None
+
     def substep_groups(self) -> list[tuple[int, np.ndarray | None]]:
         """``(n, robots)`` per distinct sub-step count (``robots`` None: all)."""
         if self._groups is None:

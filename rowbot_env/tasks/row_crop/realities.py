@@ -402,25 +402,24 @@ class RowCropState:
         self.damage.reset_rows(index, state[:, :2], state[:, 2])
 
     # --------------------------------------------------------------------- steps
-    def plant_block(self, steps: np.ndarray, index: np.ndarray,
-                    rngs: Sequence[np.random.Generator | None], heading: np.ndarray,
-                    columns: np.ndarray) -> np.ndarray:
-        """The ``(13, k)`` plant of the next period of robots ``index``
-        (:meth:`rowbot_env.simulation.dynamics.Plant.write`): theta at the mass at the period's end
-        (``steps * dt + dt``: the step's ``info`` then reports the plant that ran with the
-        ``mass_kg`` at its time, and the last step of the route runs with the empty
-        tank), and delta of eq. 3 with one draw of the drift, the slip and the bumps from
-        each robot's generator (``rngs``, by robot; ``heading`` ``(2, N)`` cos, sin psi; ``columns``
-        the current plant ``(13, N)``). The step's GNSS numbers are kept for
-        :meth:`measure`."""
-        from rowbot_env.tasks.row_crop.row_crop_kernels import plant_block
+    def take_noise(self, index: np.ndarray,
+                   rngs: Sequence[np.random.Generator | None]) -> np.ndarray:
+        """This step's random numbers of robots ``index`` (from their generators,
+        ``rngs`` by robot) as an ``(N, NOISE_WIDTH)`` array by robot (zeros for the
+        others); kept for :meth:`measure`."""
+        rows = self.noise.take(index, rngs)
+        self._noise_rows, self._noise_index = rows, index
+        noise = np.zeros((self.n, rows.shape[1]))
+        noise[index] = rows
+        return noise
 
-        noise = self.noise.take(index, rngs)
-        self._noise_rows, self._noise_index = noise, index
-        block = np.empty((13, len(index)))
-        plant_block(index, noise, steps, heading, columns, self.base_theta, self.base_delta,
-                    self.drift, self._plant_params, self._scale[0], self._scale[1], block)
-        return block
+    @property
+    def plant_parameters(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(params, theta scale intercept, theta scale slope)`` of the compiled step:
+        dt, route duration, full mass, tank, drift decay and spread, the drift standard
+        deviations, bump probability and sizes, slope flag and downhill slip (x, y); the
+        tank's eq. 2 scaling of theta is ``intercept + slope * mass``."""
+        return self._plant_params, self._scale[0], self._scale[1]
 
     def mass_kg(self, time_s: np.ndarray) -> np.ndarray:
         """The mass [kg] of each robot at ``time_s`` (the tank empties over the route)."""
@@ -469,7 +468,7 @@ class RowCropState:
     def measure(self, stepped: np.ndarray) -> np.ndarray:
         """Advance the GNSS errors one period for the robots that stepped (a boolean
         ``(N,)``; the others were just reset), with the numbers drawn for this step by
-        :meth:`plant_block`, and return them ``(N, 3)``."""
+        :meth:`take_noise`, and return them ``(N, 3)``."""
         from rowbot_env.tasks.row_crop.row_crop_kernels import advance_gnss
 
         keep = stepped[self._noise_index]

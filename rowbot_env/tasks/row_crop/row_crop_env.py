@@ -16,6 +16,7 @@ from gymnasium.vector.utils import batch_space
 
 from rowbot_env.simulation.config import DYNAMICS_PRESETS, figure_eight_config, resolve_config
 from rowbot_env.simulation.core import SAFE_STATE, check_action, info_dict
+from rowbot_env.simulation.dynamics import STEP_ROWS
 from rowbot_env.envs.tracking_env import TaskAttributes, check_render_mode, check_reset_options
 from rowbot_env.envs.vector_env import TrackingVectorEnv
 from rowbot_env.simulation.observation import Field, ObservationLayout
@@ -62,6 +63,7 @@ class RowCropVectorEnv(TrackingVectorEnv):
         self.rowcrop = RowCropState(self.field_spec, self.num_envs, self.task.dt, self.task.a)
         self.core.report_plant = True  # theta changes within the episode (the tank)
         self._nominal_plant = self.task.model.plant(1, self.task.dt).columns
+        self._all_robots = np.arange(self.num_envs)
 
     def _resolve(self, config: dict[str, Any]) -> Any:
         defaults = rowcrop_defaults()
@@ -110,14 +112,40 @@ class RowCropVectorEnv(TrackingVectorEnv):
         self.rowcrop.info["is_success"][index] = False
         self._observe(index)  # the info of the new episodes' starts
 
-    def _task_before_step(self, pending: np.ndarray | None) -> None:
-        core = self.core
-        index = (np.arange(self.num_envs) if pending is None
-                 else np.flatnonzero(~pending))
-        if len(index):
-            block = self.rowcrop.plant_block(core.steps, index, self._rngs, core.heading,
-                                             core.plant.columns)
-            core.write_plant(block, index)
+    def _step_robots(self, command: np.ndarray, pending: np.ndarray | None) -> np.ndarray | None:
+        """The period of every robot in one compiled call
+        (:func:`rowbot_env.tasks.row_crop.row_crop_kernels.step`): the plant of the period
+        (the tank, the drift, slip and bumps from the robot's noise), RK4 of eq. 1 and
+        the tracking outputs; the robots of ``pending`` start an episode instead."""
+        from rowbot_env.tasks.row_crop.row_crop_kernels import step as step_kernel
+
+        core, task = self.core, self.rowcrop
+        block = core.saturated(command)
+        active = self._all_robots if pending is None else np.flatnonzero(~pending)
+        noise = task.take_noise(active, self._rngs)
+        resets = None if pending is None else np.flatnonzero(pending)
+        reset = None if resets is None else (
+            resets, core.initial_states(self._starting_rngs(resets)))
+        state, steps, integrate = core.batch_step_inputs(block, reset)
+        table = core.reference_table
+        if table.covers(int(steps.max())):
+            rows, row_steps = table.table, steps
+        else:  # past the tabulated reference: this step's rows
+            rows, row_steps = np.ascontiguousarray(table.rows(steps).T), self._all_robots
+        n = self.num_envs
+        plant = core.plant
+        out_state = np.empty((STEP_ROWS, n))
+        obs = np.empty((n, core.layout.size), dtype=np.float32)
+        reference = np.empty((6, n))
+        error, exponent = np.empty(n), np.empty(n)
+        if step_kernel(integrate, noise, state, core.heading, block, core.steps, row_steps,
+                       rows, plant.columns, plant.coefficients, plant.substeps,
+                       plant.substep_s, plant.a, task.base_theta, task.base_delta,
+                       task.drift, *task.plant_parameters, core.neg_error_scale,
+                       SAFE_STATE, out_state, obs, reference, error, exponent):
+            plant.substeps_changed()
+        core.store_batch_step(block, out_state, steps, reference, obs, error, exponent)
+        return resets
 
     def _task_account(self, resets: np.ndarray | None) -> tuple[Any, Any]:
         core, task = self.core, self.rowcrop

@@ -26,6 +26,7 @@ import numba
 import numpy as np
 from numba.extending import register_jitable
 
+from rowbot_env.simulation.dynamics import clip, healthy, plant_coefficients, rates, rk4
 from rowbot_env.simulation.tracking_outputs import tracking_outputs
 
 NOISE_WIDTH = 8
@@ -43,7 +44,8 @@ weed's stored along-row position and its world position)."""
 # geometry rows of the ``geo`` array: origin x, y; direction x, y; normal x, y
 GEO_SIZE = 6
 
-register_jitable(tracking_outputs)
+for _formula in (clip, rates, rk4, healthy, plant_coefficients, tracking_outputs):
+    register_jitable(_formula)  # the plain functions, inlined into the loops below
 
 
 @numba.njit(cache=False)
@@ -214,47 +216,6 @@ def damage_step(x: float, y: float, c: float, s: float, a: float, half_track: fl
 
 # ------------------------------------------------------------------ batch loops
 @numba.njit(cache=False)
-def plant_block(index: np.ndarray, noise: np.ndarray, steps: np.ndarray, heading: np.ndarray,
-                columns: np.ndarray, base_theta: np.ndarray, base_delta: np.ndarray,
-                drift: np.ndarray, params: np.ndarray, scale_intercept: np.ndarray,
-                scale_slope: np.ndarray, block: np.ndarray) -> None:  # pragma: no cover
-    """The ``(13, k)`` plant of the next period of robots ``index`` into ``block``:
-    theta at the mass at the period's end (eq. 2 through the tank), the configured
-    acceleration limits, and delta of eq. 3 (the episode's own, plus the drift, the
-    lateral slip, the slope and a bump), advancing the drift (``(N, 3)``) with the
-    robots' noise rows ``noise`` ``(k, NOISE_WIDTH)``. ``params``: dt, route duration,
-    full mass, tank, drift decay, drift spread, the 3 drift standard deviations, bump
-    probability, bump u and omega standard deviations, slope flag, downhill slip x, y."""
-    dt, duration, mass_full, tank = params[0], params[1], params[2], params[3]
-    decay, spread = params[4], params[5]
-    bump_p, bump_u, bump_w = params[9], params[10], params[11]
-    for j in range(index.shape[0]):
-        i = index[j]
-        used = (steps[i] * dt + dt) / duration
-        used = 0.0 if used < 0.0 else (1.0 if used > 1.0 else used)
-        mass = mass_full - tank * used
-        for k in range(6):
-            block[k, j] = base_theta[i, k] * (scale_intercept[k] + scale_slope[k] * mass)
-        block[6, j] = columns[6, i]
-        block[7, j] = columns[7, i]
-        for k in range(3):
-            drift[i, k] = decay * drift[i, k] + spread * noise[j, k] * params[6 + k]
-        c, s = heading[0, i], heading[1, i]
-        slip = drift[i, 2]
-        d_x = base_delta[i, 0] + -s * slip
-        d_y = base_delta[i, 1] + c * slip
-        if params[12] != 0.0:
-            d_x += params[13]
-            d_y += params[14]
-        bumped = noise[j, 4] < bump_p
-        block[8, j] = d_x
-        block[9, j] = d_y
-        block[10, j] = base_delta[i, 2]
-        block[11, j] = base_delta[i, 3] + (drift[i, 0] + (bump_u * noise[j, 3] if bumped else 0.0))
-        block[12, j] = base_delta[i, 4] + (drift[i, 1] + (bump_w * noise[j, 3] if bumped else 0.0))
-
-
-@numba.njit(cache=False)
 def account(state: np.ndarray, prev_pose: np.ndarray, geo: np.ndarray, offsets: np.ndarray,
             edges: np.ndarray, length: float, weeds_xy: np.ndarray, weeds_along: np.ndarray,
             row_start: np.ndarray, max_lateral: np.ndarray, passed: np.ndarray,
@@ -385,6 +346,106 @@ def observe(index: np.ndarray, state: np.ndarray, command: np.ndarray, diverged:
         used = (steps[i] * dt) / mass_params[2]
         used = 0.0 if used < 0.0 else (1.0 if used > 1.0 else used)
         info[3, i] = mass_params[0] - mass_params[1] * used
+
+
+@register_jitable
+def bounded(value: float, safe: float) -> float:
+    """NaN as 0, else ``value`` clipped to ``[-safe, safe]`` (a diverged robot's state as
+    its outputs see it)."""
+    return 0.0 if value != value else (-safe if value < -safe else (safe if value > safe
+                                                                   else value))
+
+
+@numba.njit(cache=False)
+def step(integrate: np.ndarray, noise: np.ndarray, state: np.ndarray, heading: np.ndarray,
+         command: np.ndarray, old_steps: np.ndarray, steps: np.ndarray, table: np.ndarray,
+         plant_columns: np.ndarray, coefficients: np.ndarray, substeps: np.ndarray,
+         substep_s: np.ndarray, a: float, base_theta: np.ndarray, base_delta: np.ndarray,
+         drift: np.ndarray, params: np.ndarray, scale_intercept: np.ndarray,
+         scale_slope: np.ndarray, neg_error_scale: float, safe: float,
+         out_state: np.ndarray, scratch: np.ndarray, reference: np.ndarray,
+         error: np.ndarray, exponent: np.ndarray) -> bool:  # pragma: no cover
+    """The row crop's whole period of every robot in one loop, for the robots with
+    ``integrate[i]`` (the others start an episode at this step and stay at their start):
+    the plant of the period (theta at the mass at the period's end, eq. 2 through the
+    tank; delta of eq. 3: the episode's own plus the drift, the lateral slip, the slope
+    and a bump, from the robot's noise row ``noise[i]``; ``params``: dt, route duration,
+    full mass, tank, drift decay, drift spread, the 3 drift standard deviations, bump
+    probability, bump u and omega standard deviations, slope flag, downhill slip x, y)
+    written into the core's plant (``plant_columns``, ``coefficients``,
+    ``substeps``, ``substep_s``, with :func:`plant_coefficients`), then RK4 of eq. 1
+    (:func:`rowbot_env.simulation.dynamics.rk4`), the divergence test and the tracking
+    outputs of the true pose (:func:`tracking_outputs` into ``scratch``: the error and
+    the reward's exponent; the reference row ``table[steps[i]]``). ``out_state`` gets the
+    core's step rows (state, cos and sin psi, diverged). Returns True if a robot's RK4
+    sub-step count changed."""
+    dt, duration, mass_full, tank = params[0], params[1], params[2], params[3]
+    decay, spread = params[4], params[5]
+    bump_p, bump_u, bump_w = params[9], params[10], params[11]
+    changed = False
+    for i in range(state.shape[1]):
+        x, y, psi, u, w = state[0, i], state[1, i], state[2, i], state[3, i], state[4, i]
+        cu, cw = command[0, i], command[1, i]
+        if integrate[i]:
+            used = (old_steps[i] * dt + dt) / duration
+            used = 0.0 if used < 0.0 else (1.0 if used > 1.0 else used)
+            mass = mass_full - tank * used
+            for k in range(6):
+                plant_columns[k, i] = base_theta[i, k] * (scale_intercept[k]
+                                                          + scale_slope[k] * mass)
+            for k in range(3):
+                drift[i, k] = decay * drift[i, k] + spread * noise[i, k] * params[6 + k]
+            c, s = heading[0, i], heading[1, i]
+            slip = drift[i, 2]
+            d_x = base_delta[i, 0] + -s * slip
+            d_y = base_delta[i, 1] + c * slip
+            if params[12] != 0.0:
+                d_x += params[13]
+                d_y += params[14]
+            bumped = noise[i, 4] < bump_p
+            plant_columns[8, i] = d_x
+            plant_columns[9, i] = d_y
+            plant_columns[10, i] = base_delta[i, 2]
+            plant_columns[11, i] = base_delta[i, 3] + (
+                drift[i, 0] + (bump_u * noise[i, 3] if bumped else 0.0))
+            plant_columns[12, i] = base_delta[i, 4] + (
+                drift[i, 1] + (bump_w * noise[i, 3] if bumped else 0.0))
+            k_uw, k_uu, k_wu, k_ww, i1, i2, n, h = plant_coefficients(
+                plant_columns[0, i], plant_columns[1, i], plant_columns[2, i],
+                plant_columns[3, i], plant_columns[4, i], plant_columns[5, i], dt)
+            coefficients[0, i], coefficients[1, i], coefficients[2, i] = k_uw, k_uu, k_wu
+            coefficients[3, i], coefficients[4, i], coefficients[5, i] = k_ww, i1, i2
+            coefficients[6, i], coefficients[7, i] = plant_columns[6, i], plant_columns[7, i]
+            coefficients[8, i], coefficients[9, i] = plant_columns[8, i], plant_columns[9, i]
+            coefficients[10, i] = plant_columns[11, i]
+            coefficients[11, i] = plant_columns[12, i]
+            if substeps[i] != n:
+                substeps[i] = int(n)
+                changed = True
+            substep_s[i] = h
+            x, y, psi, u, w = rk4(
+                x, y, psi, u, w, c, s, cu, cw, coefficients[0, i], coefficients[1, i],
+                coefficients[2, i], coefficients[3, i], coefficients[4, i],
+                coefficients[5, i], coefficients[6, i], coefficients[7, i],
+                coefficients[8, i], coefficients[9, i], coefficients[10, i],
+                coefficients[11, i], a, substep_s[i], substeps[i])
+        out_state[0, i], out_state[1, i], out_state[2, i] = x, y, psi
+        out_state[3, i], out_state[4, i] = u, w
+        ok = healthy(x, y, psi, u, w)
+        if not ok:
+            x, y, psi = bounded(x, safe), bounded(y, safe), bounded(psi, safe)
+            u, w = bounded(u, safe), bounded(w, safe)
+        c = math.cos(psi)
+        s = math.sin(psi)
+        out_state[5, i] = c
+        out_state[6, i] = s
+        out_state[7, i] = 0.0 if ok else 1.0
+        row = table[steps[i]]
+        for k in range(6):
+            reference[k, i] = row[k]
+        error[i], exponent[i] = tracking_outputs(x, y, c, s, u, w, cu, cw, row, scratch[i],
+                                                 neg_error_scale)
+    return changed
 
 
 # ----------------------------------------------------------------------- weeds
