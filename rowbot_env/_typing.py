@@ -1,7 +1,7 @@
 """Type aliases for annotations (nothing here runs at simulation time).
 
 ``FloatArray`` is a float64 NumPy array of any shape. ``Real`` is the type of the values
-that formulas written once for both back-ends of :mod:`rowbot_env.simulation.backends` take and give:
+that the trajectories, written once for both back-ends of :mod:`rowbot_env.simulation.backends`, take and give:
 a Python float for one robot (``SCALAR``), a float64 array for a batch (``NUMPY``).
 Where one call keeps the kind it is given, use the constrained ``TypeVar`` ``R``
 (a float in, a float out; an array in, an array out).
@@ -26,17 +26,10 @@ R = TypeVar("R", float, FloatArray)
 
 
 class Backend(Protocol[R]):
-    """What a back-end of :mod:`rowbot_env.simulation.backends` gives a formula written once: elementwise
-    functions on one kind of value (``SCALAR``: ``Backend[float]``, ``NUMPY``:
-    ``Backend[FloatArray]``). ``cos_sin`` is left out: its result differs by kind (a
-    pair of floats, a ``(2, n)`` array)."""
+    """What a back-end of :mod:`rowbot_env.simulation.backends` gives a trajectory written
+    once: elementwise functions on one kind of value (``SCALAR``: ``Backend[float]``,
+    ``NUMPY``: ``Backend[FloatArray]``)."""
 
     name: str
     sin: Callable[[R], R]
     cos: Callable[[R], R]
-    tanh: Callable[[R], R]
-    exp: Callable[[R], R]
-    sqrt: Callable[[R], R]
-    atan2: Callable[[R, R], R]
-    clip: Callable[[R, float, float], R]
-    constant: Callable[[float], R]

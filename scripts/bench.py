@@ -9,9 +9,8 @@ Measures, in one process:
     vectorization_mode="vector_entry_point")``) at N = 1, 64, 1024, 4096 against
     CartPole-v1's native vector environment and against ``SyncVectorEnv`` of our single
     environment at the same N, all three in Gymnasium's default ``NEXT_STEP`` autoreset
-    (CartPole's only mode); and ours in ``SAME_STEP`` mode (the one SB3 needs) and with
-    the NumPy RK4 (``integrator="numpy"``, what runs without Numba) against the same
-    CartPole run; the headline rows draw a different random theta per robot at every
+    (CartPole's only mode); and ours in ``SAME_STEP`` mode (the one SB3 needs) against
+    the same CartPole run; the headline rows draw a different random theta per robot at every
     reset (``theta_spread=0.3``), beside a fixed-theta row;
 (c) each paper baseline's ``predict`` on a batch of 1024 observations (if the
     ``rowbot_baselines`` package is importable);
@@ -242,25 +241,22 @@ def bench_vector(s: BenchSettings) -> list[Row]:
         same_step = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point",
                                  autoreset_mode=AutoresetMode.SAME_STEP)
         cartpole = gym.make_vec(REFERENCE_ID, num_envs=n, vectorization_mode="vector_entry_point")
-        numpy_kernel = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point",
-                                    integrator="numpy", theta_spread=0.3)
         sync = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="sync")
         env_steps, sync_steps = s.vector_env_steps, min(s.sync_env_steps, s.vector_env_steps)
         rates = best_rates([vector_runner(ours, env_steps, s.seed),
                             vector_runner(cartpole, env_steps, s.seed),
                             vector_runner(sync, sync_steps, s.seed),
                             vector_runner(same_step, env_steps, s.seed),
-                            vector_runner(numpy_kernel, env_steps, s.seed),
                             vector_runner(fixed, env_steps, s.seed)], s.repeats)
         integrator = ours.unwrapped.integrator
-        for v in (ours, same_step, cartpole, sync, numpy_kernel, fixed):
+        for v in (ours, same_step, cartpole, sync, fixed):
             v.close()
         rows.append(Row("vector", f"native vector env, random theta per robot and reset "
                         f"(integrator {integrator!r})", n, rates[0],
                         f"{REFERENCE_ID} native vector env", rates[1],
                         target="vector_cartpole" if n == 1024 else None,
                         notes={"integrator": integrator}))
-        rows.append(Row("vector", "native vector env, fixed theta", n, rates[5],
+        rows.append(Row("vector", "native vector env, fixed theta", n, rates[4],
                         f"{REFERENCE_ID} native vector env", rates[1]))
         rows.append(Row("vector", "native vector env", n, rates[0],
                         "SyncVectorEnv of our single env", rates[2],
@@ -268,9 +264,6 @@ def bench_vector(s: BenchSettings) -> list[Row]:
                         notes={"sync_vector_steps_per_round":
                                min(2000, max(10, sync_steps // n))}))
         rows.append(Row("vector", "native vector env, SAME_STEP autoreset", n, rates[3],
-                        f"{REFERENCE_ID} native vector env", rates[1]))
-        rows.append(Row("vector", "native vector env, random theta, integrator 'numpy'", n,
-                        rates[4],
                         f"{REFERENCE_ID} native vector env", rates[1]))
     return rows
 

@@ -36,7 +36,7 @@ def run_until_terminated(step, limit=200):
     raise AssertionError(f"not terminated in {limit} steps")
 
 
-@pytest.mark.parametrize("integrator", ["numba", "numpy"])
+@pytest.mark.parametrize("integrator", ["auto", "numba"])
 def test_the_vector_repro_terminates_with_diverged_and_finite_outputs(integrator):
     venv = gym.make_vec(FIGURE_EIGHT_ID, num_envs=1, vectorization_mode="vector_entry_point",
                         integrator=integrator, **RUNAWAY)
@@ -154,22 +154,33 @@ def test_rendering_a_diverged_robot_draws_the_scene_without_it():
     assert [f.shape for f in frames] == [(500, 500, 3)] * 2
 
 
-def test_numba_and_numpy_agree_on_a_diverging_robot():
-    # The compiled step bounds a diverged robot's outputs itself (NaN as 0, clipped):
-    # the same numbers as the NumPy path, step for step, through the autoreset.
-    venvs = [gym.make_vec(FIGURE_EIGHT_ID, num_envs=3, vectorization_mode="vector_entry_point",
-                          integrator=name, **RUNAWAY) for name in ("numba", "numpy")]
+def test_the_compiled_batch_agrees_with_single_envs_on_diverging_robots():
+    # The compiled step bounds a diverged robot's outputs itself (NaN as 0, clipped, the
+    # one scalar function bounded): the same numbers as single envs on floats, step for
+    # step, until each robot's episode ends.
+    venv = gym.make_vec(FIGURE_EIGHT_ID, num_envs=3, vectorization_mode="vector_entry_point",
+                        **RUNAWAY)
+    singles = [gym.make(FIGURE_EIGHT_ID, **RUNAWAY) for _ in range(3)]
     starts = np.array([[0, 0, 0, 0, 0], [0, 0, 0, 1e200, 1e200], [1e7, 0, 0, 0, 0]], float)
-    for v in venvs:
-        v.reset(seed=0, options={"state": starts})
+    obs, _ = venv.reset(seed=0, options={"state": starts})
+    for i, env in enumerate(singles):
+        np.testing.assert_array_equal(obs[i], env.reset(options={"state": starts[i]})[0])
+    running = [True] * 3
     diverged = 0
     with warnings.catch_warnings():
         warnings.simplefilter("error", RuntimeWarning)
         for _ in range(30):
-            (o1, r1, t1, _, i1), (o2, r2, t2, _, i2) = (v.step([RUNAWAY_ACTION] * 3)
-                                                        for v in venvs)
-            assert np.array_equal(o1, o2) and np.array_equal(r1, r2)
-            assert np.array_equal(t1, t2) and np.array_equal(i1["diverged"], i2["diverged"])
-            assert_finite_outputs(o1, r1)
-            diverged += int(i1["diverged"].sum())
-    assert diverged >= 3
+            o, r, t, _, info = venv.step([RUNAWAY_ACTION] * 3)
+            assert_finite_outputs(o, r)
+            for i, env in enumerate(singles):
+                if not running[i]:
+                    continue
+                o1, r1, t1, _, i1 = env.step(np.array(RUNAWAY_ACTION))
+                np.testing.assert_allclose(o[i], o1, rtol=1e-6, atol=1e-6)
+                np.testing.assert_allclose(r[i], r1, rtol=1e-9, atol=1e-12)
+                assert t[i] == t1 and info["diverged"][i] == i1["diverged"]
+                diverged += int(i1["diverged"])
+                running[i] = not t1
+            if not any(running):
+                break
+    assert not any(running) and diverged >= 3

@@ -7,6 +7,7 @@ and nothing is compiled to or loaded from a file."""
 
 from __future__ import annotations
 
+import math
 import os
 import subprocess
 import sys
@@ -19,7 +20,7 @@ import pytest
 from gymnasium.vector import AutoresetMode
 
 from rowbot_env import DYNAMICS_PRESETS, FIGURE_EIGHT_ID, THETA_PRESETS, RobotModel
-from rowbot_env.simulation.dynamics import STEP_ROWS, Plant, make_integrator
+from rowbot_env.simulation.dynamics import STEP_ROWS, Plant, make_integrator, rk4
 
 ROOT = Path(__file__).resolve().parents[1]
 DISTURBANCE = ([-0.02, -0.01, 0.0, -0.2, -0.3], [0.02, 0.01, 0.0, 0.2, 0.3])
@@ -235,7 +236,7 @@ def test_set_plant_mid_episode_changes_the_dynamics_from_the_next_step(change):
     np.testing.assert_allclose(info["state"], expected, rtol=1e-12, atol=1e-12)
     assert tuple(info["plant"]["theta"]) == change["theta"]
     # The vector env, for one robot of three: the others keep the nominal plant.
-    venv = native(3, integrator="numpy")
+    venv = native(3)
     _, vinfo = venv.reset(seed=0)
     for _ in range(10):
         vinfo = venv.step(np.tile(command, (3, 1)))[4]
@@ -255,7 +256,7 @@ def test_set_plant_mid_episode_changes_the_dynamics_from_the_next_step(change):
                                    slice(1, 2)], ids=repr)
 def test_set_plant_takes_any_numpy_index_of_robots(index):
     # An int index used to raise after writing theta, leaving stale coefficients.
-    venv = native(3, integrator="numpy")
+    venv = native(3)
     _, info = venv.reset(seed=0)
     venv.unwrapped.core.set_plant(**NEW_PLANT, index=index)
     command = np.array([0.7, -1.5])
@@ -280,7 +281,7 @@ def test_set_plant_refuses_bad_values_and_writes_nothing():
         np.testing.assert_array_equal(core.plant.coefficients, before)
 
 
-# ---------------------------------------------------- numba == numpy, bitwise
+# ---------------------------------------------- compiled batch == rk4 on floats
 def stiff_plant(n, dt, seed=0):
     rng = np.random.default_rng(seed)
     names = ["paper", "wheelchair_55kg", "khepera3", "pioneer2", "wheelchair_125kg"]
@@ -295,40 +296,52 @@ def stiff_plant(n, dt, seed=0):
 
 
 @pytest.mark.parametrize("dt", [0.02, 0.05, 0.2])
-def test_numba_and_numpy_integrators_give_the_same_bits(dt):
+def test_the_compiled_integrator_gives_the_bits_of_rk4_on_floats(dt):
+    # The batch inlines the scalar rk4 (register_jitable): robot by robot, the same
+    # float64 numbers as the function called on Python floats (the single env's path).
     n = 40
     plant = stiff_plant(n, dt, seed=int(dt * 100))
     assert len(np.unique(plant.substeps)) >= 3  # robots with different sub-step counts
     rng = np.random.default_rng(1)
     state = np.concatenate([rng.normal(0, 1, (3, n)), rng.normal(0, 0.5, (2, n))])
-    numba, numpy = make_integrator("numba"), make_integrator("numpy")
-    assert (numba.name, numpy.name) == ("numba", "numpy")
-    a = b = np.concatenate([state, np.cos(state[2:3]), np.sin(state[2:3])])
+    compiled = make_integrator("numba")
+    assert compiled.name == "numba" and make_integrator("auto").name == "numba"
+    a = np.concatenate([state, np.cos(state[2:3]), np.sin(state[2:3])])
+    floats = [tuple(a[:7, i].tolist()) for i in range(n)]
     for _ in range(50):
         command = rng.uniform(-1, 1, (2, n)) * [[1.0], [3.0]]
         # rows: the state (0-4), cos psi and sin psi (5, 6), the divergence flag (7)
-        a = numba.step(np.ascontiguousarray(a[:5]), np.ascontiguousarray(a[5:7]), command,
-                       plant)
-        b = numpy.step(np.ascontiguousarray(b[:5]), np.ascontiguousarray(b[5:7]), command,
-                       plant)
-        assert a.shape == (STEP_ROWS, n) and np.array_equal(a, b)
+        a = compiled.step(np.ascontiguousarray(a[:5]), np.ascontiguousarray(a[5:7]), command,
+                          plant)
+        assert a.shape == (STEP_ROWS, n)
+        for i in range(n):
+            args = (*plant.coefficients[:, i].tolist(), plant.a, float(plant.substep_s[i]),
+                    int(plant.substeps[i]))
+            new = rk4(*floats[i], *command[:, i].tolist(), *args)
+            floats[i] = (*new, math.cos(new[2]), math.sin(new[2]))
+            assert floats[i] == tuple(a[:7, i].tolist())
     assert np.all(np.isfinite(a)) and not a[7].any()
 
 
+def test_the_numpy_integrator_is_refused_with_the_reason():
+    for name in ("numpy", "fast", 3):
+        with pytest.raises(ValueError, match="integrator must be one of") as caught:
+            make_integrator(name)
+        assert repr(name) in str(caught.value) and "'auto', 'numba'" in str(caught.value)
+    with pytest.raises(ValueError, match="numba is a required dependency"):
+        native(2, integrator="numpy")
+
+
 @pytest.mark.parametrize("mode", [AutoresetMode.SAME_STEP, AutoresetMode.NEXT_STEP])
-@pytest.mark.parametrize("table_steps", [None, 7], ids=["tabulated", "past the table"])
-def test_numba_and_numpy_vector_envs_give_the_same_numbers(mode, table_steps):
-    # Numba runs the step and its outputs as one compiled call (the fused kernel, also
-    # with next-step resets inside it); NumPy the integrator and then the outputs. Past
-    # the reference table the Numba env falls back to the unfused path.
+def test_robots_past_the_reference_table_give_the_tabulated_numbers(mode):
+    # Past the tabulated reference the compiled step reads rows evaluated for those
+    # steps (ReferenceTable.rows): the same numbers as reading the table, with
+    # next-step resets inside the call too, and the table is never extended past.
     kwargs = {**SHORT, **RANDOMISED, "theta_spread": 0.3}
-    envs = [native(6, mode, integrator=name, **kwargs) for name in ("numba", "numpy")]
-    assert envs[0].unwrapped.core._fused and not envs[1].unwrapped.core._fused
-    tables = [e.unwrapped.core._table for e in envs]
-    if table_steps is not None:
-        for table in tables:
-            table.max_steps, table.table = table_steps, table.table[:table_steps]
-    assert [e.unwrapped.integrator for e in envs] == ["numba", "numpy"]
+    envs = [native(6, mode, **kwargs) for _ in range(2)]
+    table = envs[1].unwrapped.core.reference_table
+    table.max_steps, table.table = 7, table.table[:7]
+    assert [e.unwrapped.integrator for e in envs] == ["numba", "numba"]
     outs = [e.reset(seed=5) for e in envs]
     assert np.array_equal(outs[0][0], outs[1][0])
     for a in actions(6, 80, seed=2):
@@ -337,8 +350,7 @@ def test_numba_and_numpy_vector_envs_give_the_same_numbers(mode, table_steps):
         assert np.array_equal(t1, t2) and np.array_equal(u1, u2)
         assert np.array_equal(i1["state"], i2["state"])
         assert_same_plant(plant_of(i1), plant_of(i2))
-    if table_steps is not None:  # the steps past the table ran unfused, never tabulated
-        assert [len(t.table) for t in tables] == [table_steps] * 2
+    assert len(table.table) == 7
 
 
 def test_the_integrator_writes_no_file(tmp_path):

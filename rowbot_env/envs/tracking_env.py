@@ -10,7 +10,12 @@ import numpy as np
 from gymnasium import spaces
 
 from rowbot_env.simulation.config import TaskConfig, resolve_config, route_steps
-from rowbot_env.simulation.core import RUNAWAY_LIMITS, TrackingCore, check_scalar_action
+from rowbot_env.simulation.core import (
+    RUNAWAY_LIMITS,
+    OneRobotCore,
+    TrackingCore,
+    check_scalar_action,
+)
 from rowbot_env.rendering.frames import draw_scene
 
 RESET_OPTIONS = ("state",)
@@ -122,7 +127,7 @@ class TrackingEnv(TaskAttributes, gym.Env[np.ndarray, np.ndarray]):
     def __init__(self, render_mode: str | None = None, **config: Any) -> None:
         self.render_mode = check_render_mode(render_mode, self.metadata["render_modes"])
         self.task = resolve_config(self.default_config(), config)
-        self.core = TrackingCore(self.task, num_envs=1, scalar=True)
+        self.core = OneRobotCore(self.task)
         self.metadata = {**self.metadata, "render_fps": max(1, round(1.0 / self.task.dt))}
         self.action_space = command_space(self.task)
         self.observation_layout = self.core.layout

@@ -7,7 +7,7 @@ terminations, truncations and infos as ``SyncVectorEnv`` of N single environment
 ``s, s + 1, ...`` with the same ``autoreset_mode`` (to floating-point round-off: NumPy's
 and ``math``'s sines may differ in the last bit), at a fraction of the cost: the
 dynamics, the reference and the observation run once on arrays of N robots
-(:class:`rowbot_env.simulation.core.TrackingCore` with ``scalar=False``), not N times on floats.
+(:class:`rowbot_env.simulation.core.BatchCore`, one compiled call per step), not N times on floats.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from rowbot_env.simulation.config import resolve_config
-from rowbot_env.simulation.core import TrackingCore, check_action, info_dict
+from rowbot_env.simulation.core import BatchCore, check_action, info_dict
 from rowbot_env.envs.tracking_env import (
     RESET_OPTIONS,
     TaskAttributes,
@@ -95,10 +95,10 @@ class TrackingVectorEnv(TaskAttributes, VectorEnv):
               (:class:`rowbot_agents.sb3_vec.SB3VecEnv`).
             * ``AutoresetMode.DISABLED``: no reset; call ``reset(options={"reset_mask":
               ...})`` for the robots that finished.
-        integrator: how the RK4 of eq. 1 runs on the batch: ``"auto"`` (default)
-            compiled by Numba if it works, else NumPy with a warning; ``"numba"``
-            (``ImportError`` without it) or ``"numpy"``. Same numbers either way;
-            :attr:`integrator` says which runs (see :mod:`rowbot_env.simulation.dynamics`).
+        integrator: ``"auto"`` (default) or ``"numba"``, both the compiled batch loop
+            (Numba is a required dependency; ``ImportError`` if it does not work, and
+            ``ValueError`` for any other value, ``"numpy"`` included: the NumPy back-end
+            was removed). :attr:`integrator` says ``"numba"``.
         **config: the task configuration, as for the single environment.
     """
 
@@ -114,8 +114,7 @@ class TrackingVectorEnv(TaskAttributes, VectorEnv):
         self.render_mode = check_render_mode(render_mode, self.metadata["render_modes"])
         self.autoreset_mode = check_autoreset_mode(autoreset_mode)
         self.task = self._resolve(config)
-        self.core = TrackingCore(self.task, num_envs=num_envs, scalar=False,
-                                 integrator=integrator)
+        self.core = BatchCore(self.task, num_envs=num_envs, integrator=integrator)
         n = self.num_envs = self.core.num_envs
         if max_episode_steps is not None:  # NumPy integers too, as episode_steps
             max_episode_steps = integer("max_episode_steps", max_episode_steps, 1, 10**9)
@@ -141,8 +140,7 @@ class TrackingVectorEnv(TaskAttributes, VectorEnv):
 
     @property
     def integrator(self) -> str:
-        """Which batched RK4 runs: ``"numba"`` or ``"numpy"``."""
-        assert self.core.integrator is not None  # a batched core
+        """Which batched RK4 runs: ``"numba"`` (the only one)."""
         return self.core.integrator.name
 
     # ------------------------------------------------------------------ randomness

@@ -1,30 +1,31 @@
 """The one simulation core shared by every environment and the vector environment.
 
 :class:`TrackingCore` holds N robots tracking one reference: their states (eq. 1), the
-clock, the last applied command; it steps them with :class:`rowbot_env.simulation.model.RobotModel`,
-evaluates the reference, and builds the observation, the reward and the info. The
-single environment runs it with N = 1 on Python floats (back-end ``SCALAR``), the vector
-environment with N robots on NumPy arrays (back-end ``NUMPY``) or compiled by Numba: the
-same source every way.
+clock, the last applied command; it steps them with the formulas of
+:mod:`rowbot_env.simulation.dynamics`, reads the reference, and builds the observation,
+the reward and the info (:mod:`rowbot_env.simulation.tracking_outputs`). Those formulas
+are plain scalar Python functions, written once; two paths call them:
 
-Speed notes (see ``docs/throughput.md``):
+* :class:`OneRobotCore` (the single environment, ``scalar=True``): on Python floats, as
+  they are; the model's parameters are floats kept between steps, and everything stays
+  floats until the observation and the info arrays are built, once per step.
+* :class:`BatchCore` (the vector environment): one call per step (and per reset) of the
+  compiled loop :func:`rowbot_env.simulation.compiled_batch.step_outputs`, which inlines
+  the same functions (``numba.extending.register_jitable``) and runs every robot's
+  command clip, RK4 of eq. 1 and outputs while its numbers are in registers.
 
-* one robot: everything stays Python floats until the observation and the info arrays
-  are built, once per step; the model's parameters are closure constants.
-* a batch on Numba: one compiled call per step runs every robot's RK4 of eq. 1 and its
-  outputs (:func:`rowbot_env.simulation.dynamics.fused_kernel`; the observation written once in
-  :mod:`rowbot_env.simulation.tracking_outputs`, the same numbers as the NumPy path). On NumPy (no Numba),
-  the integrator and then :meth:`TrackingCore._outputs` on ``(k, N)`` blocks, ~1 us per
-  NumPy call whatever N.
+Speed notes (see ``docs/throughput.md``, "One back-end"):
+
 * the robots' parameters are run-time arrays (:class:`rowbot_env.simulation.dynamics.Plant`): a
   new theta, acceleration limit or delta per robot at any step costs no compile.
 * a robot whose state turns non-finite or runs away (:data:`RUNAWAY_LIMITS`) ends its
   episode (``terminated``, ``info["diverged"]``) with a finite observation and reward.
 * both: the reference only depends on the step count (t = steps * dt), so the core
   tabulates it on the control-step grid (:class:`ReferenceTable`) and reads rows
-  instead of evaluating 4 (1 + K) sines per robot per step. A next-step autoreset
-  writes the starts before the one evaluation of the step; after a partial reset (a
-  same-step autoreset) only the reset robots are evaluated again.
+  instead of evaluating 4 (1 + K) sines per robot per step; a robot past the table gets
+  rows evaluated for its steps, read by the same compiled loop. A next-step autoreset
+  writes the starts inside the step's one call; after a partial reset (a same-step
+  autoreset) only the reset robots are evaluated again.
 """
 
 from __future__ import annotations
@@ -36,24 +37,22 @@ from typing import Any
 
 import numpy as np
 
-from rowbot_env.simulation.backends import NUMPY, SCALAR
+from rowbot_env.simulation.config import TaskConfig
 from rowbot_env.simulation.dynamics import (
     RUNAWAY_POSITION_M,
     RUNAWAY_SPEED_M_S,
     RUNAWAY_YAW_RATE_RAD_S,
     STEP_ROWS,
     Integrator,
-    NumbaIntegrator,
-    compiled_plant_write,
-    fused_kernel,
+    bounded,
+    clip,
     healthy,
     make_integrator,
     rk4,
 )
-from rowbot_env.simulation.config import TaskConfig
 from rowbot_env.simulation.observation import ObservationLayout
 from rowbot_env.simulation.tracking_outputs import reward as reward_of
-from rowbot_env.simulation.tracking_outputs import reward_numpy, tracking_outputs, tracking_outputs_numpy
+from rowbot_env.simulation.tracking_outputs import tracking_outputs
 from rowbot_env.simulation.trajectories import Trajectory
 from rowbot_env.validation import float_vector, real_array
 
@@ -143,8 +142,8 @@ RUNAWAY_LIMITS = {"position_m": RUNAWAY_POSITION_M, "speed_m_s": RUNAWAY_SPEED_M
 (:func:`rowbot_env.simulation.dynamics.healthy`): its episode terminates with ``info["diverged"] =
 True``."""
 SAFE_STATE = 1e6
-"""The bound of a diverged robot's state as its outputs see it (NaN as 0)."""
-_SAFE = SAFE_STATE
+"""The bound of a diverged robot's state as its outputs see it (NaN as 0,
+:func:`rowbot_env.simulation.dynamics.bounded`)."""
 
 
 class TrackingCore:
@@ -154,14 +153,30 @@ class TrackingCore:
         config: the resolved task configuration.
         num_envs: number of robots N.
         scalar: hold one robot as Python floats (faster for N = 1).
-        integrator: batched only, how the RK4 of eq. 1 runs: ``"auto"`` (default)
-            compiled by Numba if it works, else NumPy (with a warning); ``"numba"`` or
-            ``"numpy"`` (:func:`rowbot_env.simulation.dynamics.make_integrator`).
-            :attr:`integrator` says which runs.
+        integrator: batched only: ``"auto"`` (default) or ``"numba"``, both the compiled
+            batch loop (:func:`rowbot_env.simulation.dynamics.make_integrator`).
 
-    The robots' parameters are :attr:`plant` (:class:`rowbot_env.simulation.dynamics.Plant`),
-    the configuration's at first; :meth:`set_plant` changes them for some or all robots.
+    ``TrackingCore(...)`` makes a :class:`OneRobotCore` for ``scalar=True`` (the formulas
+    called on Python floats) and a :class:`BatchCore` otherwise (one compiled call per
+    step); this class holds what both share. The robots' parameters are :attr:`plant`
+    (:class:`rowbot_env.simulation.dynamics.Plant`), the configuration's at first;
+    :meth:`set_plant` changes them for some or all robots.
     """
+
+    scalar: bool
+    state: Any
+    """The robots' states: 5 floats (one robot) or the 5 rows of a ``(5, N)`` block."""
+    command: Any
+    """The saturated command applied last: 2 floats or 2 rows of ``(2, N)``."""
+    steps: Any
+    """Control steps since each robot's reset: an int or ``(N,)``."""
+
+    def __new__(cls, config: Any = None, num_envs: Any = 1, scalar: bool = False,
+                integrator: str = "auto") -> TrackingCore:
+        # TrackingCore(...) picks the path; a subclass (also when unpickled) is itself.
+        if cls is TrackingCore:
+            cls = OneRobotCore if scalar else BatchCore
+        return super().__new__(cls)
 
     def __init__(self, config: TaskConfig, num_envs: int = 1, scalar: bool = False,
                  integrator: str = "auto") -> None:
@@ -172,62 +187,35 @@ class TrackingCore:
         self.config = config
         self.trajectory = config.trajectory
         self.num_envs = int(num_envs)
-        self.scalar = scalar
-        self.ops = SCALAR if scalar else NUMPY
         self.dt = config.dt
         self.plant = config.model.plant(self.num_envs, config.dt)
         self.report_plant = config.plants.enabled
         """Whether ``info`` carries ``plant``: when the plants are randomised or were
         changed (:meth:`set_plant`, :meth:`write_plant`, e.g. by the row-crop task)."""
-        self._plant_changed()
-        self.integrator: Integrator | None = None if scalar else make_integrator(integrator)
-        # the last step's outputs (set by _store and _step_fused)
-        self._heading: Any = None
-        self._rows: Any = None
-        self._obs: Any = None
-        self._obs_components: Any = None
-        # the compiled step with its outputs, when the batch runs on Numba
-        self._fused = isinstance(self.integrator, NumbaIntegrator)
-        if self._fused:
-            fused_kernel(), compiled_plant_write()  # built here, looked up at each step
-            self.plant.compiled_writes = True
-        self._integrate_all = np.ones(self.num_envs, dtype=np.bool_)
         self.layout = ObservationLayout(config.preview_steps)
         self._preview_offsets = tuple(k * config.preview_dt
                                       for k in range(1, config.preview_steps + 1))
         u_max, omega_max = config.command_limit
         self.command_limit = (u_max, omega_max)
-        self._command_low = np.array([[-u_max], [-omega_max]])  # batched clip, (2, 1)
-        self._command_high = np.array([[u_max], [omega_max]])
-        const = self.ops.constant
-        self._effort_scale = (const(0.5 * config.reward_effort_weight / (u_max * u_max)),
-                              const(0.5 * config.reward_effort_weight / (omega_max * omega_max)))
+        self._effort_scale = (0.5 * config.reward_effort_weight / (u_max * u_max),
+                              0.5 * config.reward_effort_weight / (omega_max * omega_max))
         self._worst_reward = -config.reward_effort_weight  # tracking term 0, full effort
-        self._neg_error_scale = const(-config.reward_error_scale)  # e / -s == -e / s
-        self._neg_error_scale_f = float(self._neg_error_scale)  # the kernel's
+        self._neg_error_scale = -config.reward_error_scale  # e / -s == -e / s
         self._max_error = config.max_error
-        self._table = ReferenceTable(self.trajectory, self.dt, self._preview_offsets, scalar)
+        self._table = ReferenceTable(self.trajectory, self.dt, self._preview_offsets,
+                                     self.scalar)
         self._start: tuple[np.ndarray, np.ndarray] | None = None  # mean, std of x, y, psi
-        n = self.num_envs
-        if scalar:
-            self.state: Any = (0.0,) * 5
-            self.command: Any = (0.0, 0.0)
-            self.steps: Any = 0
-        else:  # batched: state and command are the rows of (5, N) and (2, N) blocks
-            self._set_state(np.zeros((5, n)))
-            self.command = tuple(np.zeros((2, n)))
-            self.steps = np.zeros(n, dtype=np.int64)
-        self._store(self._outputs(self.state, self.command, self.steps))
+        # the last step's outputs (set by the subclass at every step and reset)
+        self._heading: Any = None
+        self._rows: Any = None
+        self.tracking_error: Any = None
+        self.reward: Any = None
+        self.diverged: Any = None
 
     @property
     def model(self) -> Any:
         """The configuration's nominal robot (:class:`rowbot_env.RobotModel`)."""
         return self.config.model
-
-    @property
-    def substeps(self) -> Any:
-        """RK4 sub-steps per control period: an int for one robot, ``(N,)`` batched."""
-        return int(self.plant.substeps[0]) if self.scalar else self.plant.substeps
 
     def set_plant(self, theta: Any = None, accel_limit: Any = None, disturbance: Any = None,
                   index: Any = None) -> None:
@@ -277,14 +265,8 @@ class TrackingCore:
         self._plant_changed()
 
     def _plant_changed(self) -> None:
-        plant = self.plant
-        if self.scalar:
-            self._rk4_arguments = plant.scalar_arguments()
-            self._plant_row = tuple(plant.columns[:, 0].tolist())
+        """Called after the plant changed (the one-robot path keeps floats of it)."""
 
-    def _set_state(self, block: np.ndarray) -> None:
-        self._state_block = block
-        self.state = tuple(block)
     # ------------------------------------------------------------------ time and state
     @property
     def time(self) -> Any:
@@ -302,23 +284,9 @@ class TrackingCore:
         return self._rows[:6]
 
     @property
-    def state_block(self) -> np.ndarray:
-        """Batched: the true states as one ``(5, N)`` block (rows x, y, psi, u, omega)."""
-        return self._state_block
-
-    @property
     def reference_table(self) -> ReferenceTable:
         """The tabulated reference (:class:`ReferenceTable`)."""
         return self._table
-
-    def state_array(self) -> np.ndarray:
-        """True states ``[x, y, psi, u, omega]``: shape ``(5,)`` scalar, ``(N, 5)`` batched."""
-        return self._pack(self.state)
-
-    def _pack(self, comps: Sequence[Any]) -> np.ndarray:
-        if self.scalar:
-            return np.array(comps, dtype=np.float64)
-        return np.stack(comps, axis=-1)
 
     def initial_state(self, rng: np.random.Generator) -> tuple[float, ...]:
         """A start drawn around the reference's start: h ~ N(h_d(0), start_position_std^2)
@@ -354,209 +322,43 @@ class TrackingCore:
         if len(rows) != count:
             raise ValueError(f"{name} must hold one start per reset robot ({count}), "
                              f"got {len(rows)}")
-        if not self.scalar and index is not None:
-            # The last observation went out to a caller: write the reset into a copy.
-            # (An autoreset, reset_unchecked within a step, writes into that step's own.)
-            self._obs = self._obs.copy()
+        self._reset_outside_a_step(index)
         self.reset_unchecked(rows, index)
+
+    def _reset_outside_a_step(self, index: Any) -> None:
+        """Called by :meth:`reset` before :meth:`reset_unchecked`."""
+
+    # ------------------------------------- the interface, one body per path (subclasses)
+    @property
+    def substeps(self) -> Any:
+        """RK4 sub-steps per control period: an int for one robot, ``(N,)`` batched."""
+        raise NotImplementedError
+
+    def state_array(self) -> np.ndarray:
+        """True states ``[x, y, psi, u, omega]``: shape ``(5,)`` one robot, ``(N, 5)``."""
+        raise NotImplementedError
 
     def reset_unchecked(self, starts: Any, index: Any = None) -> None:
         """:meth:`reset` without the checks, for starts the caller made (e.g. from
         :meth:`initial_state`): one row of 5 finite floats per reset robot."""
-        if self.scalar:
-            self.state, self.command, self.steps = tuple(starts[0]), (0.0, 0.0), 0
-            self._store(self._outputs(self.state, self.command, self.steps))
-            return
-        values = np.asarray(starts, dtype=np.float64).reshape(-1, 5)
-        if index is None:
-            n = self.num_envs
-            self._set_state(np.ascontiguousarray(values.T))
-            self.command = tuple(np.zeros((2, n)))
-            self.steps = np.zeros(n, dtype=np.int64)
-            self._store(self._outputs(self.state, self.command, self.steps))
-            return
-        idx = np.asarray(index, dtype=np.intp)
-        self._write_starts(values, idx)
-        zero = np.zeros(len(idx))
-        self._store(self._outputs(tuple(values.T), (zero, zero), self.steps[idx]), idx)
+        raise NotImplementedError
 
-    def _write_starts(self, values: np.ndarray, index: np.ndarray) -> None:
-        """Batched: robots ``index`` at the starts ``values`` (``(len(index), 5)``), step
-        0, zero last command; the outputs are not evaluated."""
-        for k in range(5):
-            self.state[k][index] = values[:, k]
-        for k in range(2):
-            self.command[k][index] = 0.0
-        self.steps[index] = 0
+    def step(self, command: Any, reset: tuple[np.ndarray, Any] | None = None) -> None:
+        """Saturate ``command = (u_ref, omega_ref)`` to the command limits and advance
+        every robot one control period (:meth:`BatchCore.step` for ``reset``)."""
+        raise NotImplementedError
 
-    # ------------------------------------------------------------------------- step
-    def step(self, command: Sequence[Any], reset: tuple[np.ndarray, Any] | None = None) -> None:
-        """Saturate ``command = (u_ref, omega_ref)`` to the command limits (as the motor
-        controller does) and advance every robot one control period (batched,
-        ``command`` may be a ``(2, N)`` array).
-
-        ``reset = (index, starts)`` (batched only) puts robots ``index`` at ``starts``
-        (one row of 5 finite floats each, e.g. from :meth:`initial_states`) at t = 0
-        instead of stepping them: the next-step autoreset of a vector environment, with
-        the outputs evaluated once for all robots."""
-        if self.scalar:
-            clip = self.ops.clip
-            u_max, omega_max = self.command_limit
-            self.command = (clip(command[0], -u_max, u_max),
-                            clip(command[1], -omega_max, omega_max))
-            try:
-                self.state = rk4(*self.state, *self._heading, *self.command,
-                                 *self._rk4_arguments)  # type: ignore[call-arg]
-            except (ValueError, OverflowError):  # math.cos(inf): the state ran away
-                self.state = (math.nan,) * 5
-            self.steps += 1
-            self._store(self._outputs(self.state, self.command, self.steps))
-            return
-        block = np.empty((2, self.num_envs))  # the same numbers as ops.clip per row
-        np.maximum(command, self._command_low, out=block)
-        np.minimum(block, self._command_high, out=block)
-        if self._fused and self._step_fused(block, reset):
-            return
-        self.command = tuple(block)
-        assert self.integrator is not None  # batched
-        with np.errstate(all="ignore"):  # a runaway robot is flagged, not warned about
-            result = self.integrator.step(self._state_block, self._heading, block,
-                                          self.plant)
-        self._set_state(result[:5])
-        self.steps = self.steps + 1
-        if reset is not None:  # the arrays above are this step's own: write in place
-            index, starts = reset
-            starts = np.asarray(starts, dtype=np.float64).reshape(-1, 5)
-            self._write_starts(starts, index)
-            result[5, index], result[6, index] = np.cos(starts[:, 2]), np.sin(starts[:, 2])
-            result[7, index] = ~healthy(*starts.T)
-        self._store(self._outputs(self.state, self.command, self.steps, result[5:7],
-                                  result[7] > 0.0))
-
-    def _step_fused(self, block: np.ndarray, reset: tuple[np.ndarray, Any] | None) -> bool:
-        """The batched step of :meth:`step` in one compiled call
-        (:func:`rowbot_env.simulation.dynamics.fused_kernel`: RK4 and outputs per robot, the same
-        sources and numbers as the integrator followed by :meth:`_outputs`); False
-        (nothing done) if a robot is past the reference table."""
-        steps = self.steps + 1
-        state, integrate = self._state_block, self._integrate_all
-        if reset is not None:
-            index, starts = reset
-            starts = np.asarray(starts, dtype=np.float64).reshape(-1, 5)
-            state = state.copy()
-            state[:, index] = starts.T
-            block[:, index] = 0.0
-            steps[index] = 0
-            integrate = integrate.copy()
-            integrate[index] = False
-        table = self._table
-        if not table.covers(int(steps.max())):
-            return False
-        n = self.num_envs
-        plant = self.plant
-        out_state = np.empty((STEP_ROWS, n))
-        obs = np.empty((n, self.layout.size), dtype=np.float32)
-        reference = np.empty((6, n))
-        error, exponent = np.empty(n), np.empty(n)
-        fused_kernel()(state, self._heading, block, plant.coefficients, plant.a,
-                       plant.substep_s, plant.substeps, integrate, steps, table.table,
-                       self._neg_error_scale_f, _SAFE, out_state, obs, reference, error,
-                       exponent)
-        self.command = tuple(block)
-        self._set_state(out_state[:5])
-        self.steps = steps
-        self._heading = out_state[5:7]
-        self._rows, self._obs = reference, obs
-        self.tracking_error = error
-        self.reward = reward_numpy(exponent, block[0], block[1], *self._effort_scale)
-        self.diverged = diverged = out_state[7] > 0.0
-        if diverged.any():
-            self.reward[diverged] = self._worst_reward
-        return True
-
-    def _outputs(self, state: Sequence[Any], command: Sequence[Any], steps: Any,
-                 heading: Any = None, diverged: Any = None) -> tuple:
-        """Reference, observation components, tracking error, reward and divergence flag
-        of robots in ``state`` after ``steps`` control steps having applied ``command``
-        last (batched: ``heading`` ``(cos psi, sin psi)`` and ``diverged`` if the
-        integrator gave them). A diverged robot's outputs are those of its state
-        clipped to finite values, its reward the worst a step can give.
-
-        The numbers come from :func:`rowbot_env.simulation.tracking_outputs.tracking_outputs` (on floats
-        for one robot, on arrays for a batch; the compiled vector step runs the same
-        source, :meth:`_step_fused`)."""
-        ops = self.ops
-        if self.scalar:
-            diverged = not healthy(*state)
-            if diverged:
-                state = tuple(0.0 if v != v else min(max(v, -_SAFE), _SAFE) for v in state)
-            rows: Any = self._table.row(steps)
-            out: Any = [0.0] * self.layout.size
-            observe = tracking_outputs
-        else:
-            if diverged is None:
-                with np.errstate(invalid="ignore"):
-                    diverged = ~healthy(*state)
-            if diverged.any():
-                state = tuple(np.clip(np.nan_to_num(state), -_SAFE, _SAFE))
-                heading = None
-            rows = self._table.rows(steps)
-            out = np.empty((self.layout.size, len(steps)), dtype=np.float32)
-            observe = tracking_outputs_numpy
-        x, y, psi, u, w = state
-        c, s = ops.cos_sin(psi) if heading is None else heading
-        cu, cw = command
-        tracking_error, exponent = observe(x, y, c, s, u, w, cu, cw, rows, out,
-                                           self._neg_error_scale)
-        reward = (reward_of if self.scalar else reward_numpy)(exponent, cu, cw,
-                                                              *self._effort_scale)
-        if self.scalar:
-            if diverged:
-                reward = self._worst_reward
-        elif diverged.any():
-            reward[diverged] = self._worst_reward
-        return rows, out, tracking_error, reward, diverged, (c, s)
-
-    def _store(self, outputs: tuple, index: Any = None) -> None:
-        rows, obs, tracking_error, reward, diverged, heading = outputs
-        if self.scalar:
-            self._heading = heading
-            self._rows, self._obs_components = rows, obs
-            self.tracking_error, self.reward, self.diverged = tracking_error, reward, diverged
-            return
-        rows = rows[:6]  # the reference, for info
-        if index is None:
-            self._heading = np.asarray(heading)
-            self._rows, self._obs = rows, obs.T
-            self.tracking_error, self.reward, self.diverged = tracking_error, reward, diverged
-        else:  # write the reset robots into this step's outputs
-            self._heading = self._heading.copy()
-            self._heading[:, index] = heading
-            self._rows[:, index] = rows
-            self._obs[index] = obs.T
-            self.tracking_error = self.tracking_error.copy()  # callers may hold the old
-            self.reward = self.reward.copy()
-            self.diverged = self.diverged.copy()
-            self.tracking_error[index] = tracking_error
-            self.reward[index] = reward
-            self.diverged[index] = diverged
-
-    # ---------------------------------------------------------------------- outputs
     def observation(self) -> np.ndarray:
-        """The flat observation: shape ``(D,)`` scalar, ``(N, D)`` batched, float32.
-
-        Batched, the array is built once per step (and updated in place by a partial
-        :meth:`reset` of that step); the next :meth:`step` makes a new one.
-        """
-        if self.scalar:
-            return np.array(self._obs_components, dtype=np.float32)
-        return self._obs
+        """The flat observation: shape ``(D,)`` one robot, ``(N, D)`` batched, float32."""
+        raise NotImplementedError
 
     def terminated(self) -> Any:
         """True where the tracking error exceeds ``max_error`` or the robot diverged."""
-        if self.scalar:
-            return self.diverged or not self.tracking_error <= self._max_error
-        return ~(self.tracking_error <= self._max_error) | self.diverged
+        raise NotImplementedError
+
+    def info_columns(self, index: Any = None) -> tuple[Any, Any, np.ndarray, Any]:
+        """The numbers of :meth:`info` as ``(time, tracking_error, columns, diverged)``."""
+        raise NotImplementedError
 
     def info(self, index: Any = None) -> dict[str, Any]:
         """``state``, ``reference`` (position, velocity, acceleration), ``tracking_error``
@@ -565,19 +367,247 @@ class TrackingCore:
         disturbance); batched, of the robots ``index`` (default all)."""
         return info_dict(*self.info_columns(index))
 
+
+
+class OneRobotCore(TrackingCore):
+    """One robot held as Python floats (the single environment): the formulas of
+    :mod:`rowbot_env.simulation.dynamics` and :mod:`rowbot_env.simulation.tracking_outputs`
+    called as they are; the model's parameters are floats kept between steps. Made by
+    ``TrackingCore(config, scalar=True)``."""
+
+    scalar = True
+
+    def __init__(self, config: TaskConfig, num_envs: int = 1, scalar: bool = True,
+                 integrator: str = "auto") -> None:
+        super().__init__(config, num_envs, True, integrator)
+        self.integrator: Integrator | None = None
+        self._plant_changed()
+        self.state: Any = (0.0,) * 5
+        self.command: Any = (0.0, 0.0)
+        self.steps: Any = 0
+        self._evaluate()
+
+    @property
+    def substeps(self) -> int:
+        """RK4 sub-steps per control period."""
+        return int(self.plant.substeps[0])
+
+    def _plant_changed(self) -> None:
+        plant = self.plant
+        self._rk4_arguments = plant.scalar_arguments()
+        self._plant_row = tuple(plant.columns[:, 0].tolist())
+
+    def state_array(self) -> np.ndarray:
+        """The true state ``[x, y, psi, u, omega]``, shape ``(5,)``."""
+        return np.array(self.state, dtype=np.float64)
+
+    def reset_unchecked(self, starts: Any, index: Any = None) -> None:
+        """:meth:`reset` without the checks: ``starts`` one row of 5 finite floats."""
+        self.state, self.command, self.steps = tuple(starts[0]), (0.0, 0.0), 0
+        self._evaluate()
+
+    def step(self, command: Any, reset: tuple[np.ndarray, Any] | None = None) -> None:
+        """Saturate ``command = (u_ref, omega_ref)`` to the command limits (as the motor
+        controller does) and advance the robot one control period."""
+        u_max, omega_max = self.command_limit
+        self.command = (clip(command[0], -u_max, u_max),
+                        clip(command[1], -omega_max, omega_max))
+        try:
+            self.state = rk4(*self.state, *self._heading, *self.command,
+                             *self._rk4_arguments)  # type: ignore[call-arg]
+        except (ValueError, OverflowError):  # math.cos(inf): the state ran away
+            self.state = (math.nan,) * 5
+        self.steps += 1
+        self._evaluate()
+
+    def _evaluate(self) -> None:
+        """Reference, observation, tracking error, reward and divergence flag of the
+        current state (a diverged robot's outputs are those of its state
+        :func:`bounded`, its reward the worst a step can give)."""
+        state = self.state
+        self.diverged = diverged = not healthy(*state)
+        if diverged:
+            state = tuple(bounded(v, SAFE_STATE) for v in state)
+        x, y, psi, u, w = state
+        self._heading = c, s = math.cos(psi), math.sin(psi)
+        cu, cw = self.command
+        self._rows = rows = self._table.row(self.steps)
+        self._obs_components = out = [0.0] * self.layout.size
+        self.tracking_error, exponent = tracking_outputs(x, y, c, s, u, w, cu, cw, rows, out,
+                                                         self._neg_error_scale)
+        self.reward = (self._worst_reward if diverged
+                       else reward_of(exponent, cu, cw, *self._effort_scale))
+
+    def observation(self) -> np.ndarray:
+        """The flat observation, shape ``(D,)``, float32."""
+        return np.array(self._obs_components, dtype=np.float32)
+
+    def terminated(self) -> Any:
+        """True if the tracking error exceeds ``max_error`` or the robot diverged."""
+        return self.diverged or not self.tracking_error <= self._max_error
+
     def info_columns(self, index: Any = None) -> tuple[Any, Any, np.ndarray, Any]:
         """The numbers of :meth:`info` as ``(time, tracking_error, columns, diverged)``,
-        ``columns`` holding state, reference, command and, if :attr:`report_plant`,
-        the plant (:data:`INFO_ROWS`): ``(13 or 26,)`` for one robot, ``(13 or 26, n)``
-        for a batch (fresh arrays: a vector environment edits them for its
-        autoresets)."""
+        ``columns`` ``(13 or 26,)``: state, reference, command and, if
+        :attr:`report_plant`, the plant (:data:`INFO_ROWS`)."""
+        values = (*self.state, *self._rows[:6], *self.command)
+        if self.report_plant:
+            values += self._plant_row
+        columns = np.array(values, dtype=np.float64)
+        return self.steps * self.dt, self.tracking_error, columns, self.diverged
+
+
+class BatchCore(TrackingCore):
+    """N robots held as ``(k, N)`` float64 blocks: every step and every reset is one call
+    of the compiled loop :func:`rowbot_env.simulation.compiled_batch.step_outputs` (the
+    same scalar formulas as :class:`OneRobotCore`, inlined by Numba). Made by
+    ``TrackingCore(config, num_envs, scalar=False)``."""
+
+    scalar = False
+
+    def __init__(self, config: TaskConfig, num_envs: int = 1, scalar: bool = False,
+                 integrator: str = "auto") -> None:
+        super().__init__(config, num_envs, False, integrator)
+        self.integrator = make_integrator(integrator)  # checks Numba works, loudly
+        from rowbot_env.simulation import compiled_batch
+
+        self._step_outputs = compiled_batch.step_outputs
+        self.plant.compiled_writes = True
+        n = self.num_envs
+        self._moving_all = np.ones(n, dtype=np.bool_)
+        self._command_limit = np.array(self.command_limit, dtype=np.float64)
+        self._heading = np.ones((2, n))  # read only for moving robots
+        self._obs: np.ndarray = np.empty((n, self.layout.size), dtype=np.float32)
+        self.reset_unchecked(np.zeros((n, 5)))
+
+    @property
+    def substeps(self) -> np.ndarray:
+        """RK4 sub-steps per control period, ``(N,)``."""
+        return self.plant.substeps
+
+    @property
+    def state_block(self) -> np.ndarray:
+        """The true states as one ``(5, N)`` block (rows x, y, psi, u, omega)."""
+        return self._state_block
+
+    def _set_state(self, block: np.ndarray) -> None:
+        self._state_block = block
+        self.state = tuple(block)
+
+    def state_array(self) -> np.ndarray:
+        """True states ``[x, y, psi, u, omega]``, shape ``(N, 5)``."""
+        return np.stack(self.state, axis=-1)
+
+    def _reset_outside_a_step(self, index: Any) -> None:
+        if index is not None:
+            # The last observation went out to a caller: write the reset into a copy.
+            # (An autoreset, reset_unchecked within a step, writes into that step's own.)
+            self._obs = self._obs.copy()
+
+    def _run(self, state: np.ndarray, command: np.ndarray, steps: np.ndarray,
+             moving: np.ndarray) -> tuple[np.ndarray, ...]:
+        """One call of the compiled loop for the robots of the columns given (all, or the
+        robots reset outside a step: then none is ``moving`` and the plant's arrays are
+        not read). Steps past the reference table read rows evaluated for them."""
+        n = state.shape[1]
+        table = self._table
+        if table.covers(int(steps.max()) if n else 0):
+            rows, row_of = table.table, steps
+        else:  # past the tabulated reference: these robots' rows, evaluated directly
+            rows, row_of = np.ascontiguousarray(table.rows(steps).T), np.arange(n)
         plant = self.plant
-        if self.scalar:
-            values = (*self.state, *self._rows[:6], *self.command)
-            if self.report_plant:
-                values += self._plant_row
-            columns = np.array(values, dtype=np.float64)
-            return self.steps * self.dt, self.tracking_error, columns, self.diverged
+        out_state = np.empty((STEP_ROWS, n))
+        out_command = np.empty((2, n))
+        obs = np.empty((n, self.layout.size), dtype=np.float32)
+        reference = np.empty((6, n))
+        error, reward = np.empty(n), np.empty(n)
+        self._step_outputs(state, self._heading, command, self._command_limit,
+                           plant.coefficients, plant.a, plant.substep_s, plant.substeps,
+                           moving, row_of, rows, self._neg_error_scale, *self._effort_scale,
+                           self._worst_reward, SAFE_STATE, out_state, out_command, obs,
+                           reference, error, reward)
+        return out_state, out_command, obs, reference, error, reward
+
+    def step(self, command: Any, reset: tuple[np.ndarray, Any] | None = None) -> None:
+        """Saturate ``command`` (``(2, N)``: u_ref, omega_ref per robot) to the command
+        limits (as the motor controller does) and advance every robot one control period.
+
+        ``reset = (index, starts)`` puts robots ``index`` at ``starts`` (one row of 5
+        finite floats each, e.g. from :meth:`initial_states`) at t = 0 instead of
+        stepping them: the next-step autoreset of a vector environment, with the outputs
+        evaluated in the same call for all robots."""
+        block = np.ascontiguousarray(np.broadcast_to(command, (2, self.num_envs)),
+                                     dtype=np.float64)
+        steps: np.ndarray = self.steps + 1
+        state, moving = self._state_block, self._moving_all
+        if reset is not None:
+            index, starts = reset
+            starts = np.asarray(starts, dtype=np.float64).reshape(-1, 5)
+            state = state.copy()
+            state[:, index] = starts.T
+            steps[index] = 0
+            moving = moving.copy()
+            moving[index] = False
+        self._store(self._run(state, block, steps, moving), steps)
+
+    def _store(self, outputs: tuple[np.ndarray, ...], steps: np.ndarray) -> None:
+        """Keep the outputs of :meth:`_run` for all robots as this step's."""
+        out_state, out_command, obs, reference, error, reward = outputs
+        self._set_state(out_state[:5])
+        self.command = tuple(out_command)
+        self.steps = steps
+        self._heading = out_state[5:7]
+        self._rows, self._obs = reference, obs
+        self.tracking_error, self.reward = error, reward
+        self.diverged = out_state[7] > 0.0
+
+    def reset_unchecked(self, starts: Any, index: Any = None) -> None:
+        """:meth:`reset` without the checks, for starts the caller made (e.g. from
+        :meth:`initial_states`): one row of 5 finite floats per reset robot; only those
+        robots are evaluated."""
+        values = np.ascontiguousarray(np.asarray(starts, dtype=np.float64).reshape(-1, 5).T)
+        count = values.shape[1]
+        zero = np.zeros((2, count))
+        steps = np.zeros(count, dtype=np.int64)
+        outputs = self._run(values, zero, steps, np.zeros(count, dtype=np.bool_))
+        if index is None:  # none moves: the state is the starts, the command zero
+            self._store(outputs, steps)
+            return
+        out_state, _, obs, reference, error, reward = outputs
+        idx = np.asarray(index, dtype=np.intp)
+        for k in range(5):
+            self.state[k][idx] = values[k]
+        for k in range(2):
+            self.command[k][idx] = 0.0
+        self.steps[idx] = 0
+        # write the reset robots into this step's outputs (callers may hold the old ones)
+        self._heading = self._heading.copy()
+        self._heading[:, idx] = out_state[5:7]
+        self._rows[:, idx] = reference
+        self._obs[idx] = obs
+        self.tracking_error = self.tracking_error.copy()
+        self.reward = self.reward.copy()
+        self.diverged = self.diverged.copy()
+        self.tracking_error[idx] = error
+        self.reward[idx] = reward
+        self.diverged[idx] = out_state[7] > 0.0
+
+    # ---------------------------------------------------------------------- outputs
+    def observation(self) -> np.ndarray:
+        """The flat observations, shape ``(N, D)``, float32: built once per step (and
+        updated in place by a partial :meth:`reset` of that step); the next :meth:`step`
+        makes a new one."""
+        return self._obs
+
+    def terminated(self) -> Any:
+        """True where the tracking error exceeds ``max_error`` or the robot diverged."""
+        return ~(self.tracking_error <= self._max_error) | self.diverged
+
+    def info_columns(self, index: Any = None) -> tuple[Any, Any, np.ndarray, Any]:
+        """The numbers of :meth:`info` of the robots ``index`` (default all) as ``(time,
+        tracking_error, columns, diverged)``, ``columns`` ``(13 or 26, n)`` holding state,
+        reference, command and, if :attr:`report_plant`, the plant (:data:`INFO_ROWS`;
+        fresh arrays: a vector environment edits them for its autoresets)."""
         index = slice(None) if index is None else index
         columns = np.empty((INFO_ROWS if self.report_plant else 13, len(self.steps[index])))
         for k in range(5):
@@ -585,7 +615,7 @@ class TrackingCore:
         columns[5:11] = self._rows[:6, index]
         columns[11], columns[12] = self.command[0][index], self.command[1][index]
         if self.report_plant:
-            columns[13:26] = plant.columns[:, index]
+            columns[13:26] = self.plant.columns[:, index]
         return (self.steps[index] * self.dt, np.array(self.tracking_error[index]), columns,
                 np.array(self.diverged[index]))
 

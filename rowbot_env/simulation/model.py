@@ -40,9 +40,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from rowbot_env.simulation.dynamics import (
+    STEP_ROWS,
     Plant,
-    coefficients_of,
-    _rates_numpy,  _rk4_numpy,
     substeps_for,
     theta_checked,
 )
@@ -204,25 +203,27 @@ class RobotModel:
         state = np.asarray(state, dtype=np.float64)
         command = np.broadcast_to(np.asarray(command, dtype=np.float64),
                                   (*state.shape[:-1], 2))
-        block = np.atleast_2d(state).T
+        block = np.ascontiguousarray(np.atleast_2d(state).T)
         plant = self.plant(block.shape[1], dt)
         n = plant.substeps if substeps is None else np.full(block.shape[1], int(substeps))
-        out = np.array(_rk4_numpy(*block, np.cos(block[2]), np.sin(block[2]),
-                                  *np.atleast_2d(command).T, *plant.coefficients,
-                                  plant.a, dt / n, int(n[0])))
-        return out.T.reshape(state.shape)
+        from rowbot_env.simulation.compiled_batch import integrate  # the batch's RK4
+
+        out = np.empty((STEP_ROWS, block.shape[1]))
+        integrate(block, np.ascontiguousarray([np.cos(block[2]), np.sin(block[2])]),
+                  np.ascontiguousarray(np.atleast_2d(command).T), plant.coefficients,
+                  plant.a, dt / n, n.astype(np.int64), out)
+        return out[:5].T.reshape(state.shape)
 
     def derivatives_array(self, state: np.ndarray, command: np.ndarray) -> np.ndarray:
         """Right-hand side of eq. 1 (with delta of eq. 3 and the acceleration saturation)
         on arrays of shape ``(n, 5)`` and ``(n, 2)``: rows ``(x_dot, y_dot, psi_dot,
         u_dot, omega_dot)``."""
         state = np.atleast_2d(np.asarray(state, dtype=np.float64))
-        command = np.atleast_2d(np.asarray(command, dtype=np.float64))
-        k_uw, k_uu, k_wu, k_ww, i1, i2, umax, wmax, dx, dy, du, dw = coefficients_of(
-            np.array(self.theta), np.array(self.accel_limit or (math.inf, math.inf)),
-            np.array(self.disturbance or (0.0,) * 5))
-        _, _, psi, u, w = state.T
-        x_dot, y_dot, u_dot, w_dot = _rates_numpy(
-            np.cos(psi), np.sin(psi), u, w, command[:, 0] * i1 + du, command[:, 1] * i2 + dw,
-            k_uw, k_uu, k_wu, k_ww, self.a, umax, wmax, dx, dy)
-        return np.stack([x_dot, y_dot, w, u_dot, w_dot], axis=-1)
+        command = np.broadcast_to(np.atleast_2d(np.asarray(command, dtype=np.float64)),
+                                  (len(state), 2))
+        from rowbot_env.simulation.compiled_batch import derivatives  # rates per robot
+
+        out = np.empty((5, len(state)))
+        derivatives(np.ascontiguousarray(state.T), np.ascontiguousarray(command.T),
+                    self.plant(1, 1e-3).coefficients, self.a, out)  # dt: unused
+        return out.T

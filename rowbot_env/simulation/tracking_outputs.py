@@ -1,20 +1,12 @@
 """The observation, tracking error and reward of a robot, written once.
 
-:func:`tracking_outputs` is plain Python on numbers, like eq. 1 in
-:mod:`rowbot_env.simulation.dynamics`, and runs on three back-ends that differ only in what the
-names ``hypot`` and ``exp`` mean:
-
-* one robot on Python floats (the single environment): ``ref`` is a row of the
-  reference table, ``out`` a list;
-* a batch on NumPy arrays (one entry per robot): ``ref`` is a ``(6 + 2K, n)`` block,
-  ``out`` a ``(12 + 2K, n)`` float32 block;
-* a batch compiled by Numba, one robot at a time inside the integrator's loop
-  (:func:`rowbot_env.simulation.dynamics.fused_kernel`): ``ref`` a table row, ``out`` the robot's
-  row of the ``(N, 12 + 2K)`` observation; :func:`reward` then runs on NumPy.
-
-The batch back-ends use ``sqrt(x^2 + y^2)`` for the tracking error (half the time of
-NumPy's ``hypot``; within an ulp of it for any physical error) and agree with each
-other bit for bit; the single robot uses :func:`math.hypot`.
+:func:`tracking_outputs` and :func:`reward` are plain Python on floats, like eq. 1 in
+:mod:`rowbot_env.simulation.dynamics`: the single environment calls them as they are
+(``ref`` a row of the reference table, ``out`` a list), and the compiled batch loops
+(:mod:`rowbot_env.simulation.compiled_batch`, also the row-crop kernels) inline the same
+functions, registered with :func:`numba.extending.register_jitable` (``ref`` a table row,
+``out`` the robot's row of the ``(N, 12 + 2K)`` float32 observation). One source, one
+set of math functions (:func:`math.hypot`, :func:`math.exp`) on both.
 """
 
 from __future__ import annotations
@@ -22,15 +14,10 @@ from __future__ import annotations
 import math
 from typing import Any
 
-import numpy as np
 
-from rowbot_env.simulation.backends import bind
-
-hypot, exp = math.hypot, math.exp  # the single robot's meaning of the names below
-
-
-def tracking_outputs(x: Any, y: Any, c: Any, s: Any, u: Any, w: Any, u_ref: Any,
-                     w_ref: Any, ref: Any, out: Any, neg_error_scale: Any) -> tuple[Any, Any]:
+def tracking_outputs(x: float, y: float, c: float, s: float, u: float, w: float,
+                     u_ref: float, w_ref: float, ref: Any, out: Any,
+                     neg_error_scale: float) -> tuple[float, float]:
     """Write the observation of a robot at ``(x, y)`` [m, world frame] with heading
     ``(cos psi, sin psi) = (c, s)``, body-frame velocity ``(u, w)`` [m/s, rad/s] and last
     command ``(u_ref, w_ref)`` into ``out[0 : 12 + 2K]`` (the layout of
@@ -60,29 +47,17 @@ def tracking_outputs(x: Any, y: Any, c: Any, s: Any, u: Any, w: Any, u_ref: Any,
         dy = ref[k + 1] - y
         out[k + 6] = c * dx + s * dy
         out[k + 7] = c * dy - s * dx
-    error = hypot(ex, ey)
+    error = math.hypot(ex, ey)
     return error, error / neg_error_scale
 
 
-def reward(exponent: Any, u_ref: Any, w_ref: Any, effort_u: Any, effort_w: Any) -> Any:
+def reward(exponent: float, u_ref: float, w_ref: float, effort_u: float,
+           effort_w: float) -> float:
     """The tracking reward ``exp(-e / e_s) - effort_u u_ref^2 - effort_w w_ref^2`` from
-    the exponent of :func:`tracking_outputs` (on floats, or on arrays with ``np.exp``:
-    the compiled vector step leaves the exponential to NumPy, so a batch gets NumPy's
-    numbers whichever back-end integrates it)."""
-    return exp(exponent) - effort_u * u_ref * u_ref - effort_w * w_ref * w_ref
+    the exponent of :func:`tracking_outputs`."""
+    return math.exp(exponent) - effort_u * u_ref * u_ref - effort_w * w_ref * w_ref
 
 
-def sqrt_hypot(x: Any, y: Any) -> Any:
-    """``sqrt(x^2 + y^2)``: the batch back-ends' tracking error (NumPy and Numba)."""
-    return sqrt(x * x + y * y)
-
-
-sqrt = math.sqrt
-
-
-_sqrt_hypot_numpy = bind(sqrt_hypot, "_sqrt_hypot_numpy", globals(), sqrt=np.sqrt)
-tracking_outputs_numpy = bind(tracking_outputs, "tracking_outputs_numpy", globals(),
-                              hypot=_sqrt_hypot_numpy)
-""":func:`tracking_outputs` on NumPy arrays (one entry per robot)."""
-reward_numpy = bind(reward, "reward_numpy", globals(), exp=np.exp)
-""":func:`reward` on NumPy arrays."""
+OUTPUT_FORMULAS = (tracking_outputs, reward)
+"""The functions above, which the compiled batch loops inline
+(:mod:`rowbot_env.simulation.compiled_batch` registers them)."""

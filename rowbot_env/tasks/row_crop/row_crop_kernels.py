@@ -15,7 +15,9 @@ robot's heading is within :data:`ALIGNED_MIN` (about 87 degrees) of across the r
 either end of the step, is every weed of that one row tested.
 
 This module imports Numba; :mod:`rowbot_env.tasks.row_crop.realities` imports it when a row-crop task is
-built, so ``import rowbot_env`` stays free of it.
+built, so ``import rowbot_env`` stays free of it. The core's formulas it calls
+(:func:`tracking_outputs`) are registered by :mod:`rowbot_env.simulation.compiled_batch`,
+the one place of registration, which this module imports.
 """
 
 from __future__ import annotations
@@ -26,6 +28,10 @@ import numba
 import numpy as np
 from numba.extending import register_jitable
 
+# Importing the compiled batch loops registers the core's scalar formulas
+# (tracking_outputs among them) with register_jitable, once, in one place.
+from rowbot_env.simulation import compiled_batch  # noqa: F401
+from rowbot_env.simulation.dynamics import bounded
 from rowbot_env.simulation.tracking_outputs import tracking_outputs
 
 NOISE_WIDTH = 8
@@ -42,9 +48,6 @@ weed's stored along-row position and its world position)."""
 
 # geometry rows of the ``geo`` array: origin x, y; direction x, y; normal x, y
 GEO_SIZE = 6
-
-register_jitable(tracking_outputs)
-
 
 @numba.njit(cache=False)
 def fill_noise(rngs: list, index: np.ndarray, steps: np.ndarray,
@@ -358,11 +361,8 @@ def observe(index: np.ndarray, state: np.ndarray, command: np.ndarray, diverged:
         i = index[j]
         x, y, psi, u, w = state[0, i], state[1, i], state[2, i], state[3, i], state[4, i]
         if diverged[i]:
-            x = 0.0 if x != x else min(max(x, -safe), safe)
-            y = 0.0 if y != y else min(max(y, -safe), safe)
-            psi = 0.0 if psi != psi else min(max(psi, -safe), safe)
-            u = 0.0 if u != u else min(max(u, -safe), safe)
-            w = 0.0 if w != w else min(max(w, -safe), safe)
+            x, y, psi = bounded(x, safe), bounded(y, safe), bounded(psi, safe)
+            u, w = bounded(u, safe), bounded(w, safe)
         if with_obs:
             mx, my, mpsi = x + gnss[i, 0], y + gnss[i, 1], psi + gnss[i, 2]
             tracking_outputs(mx, my, math.cos(mpsi), math.sin(mpsi), u, w, command[0, i],
