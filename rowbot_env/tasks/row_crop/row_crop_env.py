@@ -16,7 +16,6 @@ from gymnasium.vector.utils import batch_space
 
 from rowbot_env.simulation.config import DYNAMICS_PRESETS, figure_eight_config, resolve_config
 from rowbot_env.simulation.core import SAFE_STATE, check_action, info_dict
-from rowbot_env.simulation.dynamics import STEP_ROWS
 from rowbot_env.envs.tracking_env import TaskAttributes, check_render_mode, check_reset_options
 from rowbot_env.envs.vector_env import TrackingVectorEnv
 from rowbot_env.simulation.observation import Field, ObservationLayout
@@ -120,31 +119,21 @@ class RowCropVectorEnv(TrackingVectorEnv):
         from rowbot_env.tasks.row_crop.row_crop_kernels import step as step_kernel
 
         core, task = self.core, self.rowcrop
-        block = core.saturated(command)
         active = self._all_robots if pending is None else np.flatnonzero(~pending)
         noise = task.take_noise(active, self._rngs)
         resets = None if pending is None else np.flatnonzero(pending)
         reset = None if resets is None else (
             resets, core.initial_states(self._starting_rngs(resets)))
-        state, steps, integrate = core.batch_step_inputs(block, reset)
-        table = core.reference_table
-        if table.covers(int(steps.max())):
-            rows, row_steps = table.table, steps
-        else:  # past the tabulated reference: this step's rows
-            rows, row_steps = np.ascontiguousarray(table.rows(steps).T), self._all_robots
-        n = self.num_envs
+        state, block, steps, moving = core.step_inputs(command, reset)
+        rows, row_of = core.reference_rows(steps)
         plant = core.plant
-        out_state = np.empty((STEP_ROWS, n))
-        obs = np.empty((n, core.layout.size), dtype=np.float32)
-        reference = np.empty((6, n))
-        error, exponent = np.empty(n), np.empty(n)
-        if step_kernel(integrate, noise, state, core.heading, block, core.steps, row_steps,
-                       rows, plant.columns, plant.coefficients, plant.substeps,
-                       plant.substep_s, plant.a, task.base_theta, task.base_delta,
-                       task.drift, *task.plant_parameters, core.neg_error_scale,
-                       SAFE_STATE, out_state, obs, reference, error, exponent):
-            plant.substeps_changed()
-        core.store_batch_step(block, out_state, steps, reference, obs, error, exponent)
+        outputs = core.new_outputs(self.num_envs)
+        step_kernel(noise, core.steps, task.base_theta, task.base_delta, task.drift,
+                    *task.plant_parameters, plant.columns, plant.substeps, state,
+                    core.heading, block, core.step_parameters[0], plant.coefficients,
+                    plant.a, plant.substep_s, moving, row_of, rows,
+                    *core.step_parameters[1:], *outputs)
+        core.store(outputs, steps)
         return resets
 
     def _task_account(self, resets: np.ndarray | None) -> tuple[Any, Any]:
