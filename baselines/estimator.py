@@ -67,6 +67,11 @@ from .base import (
     positive_gains,
 )
 from .dynamic import PAPER_THETA_HAT0
+from rowbot_env.identification.regressor_form import (
+    filtered_regressor,
+    hold_gains,
+    nonlinear_signals,
+)
 from rowbot_env.simulation.model import resolve_theta
 
 if TYPE_CHECKING:
@@ -116,8 +121,7 @@ class ParameterEstimator(Component):
         if np.any(self.theta_hat0[:2] < self.theta_min):
             raise ValueError(f"theta_hat[0:2] = {self.theta_hat0[:2]} must be >= theta_min "
                              f"= {self.theta_min}")
-        decay = np.exp(-self.lam * self.context.dt)
-        self._decay, self._input_gain = decay, (1.0 - decay) / self.lam
+        self._decay, self._input_gain = hold_gains(self.lam, self.context.dt)
         # filters F(.) of [u_ref, omega_ref, u, omega, -omega^2, u omega]; previous
         # samples of [u, omega, -omega^2, u omega]; the estimate
         self.memory = BatchMemory(filters=np.zeros(6), previous=np.zeros(4),
@@ -135,20 +139,12 @@ class ParameterEstimator(Component):
     @staticmethod
     def _signals(fields: Fields) -> np.ndarray:
         u, omega = fields["velocity"].T
-        return np.stack([u, omega, -omega * omega, u * omega], axis=-1)
+        return nonlinear_signals(u, omega)
 
     def regressor(self) -> tuple[np.ndarray, np.ndarray]:
         """``(z, Phi^T)`` of eq. 27 at the last update: shapes ``(n, 2)`` and ``(n, 2, 6)``."""
-        mem = self.memory
-        f, now = mem["filters"], mem["previous"]
-        n = len(f)
-        phi_t = np.zeros((n, 2, 6))
-        phi_t[:, 0, 0] = now[:, 0] - self.lam * f[:, 2]  # s u / Lambda
-        phi_t[:, 0, 2] = f[:, 4]  # -omega^2 / Lambda
-        phi_t[:, 0, 3] = f[:, 2]  # u / Lambda
-        phi_t[:, 1, 1] = now[:, 1] - self.lam * f[:, 3]  # s omega / Lambda
-        phi_t[:, 1, 4] = f[:, 5]  # u omega / Lambda
-        phi_t[:, 1, 5] = f[:, 3]  # omega / Lambda
+        f, now = self.memory["filters"], self.memory["previous"]
+        phi_t = filtered_regressor(now, f[:, 2:], self.lam)  # eq. 27
         return f[:, 0:2].copy(), phi_t
 
     def update(self, fields: Fields, fresh: np.ndarray) -> np.ndarray:

@@ -23,6 +23,7 @@ from rowbot_env.simulation.model import (
 from rowbot_env.simulation.observation import ObservationLayout
 from rowbot_env.tasks.row_crop.row_crop_env import RowCropEnv, RowCropVectorEnv
 from rowbot_env.tasks.row_crop.field import CropField
+from rowbot_env.identification import LogError, RobotLog, ThetaEstimate, identify, read_log
 from rowbot_env.registration import ENV_SPECS, FIGURE_EIGHT_ID, ROW_CROP_ID, register_envs
 from rowbot_env.tasks.row_crop.route import RowRoute
 from rowbot_env.simulation.trajectories import (
@@ -52,6 +53,7 @@ __all__ = [
     "FigureEightEnv",
     "FigureEightVectorEnv",
     "Integrator",
+    "LogError",
     "ObservationLayout",
     "ROW_CROP_ID",
     "RowCropEnv",
@@ -59,9 +61,11 @@ __all__ = [
     "RowRoute",
     "CropField",
     "Plant",
+    "RobotLog",
     "RobotModel",
     "StraightLine",
     "TaskConfig",
+    "ThetaEstimate",
     "TrackingCore",
     "TrackingEnv",
     "TrackingVectorEnv",
@@ -69,8 +73,10 @@ __all__ = [
     "Waypoints",
     "episode_steps",
     "figure_eight_config",
+    "identify",
     "make_integrator",
     "make_trajectory",
+    "read_log",
     "register_envs",
     "resolve_config",
     "resolve_theta",

@@ -24,7 +24,8 @@ TAKEN = ("baselines", "agents", "scripts")
 """Names other distributions own: nothing of ours may install under them."""
 COMMANDS = {"rowbot-compare": "rowbot_scripts.compare:main",
             "rowbot-bench": "rowbot_scripts.bench:main",
-            "rowbot-train": "rowbot_agents.train:main"}
+            "rowbot-train": "rowbot_agents.train:main",
+            "rowbot-identify": "rowbot_scripts.identify_log:main"}
 SKIP_DIRS = {".git", ".venv", "build", "dist", "__pycache__", ".pytest_cache", ".ruff_cache",
              "results", "logs", ".mypy_cache", ".hypothesis"}
 
