@@ -25,7 +25,8 @@ TAKEN = ("baselines", "agents", "scripts")
 COMMANDS = {"rowbot-compare": "rowbot_scripts.compare:main",
             "rowbot-bench": "rowbot_scripts.bench:main",
             "rowbot-train": "rowbot_agents.train:main",
-            "rowbot-identify": "rowbot_scripts.identify_log:main"}
+            "rowbot-identify": "rowbot_scripts.identify_log:main",
+            "rowbot-synthetic-log": "rowbot_scripts.synthetic_log:main"}
 SKIP_DIRS = {".git", ".venv", "build", "dist", "__pycache__", ".pytest_cache", ".ruff_cache",
              "results", "logs", ".mypy_cache", ".hypothesis"}
 
