@@ -368,6 +368,10 @@ def identify(
         ratios.append(float(eig[0] / eig[-1]) if eig[-1] > 0 else 0.0)
         rms.append(float(np.sqrt(np.mean(resid * resid))))
     zq = _z_quantile(confidence)
+    if not free.all():
+        fixed = ", ".join(f"theta{i + 1}" for i in np.flatnonzero(~free))
+        notes.append(f"note: the intervals of the others hold for {fixed} at the prior: "
+                     f"if it is not, their values carry its error")
     for i in (0, 1):
         if free[i] and theta[i] <= 0.0:
             notes.append(f"warning: theta{i + 1} = {theta[i]:.4g} <= 0 is not a robot "
