@@ -99,3 +99,18 @@ def test_no_flat_module_is_left_in_rowbot_env():
     top = sorted(p.name for p in (ROOT / "rowbot_env").glob("*.py"))
     assert top == ["__init__.py", "_typing.py", "metrics.py", "registration.py",
                    "validation.py"]
+
+
+def test_import_and_the_single_env_stay_free_of_numba_torch_and_matplotlib():
+    """``import rowbot_env`` and the figure eight's single env on floats import none of the
+    heavy modules; the compiled loops are imported on the first batched (or row-crop) use."""
+    import subprocess
+    import sys
+
+    probe = ("import sys, gymnasium as gym, rowbot_env\n"
+             "env = gym.make('RowBot/FigureEight-v0'); env.reset(seed=0); env.step([0.1, 0.0])\n"
+             "print(sorted(m for m in ('numba', 'torch', 'matplotlib', 'casadi',"
+             " 'stable_baselines3') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                         check=True, cwd=ROOT)
+    assert out.stdout.strip() == "[]", out.stdout
