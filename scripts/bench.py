@@ -537,6 +537,31 @@ def markdown(rows: Sequence[Row], missing: Sequence[str], info: dict[str, Any],
     return "\n".join(lines) + "\n"
 
 
+MAX_VECTOR_SIZE = 1 << 20
+"""The largest vector size ``--sizes`` accepts (1048576 envs)."""
+
+
+def check_table_path(out: str) -> Path:
+    """Check ``--out`` before the run: a Markdown file path (the JSON goes beside it with
+    the suffix ``.json``) that is not an existing folder, nor the current folder, nor a
+    ``.json`` path (the JSON would overwrite the table); :class:`ValueError` naming it
+    otherwise."""
+    path = Path(out)
+    if out in ("", ".", "..") or path.is_dir() or out.endswith(("/", os.sep)):
+        raise ValueError(f"--out {out!r} is a folder; rowbot-bench writes a Markdown file "
+                         f"(and a .json file beside it): name a file, e.g. --out "
+                         f"{str(path / 'bench.md')!r}")
+    if path.suffix == ".json":
+        raise ValueError(f"--out {out!r} ends in .json, the name of the JSON file written "
+                         f"beside the table: name the Markdown file, e.g. --out "
+                         f"{str(path.with_suffix('.md'))!r}")
+    for target in (path, path.with_suffix(".json")):
+        if target.is_dir():
+            raise ValueError(f"--out {out!r}: {str(target)!r} is an existing folder, where "
+                             f"rowbot-bench would write a file: name another file")
+    return path
+
+
 def parse_settings(argv: Sequence[str] | None) -> BenchSettings:
     p = argparse.ArgumentParser(prog="rowbot-bench", description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -570,8 +595,10 @@ def parse_settings(argv: Sequence[str] | None) -> BenchSettings:
             p.error("--repeats must be >= 1")
         base["repeats"] = a.repeats
     if a.sizes is not None:
-        if any(n < 1 for n in a.sizes):
-            p.error("--sizes must be integers >= 1")
+        if not all(1 <= n <= MAX_VECTOR_SIZE for n in a.sizes):
+            p.error(f"--sizes must be integers from 1 to {MAX_VECTOR_SIZE} (about 100 bytes "
+                    f"of state per env and a batch of every env per step), got "
+                    f"{' '.join(map(str, a.sizes))}")
         base["vector_sizes"] = tuple(a.sizes)
     if a.ppo_timesteps is not None:
         if a.ppo_timesteps < 1:
@@ -579,6 +606,12 @@ def parse_settings(argv: Sequence[str] | None) -> BenchSettings:
         base["ppo_timesteps"] = a.ppo_timesteps
     if a.torch_threads < 1:
         p.error("--torch-threads must be >= 1")
+    if not 0 <= a.seed < 2**32:
+        p.error(f"--seed must be an integer from 0 to 2**32 - 1, got {a.seed}")
+    try:  # before the run, not after it (issue 19)
+        check_table_path(a.out)
+    except ValueError as err:
+        p.error(str(err))
     return BenchSettings(quick=a.quick, torch_threads=a.torch_threads, seed=a.seed, out=a.out,
                     skip=tuple(a.skip), **base)
 

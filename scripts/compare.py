@@ -65,7 +65,7 @@ from rowbot_agents.evaluation import (
     resolve_task,
 )
 from rowbot_env import metrics as M
-from .outputs import publish, staged_dir
+from .outputs import partial_note, publish, replaceable_dir, staged_dir
 from .agent_study import PLANT_CHOICES, learning_curves, plant_records, plant_table, \
     user_agents
 
@@ -184,6 +184,14 @@ DEFAULT_SEEDS = tuple(range(10))
 QUICK_SEEDS = (0, 1)
 QUICK_DURATION_S = 10.0
 DEFAULT_DYNAMICS = ("slow", "fast")
+MARKER = ".rowbot-compare"
+"""The file written into every results folder of the command: ``--out`` replaces only an
+absent or empty folder or one holding it (:func:`rowbot_scripts.outputs.replaceable_dir`)."""
+DURATION_RANGE_S = (1.0, 3600.0)
+"""The accepted ``--duration`` [s]: at least 20 control periods of 0.05 s (the settled
+metrics need a run), at most one simulated hour per run."""
+MAX_DELAY_PERIODS = 40
+"""The longest ``--delay``: 40 control periods, 2 s at the 0.05 s period."""
 
 
 @dataclass(frozen=True)
@@ -341,16 +349,23 @@ def parse_settings(argv: Sequence[str] | None, controllers: Mapping[str, Control
         except ValueError as err:
             parser.error(str(err))
     duration = args.duration
-    if duration is not None and not (math.isfinite(duration) and duration > 0):
-        parser.error(f"--duration must be a positive number of seconds, got {duration!r}")
+    low, high = DURATION_RANGE_S
+    if duration is not None and not (math.isfinite(duration) and low <= duration <= high):
+        parser.error(f"--duration must be a number of seconds from {low:g} to {high:g}, "
+                     f"got {duration!r}")
     if not (math.isfinite(args.tolerance) and args.tolerance >= 0):
         parser.error(f"--tolerance must be a distance >= 0 in metres, got {args.tolerance!r}")
     seeds = args.seeds or []
     for seed in seeds:
         if seed < 0:
             parser.error(f"--seeds must be integers >= 0, got {seed}")
-    if args.delay < 0:
-        parser.error(f"--delay must be an integer >= 0 (control periods), got {args.delay!r}")
+    if not 0 <= args.delay <= MAX_DELAY_PERIODS:
+        parser.error(f"--delay must be an integer from 0 to {MAX_DELAY_PERIODS} control "
+                     f"periods (0 to 2 s at the 0.05 s period), got {args.delay!r}")
+    try:  # before the run: never replace a file or a user's folder (issue 19)
+        replaceable_dir(args.out, MARKER, "--out", "rowbot-compare")
+    except ValueError as err:
+        parser.error(str(err))
     disturbance = None
     if args.disturbance is not None:
         if not all(map(math.isfinite, args.disturbance)) or args.disturbance[2] != 0.0:
@@ -612,8 +627,28 @@ def main(argv: Sequence[str] | None = None) -> int:
         agents_note += " Not in this run (--quick runs the baselines; name agents with --controllers)."
     labels = {name: c.label for name, c in controllers.items()}
     final = Path(settings.out)
-    out = staged_dir(final)  # written whole, then renamed onto --out (rowbot_scripts.outputs)
+    # written whole, then swapped onto --out (rowbot_scripts.outputs)
+    out = staged_dir(final, marker=MARKER)
+    try:
+        report, written, n_runs = _run_and_write(settings, args, controllers, agents,
+                                                 agents_note, labels, out)
+    except BaseException:  # interrupted or failed: say where the partial output is
+        print(f"rowbot-compare: {partial_note(out, final)}", file=sys.stderr)
+        raise
+    publish(out, final, marker=MARKER, command="rowbot-compare")
 
+    print(report)
+    print("Wrote " + ", ".join(str(final / name) for name in written))
+    print(f"{n_runs} runs in {time.perf_counter() - started:.1f} s wall time on {machine()}.")
+    return 0
+
+
+def _run_and_write(settings: StudySettings, args: argparse.Namespace,
+                   controllers: Mapping[str, Controller], agents: Mapping[str, Controller],
+                   agents_note: str, labels: Mapping[str, str], out: Path
+                   ) -> tuple[str, list[str], int]:
+    """Run the study of ``settings`` and write its tables, JSON and figures into ``out``;
+    return the report (table.md), the names of the files written and the number of runs."""
     policies = {name: controllers[name].spec() for name in settings.controllers}
 
     def task_policies(task: str) -> dict[str, Any]:
@@ -707,15 +742,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         if settings.figures and nominal else []
     if settings.figures and set(agents) & set(settings.controllers):
         figures += learning_curves(out, [n for n in settings.controllers if n in agents])
-    publish(out, final)
-
-    print(report)
-    print("Wrote " + ", ".join(str(final / Path(p).name) for p in
-                               [out / "table.md", out / "table.csv", out / "runs.csv",
-                                out / "results.json", *figures]))
-    print(f"{n_runs} runs in {time.perf_counter() - started:.1f} s wall time on {machine()}.")
-    return 0
-
+    return report, [p.name for p in [out / "table.md", out / "table.csv", out / "runs.csv",
+                                      out / "results.json", *map(Path, figures)]], n_runs
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -34,11 +34,12 @@ def test_negative_seed_is_a_one_line_error(capsys):
     assert "--seeds must be integers >= 0, got -1" in capsys.readouterr().err
 
 
-def test_an_interrupted_study_leaves_the_previous_folder_whole(tmp_path, monkeypatch):
+def test_an_interrupted_study_leaves_the_previous_folder_whole(tmp_path, monkeypatch, capsys):
     out = tmp_path / "results"
     out.mkdir()
     (out / "table.md").write_text("previous run")
     (out / "fig8_figure_eight.png").write_text("previous figure")
+    (out / compare.MARKER).write_text("an earlier run of rowbot-compare")
 
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
@@ -48,9 +49,12 @@ def test_an_interrupted_study_leaves_the_previous_folder_whole(tmp_path, monkeyp
         compare.main(["--quick", "--out", str(out), "--no-progress",
                       "--controllers", "kinematic"])
     assert (out / "table.md").read_text() == "previous run"  # not a new table beside
-    assert sorted(p.name for p in out.iterdir()) == ["fig8_figure_eight.png", "table.md"]
+    assert sorted(p.name for p in out.iterdir()) == [compare.MARKER, "fig8_figure_eight.png",
+                                                     "table.md"]
     partial = [p.name for p in tmp_path.iterdir() if p.name != "results"]
     assert partial and all(name.startswith(".results.partial-") for name in partial)
+    # and the command said where it is (issue 19)
+    assert all(name in capsys.readouterr().err for name in partial)
 
 
 def test_publish_replaces_the_whole_folder(tmp_path):

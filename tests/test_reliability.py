@@ -1,0 +1,168 @@
+"""Regression tests of issue 19 (reliability): no user file deleted, no code run from a
+config, no valid field that crashes, no silent nonsense. Each test names the item of the
+issue it reproduces."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+from rowbot_scripts import bench, compare, outputs
+
+QUICK = ["--quick", "--no-progress", "--no-figures", "--controllers", "kinematic",
+         "--tasks", "figure_eight", "--seeds", "0", "--duration", "1"]
+
+
+@pytest.fixture
+def no_run(monkeypatch):
+    """Fail the test if the study starts a run."""
+    ran: list[int] = []
+    monkeypatch.setattr(compare, "evaluate", lambda *a, **k: ran.append(1) or [])
+    return ran
+
+
+def _refused(argv, capsys, no_run) -> str:
+    with pytest.raises(SystemExit) as exc:
+        compare.main(argv)
+    assert exc.value.code == 2 and not no_run
+    return capsys.readouterr().err
+
+
+# ---------------------------------------------------------------- 1. data loss
+def test_compare_refuses_an_existing_file_and_leaves_it(tmp_path, capsys, no_run):
+    target = tmp_path / "notes.txt"
+    target.write_text("my notes")
+    err = _refused([*QUICK, "--out", str(target)], capsys, no_run)
+    assert str(target) in err and "existing file" in err
+    assert target.read_text() == "my notes"
+    assert [p.name for p in tmp_path.iterdir()] == ["notes.txt"]  # no staging folder
+
+
+def test_compare_refuses_a_folder_that_is_not_a_previous_results_folder(tmp_path, capsys,
+                                                                        no_run):
+    mine = tmp_path / "mydir"
+    mine.mkdir()
+    (mine / "notes.txt").write_text("my notes")
+    err = _refused([*QUICK, "--out", str(mine) + "/"], capsys, no_run)
+    assert str(mine) in err and compare.MARKER in err and "notes.txt" in err
+    assert (mine / "notes.txt").read_text() == "my notes"
+    assert [p.name for p in tmp_path.iterdir()] == ["mydir"]
+
+
+@pytest.mark.parametrize("out", [".", "..", "{cwd}", "/"])
+def test_compare_refuses_the_current_folder_or_one_containing_it(out, tmp_path, capsys,
+                                                                 no_run, monkeypatch):
+    here = tmp_path / "work"
+    here.mkdir()
+    monkeypatch.chdir(here)
+    err = _refused([*QUICK, "--out", out.format(cwd=here)], capsys, no_run)
+    assert "--out" in err and "current folder" in err
+    assert list(here.iterdir()) == [] and [p.name for p in tmp_path.iterdir()] == ["work"]
+
+
+def test_compare_refuses_a_symbolic_link(tmp_path, capsys, no_run):
+    real = tmp_path / "real"
+    real.mkdir()
+    link = tmp_path / "link"
+    link.symlink_to(real)
+    err = _refused([*QUICK, "--out", str(link)], capsys, no_run)
+    assert "symbolic link" in err and str(link) in err
+
+
+def test_compare_marks_its_folder_and_replaces_only_marked_ones(tmp_path):
+    out = tmp_path / "results"
+    out.mkdir()  # an empty folder holds nothing to lose: accepted
+    assert compare.main([*QUICK, "--out", str(out)]) == 0
+    assert (out / compare.MARKER).is_file() and (out / "table.md").is_file()
+    (out / "stale.png").write_text("from the earlier run")
+    assert compare.main([*QUICK, "--out", str(out)]) == 0  # an earlier run: replaced whole
+    assert sorted(p.name for p in out.iterdir()) == sorted(
+        [compare.MARKER, "table.md", "table.csv", "runs.csv", "results.json"])
+    assert [p.name for p in tmp_path.iterdir()] == ["results"]  # nothing hidden left
+
+
+def test_publish_refuses_a_target_that_changed_during_the_run(tmp_path):
+    final = tmp_path / "out"
+    staged = outputs.staged_dir(final, marker=compare.MARKER)
+    (staged / "table.md").write_text("new")
+    final.mkdir()
+    (final / "notes.txt").write_text("made during the run")
+    with pytest.raises(SystemExit) as exc:
+        outputs.publish(staged, final, marker=compare.MARKER, command="rowbot-compare")
+    assert str(staged) in str(exc.value.code) and str(final) in str(exc.value.code)
+    assert (final / "notes.txt").read_text() == "made during the run"
+    assert (staged / "table.md").read_text() == "new"
+
+
+@pytest.mark.parametrize("exchange", [True, False])
+def test_publish_swaps_in_one_step_or_restores_the_old_folder(exchange, tmp_path,
+                                                             monkeypatch):
+    """With the atomic exchange the final folder is always one whole run; without it
+    (another system), a failure of the second rename puts the old folder back."""
+    final = tmp_path / "out"
+    final.mkdir()
+    (final / "table.md").write_text("old")
+    if not exchange:
+        monkeypatch.setattr(outputs, "_exchange", lambda a, b: False)
+    staged = outputs.staged_dir(final)
+    (staged / "table.md").write_text("new")
+    outputs.publish(staged, final)
+    assert (final / "table.md").read_text() == "new"
+    assert [p.name for p in tmp_path.iterdir()] == ["out"]
+    if exchange:
+        return
+    staged = outputs.staged_dir(final)
+    real_rename = os.rename
+
+    def killed_between(src, dst):
+        if Path(src) == staged:
+            raise KeyboardInterrupt
+        real_rename(src, dst)
+
+    monkeypatch.setattr(outputs.os, "rename", killed_between)
+    with pytest.raises(KeyboardInterrupt):
+        outputs.publish(staged, final)
+    assert (final / "table.md").read_text() == "new"  # the previous run, whole, in place
+    assert not [p for p in tmp_path.iterdir() if ".old-" in p.name]
+
+
+@pytest.mark.parametrize("out, match", [
+    (".", "is a folder"), ("", "is a folder"), ("{tmp}", "is a folder"),
+    ("{tmp}/", "is a folder"), ("{tmp}/bench.json", "ends in .json"),
+    ("{tmp}/taken.md", "is an existing folder"),
+])
+def test_bench_refuses_a_folder_as_out_before_the_run(out, match, tmp_path, capsys,
+                                                      monkeypatch):
+    (tmp_path / "taken.json").mkdir()
+    ran: list[int] = []
+    monkeypatch.setattr(bench, "machine", lambda: ran.append(1))
+    with pytest.raises(SystemExit) as exc:
+        bench.main(["--quick", "--out", out.format(tmp=tmp_path)])
+    assert exc.value.code == 2 and not ran
+    err = capsys.readouterr().err
+    assert "--out" in err and match in err
+
+
+@pytest.mark.parametrize("argv, match", [
+    (["--seed", "-1"], "--seed must be an integer from 0 to 2**32 - 1, got -1"),
+    (["--sizes", "1", "1000000000"], "--sizes must be integers from 1 to 1048576"),
+])
+def test_bench_refuses_bad_numbers_in_one_line(argv, match, capsys, tmp_path):
+    with pytest.raises(SystemExit) as exc:
+        bench.main(["--quick", *argv, "--out", str(tmp_path / "b.md")])
+    assert exc.value.code == 2 and match in capsys.readouterr().err
+
+
+# ------------------------------------------------- 4. nonsense that passed silently
+@pytest.mark.parametrize("argv, match", [
+    (["--duration", "1e-9"], "--duration must be a number of seconds from 1 to 3600, got 1e-09"),
+    (["--duration", "1e9"], "--duration must be a number of seconds from 1 to 3600"),
+    (["--delay", "100000000"], "--delay must be an integer from 0 to 40 control periods"),
+])
+def test_compare_refuses_meaningless_run_lengths_and_delays(argv, match, capsys, no_run,
+                                                            tmp_path):
+    err = _refused(["--no-progress", *argv, "--out", str(tmp_path / "o")], capsys, no_run)
+    assert match in err
+
