@@ -33,6 +33,7 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import ast
 import copy
 import importlib
 import inspect
@@ -75,17 +76,89 @@ def algo_class(algo: str) -> type:
 
 
 # --------------------------------------------------------------------------- config
-def _eval_string(key: str, value: Any) -> Any:
-    """Zoo writes some values as Python expressions (``"dict(net_arch=[64, 64])"``);
-    evaluate those with ``dict`` and ``torch.nn`` only in scope."""
+ACTIVATIONS = ("ReLU", "ReLU6", "LeakyReLU", "PReLU", "ELU", "SELU", "CELU", "GELU",
+               "SiLU", "Mish", "Tanh", "Tanhshrink", "Sigmoid", "Hardtanh", "Hardswish",
+               "Hardsigmoid", "Softplus", "Softsign", "Identity")
+"""The ``torch.nn`` activation classes a config string may name (``nn.ReLU``,
+``th.nn.ReLU``, ``torch.nn.ReLU``), e.g. as ``activation_fn``."""
+OPTIMIZERS = ("Adam", "AdamW", "RMSprop", "SGD", "Adagrad", "Adamax", "NAdam", "RAdam")
+"""The ``torch.optim`` classes a config string may name (``th.optim.Adam``, ...), e.g. as
+``optimizer_class``."""
+_MODULES = {("nn",): ("nn", ACTIVATIONS), ("th", "nn"): ("nn", ACTIVATIONS),
+            ("torch", "nn"): ("nn", ACTIVATIONS), ("optim",): ("optim", OPTIMIZERS),
+            ("th", "optim"): ("optim", OPTIMIZERS), ("torch", "optim"): ("optim", OPTIMIZERS)}
+
+
+def _dotted(node: ast.expr) -> tuple[str, ...] | None:
+    """``("th", "nn", "ReLU")`` for the expression ``th.nn.ReLU``; ``None`` if ``node``
+    is not a chain of names."""
+    parts: list[str] = []
+    while isinstance(node, ast.Attribute):
+        parts.append(node.attr)
+        node = node.value
+    if not isinstance(node, ast.Name):
+        return None
+    return (node.id, *reversed(parts))
+
+
+def _literal(key: str, text: str, node: ast.expr) -> Any:
+    """The value of the parsed config expression ``node``: literals (numbers, strings,
+    ``True``/``False``/``None``, lists, tuples, dicts, a leading ``-``), ``dict(k=v, ...)``
+    and the classes of :data:`ACTIVATIONS` and :data:`OPTIMIZERS`; anything else (a call
+    of another name, an attribute of another object, an operator, a comprehension, a
+    lambda) is a :class:`ValueError` naming ``key``."""
+    def refuse(why: str) -> ValueError:
+        return ValueError(f"{key}: {text!r} is not accepted ({why}); a config string may "
+                          f"hold only literals, dict(name=value, ...) and the classes "
+                          f"nn.<activation> ({', '.join(ACTIVATIONS)}) and th.optim.<optimizer> "
+                          f"({', '.join(OPTIMIZERS)})")
+
+    if isinstance(node, ast.Constant):
+        if isinstance(node.value, (bool, int, float, str)) or node.value is None:
+            return node.value
+        raise refuse(f"the constant {node.value!r}")
+    if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.UAdd)) \
+            and isinstance(node.operand, ast.Constant) \
+            and isinstance(node.operand.value, (int, float)) \
+            and not isinstance(node.operand.value, bool):
+        value = node.operand.value
+        return -value if isinstance(node.op, ast.USub) else value
+    if isinstance(node, ast.List):
+        return [_literal(key, text, e) for e in node.elts]
+    if isinstance(node, ast.Tuple):
+        return tuple(_literal(key, text, e) for e in node.elts)
+    if isinstance(node, ast.Dict):
+        if any(k is None for k in node.keys):
+            raise refuse("a ** in a dict")
+        return {_literal(key, text, k): _literal(key, text, v)  # type: ignore[arg-type]
+                for k, v in zip(node.keys, node.values)}
+    if isinstance(node, ast.Call):
+        if not (isinstance(node.func, ast.Name) and node.func.id == "dict"):
+            raise refuse(f"a call of {ast.unparse(node.func)!r}; only dict(...) is called")
+        if node.args or any(k.arg is None for k in node.keywords):
+            raise refuse("dict(...) takes only name=value keywords here")
+        return {k.arg: _literal(key, text, k.value) for k in node.keywords}
+    dotted = _dotted(node)
+    if dotted is not None and dotted[:-1] in _MODULES:
+        module, names = _MODULES[dotted[:-1]]
+        if dotted[-1] in names:
+            return getattr(importlib.import_module(f"torch.{module}"), dotted[-1])
+        raise refuse(f"{'.'.join(dotted)} is not in the list")
+    raise refuse(f"the expression {ast.unparse(node)!r}")
+
+
+def config_value(key: str, value: Any) -> Any:
+    """A config value that Zoo writes as a Python expression (``"dict(net_arch=[64, 64])"``,
+    ``"dict(activation_fn=nn.Tanh)"``), parsed without running it: :func:`_literal` says
+    what is accepted. Values that are not strings are returned as they are. Nothing of
+    the string is executed, so a config file cannot run code through it."""
     if not isinstance(value, str):
         return value
-    import torch
-
     try:
-        return eval(value, {"__builtins__": {}}, {"dict": dict, "nn": torch.nn})  # noqa: S307
-    except Exception as err:  # noqa: BLE001
-        raise ValueError(f"{key}: cannot evaluate {value!r} ({err})") from None
+        tree = ast.parse(value.strip(), mode="eval")
+    except SyntaxError as err:
+        raise ValueError(f"{key}: cannot parse {value!r} ({err.msg})") from None
+    return _literal(key, value, tree.body)
 
 
 def parse_override(item: str) -> tuple[str, Any]:
@@ -193,7 +266,7 @@ class EnvRecipe:
         n_envs = params.get("n_envs", 1)
         if isinstance(n_envs, bool) or not isinstance(n_envs, int) or n_envs < 1:
             raise ValueError(f"n_envs must be an integer >= 1, got {n_envs!r}")
-        normalize = _eval_string("normalize", params.get("normalize", False))
+        normalize = config_value("normalize", params.get("normalize", False))
         if normalize is True:
             normalize = {}
         elif normalize is False or normalize is None:
@@ -209,7 +282,7 @@ class EnvRecipe:
         if frame_stack is not None and (isinstance(frame_stack, bool) or
                                         not isinstance(frame_stack, int) or frame_stack < 1):
             raise ValueError(f"frame_stack must be an integer >= 1, got {frame_stack!r}")
-        env_kwargs = _eval_string("env_kwargs", params.get("env_kwargs") or {})
+        env_kwargs = config_value("env_kwargs", params.get("env_kwargs") or {})
         return cls(env_id, n_envs, dict(env_kwargs), wrapper_specs(params.get("env_wrapper")),
                    normalize, frame_stack)
 
@@ -288,7 +361,7 @@ def action_noise(params: Mapping[str, Any], n_actions: int) -> Any:
 
 def algo_kwargs(params: Mapping[str, Any]) -> dict[str, Any]:
     """The algorithm's keywords of a config: Zoo's schedules (``lin_3e-4``) as callables,
-    ``policy_kwargs`` evaluated, ``train_freq`` lists as tuples."""
+    ``policy_kwargs`` parsed (:func:`config_value`), ``train_freq`` lists as tuples."""
     kwargs = {k: copy.deepcopy(v) for k, v in params.items() if k not in ZOO_KEYS}
     for key in ("learning_rate", "clip_range", "clip_range_vf"):
         value = kwargs.get(key)
@@ -298,7 +371,7 @@ def algo_kwargs(params: Mapping[str, Any]) -> dict[str, Any]:
                 raise ValueError(f"{key} must be a number or 'lin_<start>', got {value!r}")
             kwargs[key] = (lambda s: lambda progress: progress * s)(float(start))
     if "policy_kwargs" in params:
-        kwargs["policy_kwargs"] = copy.deepcopy(_eval_string("policy_kwargs",
+        kwargs["policy_kwargs"] = copy.deepcopy(config_value("policy_kwargs",
                                                              params["policy_kwargs"]))
     if isinstance(kwargs.get("train_freq"), list):
         kwargs["train_freq"] = tuple(kwargs["train_freq"])

@@ -166,3 +166,83 @@ def test_compare_refuses_meaningless_run_lengths_and_delays(argv, match, capsys,
     err = _refused(["--no-progress", *argv, "--out", str(tmp_path / "o")], capsys, no_run)
     assert match in err
 
+
+# ------------------------------------------------ 2. code executed from a config file
+EXPLOIT = ("[c for c in ().__class__.__base__.__subclasses__() if c.__name__ == "
+           "'catch_warnings'][0]()._module.__builtins__['__import__']('os')"
+           ".system('touch {flag}')")
+
+
+@pytest.mark.parametrize("key", ["policy_kwargs", "normalize", "env_kwargs"])
+def test_a_config_string_cannot_run_code(key, tmp_path):
+    from rowbot_agents.train import config_value
+
+    flag = tmp_path / "pwned"
+    with pytest.raises(ValueError, match=rf"^{key}: .* is not accepted \(a call of"):
+        config_value(key, EXPLOIT.format(flag=flag))
+    assert not flag.exists()
+
+
+def test_the_exploit_in_a_config_file_is_refused_before_training(tmp_path):
+    from rowbot_agents.train import train
+
+    flag = tmp_path / "pwned"
+    conf = tmp_path / "evil.yml"
+    conf.write_text("RowBot/FigureEight-v0:\n  n_timesteps: 64\n  policy: MlpPolicy\n"
+                    f"  policy_kwargs: \"{EXPLOIT.format(flag=flag)}\"\n")
+    with pytest.raises(ValueError, match="policy_kwargs: .* is not accepted"):
+        train("ppo", conf_file=conf, n_timesteps=64, log_folder=tmp_path / "logs",
+              eval_freq=0, save_freq=0)
+    assert not flag.exists()
+
+
+@pytest.mark.parametrize("text, match", [
+    ("__import__('os')", "a call of '__import__'"),
+    ("nn.Module", "nn.Module is not in the list"),
+    ("torch.nn.modules.module.Module", "the expression"),
+    ("nn.ReLU.__init__", "the expression"),
+    ("dict(**{'a': 1})", "only name=value keywords"),
+    ("{**{'a': 1}}", "a \\*\\* in a dict"),
+    ("1 + 1", "the expression '1 \\+ 1'"),
+    ("lambda: 0", "the expression"),
+    ("dict(a=open('x'))", "a call of 'open'"),
+    ("b'bytes'", "the constant"),
+    ("dict(a=", "cannot parse"),
+])
+def test_config_strings_outside_the_accepted_forms_are_refused(text, match):
+    from rowbot_agents.train import config_value
+
+    with pytest.raises(ValueError, match=match):
+        config_value("policy_kwargs", text)
+
+
+def test_config_strings_in_the_accepted_forms_parse():
+    import torch
+
+    from rowbot_agents.train import config_value
+
+    assert config_value("policy_kwargs", "dict(net_arch=[64, 64], log_std_init=-1.5)") == {
+        "net_arch": [64, 64], "log_std_init": -1.5}
+    assert config_value("policy_kwargs", "dict(net_arch=dict(pi=[8], vf=(8,)), "
+                        "activation_fn=nn.Tanh, optimizer_class=th.optim.RMSprop, "
+                        "ortho_init=False, x=None, y={'k': +2})") == {
+        "net_arch": {"pi": [8], "vf": (8,)}, "activation_fn": torch.nn.Tanh,
+        "optimizer_class": torch.optim.RMSprop, "ortho_init": False, "x": None,
+        "y": {"k": 2}}
+    assert config_value("activation_fn", "torch.nn.ReLU") is torch.nn.ReLU
+    assert config_value("n", 3) == 3  # not a string: as it is
+
+
+def test_every_shipped_config_string_parses():
+    import yaml
+
+    from rowbot_agents.train import CONFIG_DIR, config_value
+
+    seen = 0
+    for path in sorted(CONFIG_DIR.glob("*.yml")):
+        for params in yaml.safe_load(path.read_text()).values():
+            for key in ("policy_kwargs", "normalize", "env_kwargs"):
+                if isinstance(params.get(key), str):
+                    assert isinstance(config_value(key, params[key]), dict), (path, key)
+                    seen += 1
+    assert seen >= 10
