@@ -16,6 +16,7 @@ seconds here). ``ROWBOT_HYPOTHESIS_PROFILE=long`` runs a longer, randomised sear
 from __future__ import annotations
 
 import math
+import re
 import os
 
 import gymnasium as gym
@@ -243,3 +244,55 @@ def test_the_vector_env_equals_single_envs(config, mode, n, seed, events):
             event("diverged" if ended.any() else "terminated")
     if config is RUNAWAY:
         assert diverged >= n  # the examples of item 4 do run away
+
+
+# Issue 19, Bars: random valid row-crop configurations (wide and narrow rows, slow and
+# fast working speeds, row counts and lengths, headlands, slopes) all build and run to
+# their end. The route refuses a headland too short for its speed ramps and turns with a
+# message naming the depth it needs; the example then uses that depth plus the drawn
+# extra, so that every example is built and run.
+ROWCROP_SETTINGS = settings(SETTINGS, max_examples=12 if PROFILE == "ci" else 200)
+_NEEDS_HEADLAND = re.compile(r"the route needs a headland of ([0-9.]+) m")
+
+
+@st.composite
+def rowcrop_configs(draw):
+    spacing = draw(st.floats(0.3, 3.0))
+    speed = draw(st.floats(0.05, 0.8))
+    field = {"n_rows": draw(st.integers(1, 3)), "spacing": spacing,
+             "length": draw(st.floats(0.5, 3.0)) * min(1.0, 4 * speed),
+             "headland": draw(st.floats(1.5, 6.0))}
+    return {"field": field, "working_speed": speed,
+            "slope_rad": draw(st.sampled_from([0.0, 0.02, 0.1])),
+            "extra": draw(st.floats(0.0, 1.0))}
+
+
+@ROWCROP_SETTINGS
+@given(config=rowcrop_configs(), seed=st.integers(0, 2**16))
+def test_random_valid_row_crop_fields_run_to_their_end(config, seed):
+    import rowbot_baselines
+
+    from rowbot_env import ROW_CROP_ID
+
+    config = dict(config)
+    extra = config.pop("extra")
+    try:
+        env = gym.make(ROW_CROP_ID, **config)
+    except ValueError as why:
+        found = _NEEDS_HEADLAND.search(str(why))
+        if found is None:
+            raise
+        event("headland enlarged to the route's need")
+        config["field"] = {**config["field"], "headland": float(found.group(1)) + 0.01 + extra}
+        env = gym.make(ROW_CROP_ID, **config)
+    obs, _ = env.reset(seed=seed)
+    policy = rowbot_baselines.make("kinematic", env)
+    route_steps = math.ceil(env.unwrapped.route.duration_s / env.unwrapped.dt)
+    for step in range(1, 2 * route_steps + 100):
+        obs, reward, terminated, truncated, info = env.step(policy.predict(obs)[0])
+        assert np.all(np.isfinite(obs)) and np.isfinite(reward)
+        if terminated or truncated:
+            break
+    else:
+        raise AssertionError(f"{config}: no end after {step} steps")
+    event("diverged" if info["diverged"] else "terminated" if terminated else "truncated")

@@ -5,6 +5,8 @@ issue it reproduces."""
 from __future__ import annotations
 
 import os
+
+import numpy as np
 from pathlib import Path
 
 import pytest
@@ -246,3 +248,56 @@ def test_every_shipped_config_string_parses():
                     assert isinstance(config_value(key, params[key]), dict), (path, key)
                     seen += 1
     assert seen >= 10
+
+
+# ------------------------------------- 3. valid fields and speeds that crashed
+def _drive_to_the_end(env, controller="kinematic", max_steps=100_000):
+    """Drive ``env`` with a baseline until the episode ends; the steps and the flags."""
+    import rowbot_baselines
+
+    obs, _ = env.reset(seed=0)
+    policy = rowbot_baselines.make(controller, env)
+    for step in range(1, max_steps + 1):
+        obs, reward, terminated, truncated, info = env.step(policy.predict(obs)[0])
+        assert np.all(np.isfinite(obs)) and np.isfinite(reward)
+        if terminated or truncated:
+            return step, terminated, truncated, info
+    raise AssertionError(f"no end after {max_steps} steps")
+
+
+@pytest.mark.parametrize("field", [
+    {"spacing": 1.52}, {"spacing": 1.6}, {"spacing": 2.0, "headland": 4.0},
+    {"spacing": 3.0, "headland": 4.0}])
+@pytest.mark.parametrize("speed", [0.5, 0.2, 0.05])
+def test_wide_rows_and_slow_speeds_build_a_route(field, speed):
+    """Issue 19, 3: a turn driven at the working speed needs no speed ramp; the ramp of
+    zero length divided by zero (spacings above about 1.51 m, speeds <= 0.2 m/s)."""
+    from rowbot_env.tasks.row_crop.field import CropField
+    from rowbot_env.tasks.row_crop.route import RowRoute
+
+    route = RowRoute(CropField.regular(**field), working_speed=speed)
+    assert max(route.turn_speeds) <= speed + 1e-12  # turns at the working speed: no ramp
+    assert route.duration_s > 4 * 10.0 / speed
+    t = np.linspace(-1.0, route.duration_s + 1.0, 5001)
+    assert all(np.all(np.isfinite(c)) for c in route.evaluate(t))
+    x, y, *_ = route.evaluate(t)
+    assert np.max(np.hypot(np.diff(x), np.diff(y))) < 1.0 * (t[1] - t[0]) + 1e-9
+    assert route.evaluate_scalar(route.duration_s / 2) == pytest.approx(
+        tuple(c[0] for c in route.evaluate(np.array([route.duration_s / 2]))))
+
+
+@pytest.mark.parametrize("kwargs", [
+    {"field": {"spacing": 2.0, "headland": 4.0, "n_rows": 2, "length": 2.0}},
+    {"field": {"spacing": 3.0, "headland": 4.0, "n_rows": 2, "length": 2.0},
+     "working_speed": 0.05},
+    {"working_speed": 0.2, "field": {"n_rows": 2, "length": 2.0}},
+    {"field_seed": 3, "field": {"spacing": 2.0, "headland": 4.0, "n_rows": 2}},
+])
+def test_wide_rows_and_slow_speeds_run_to_the_routes_end(kwargs):
+    import gymnasium as gym
+
+    env = gym.make("RowBot/RowCrop-v0", **kwargs)
+    steps, terminated, truncated, info = _drive_to_the_end(env)
+    route = env.unwrapped.route
+    assert terminated and not info["diverged"]
+    assert steps * env.unwrapped.dt == pytest.approx(route.duration_s, abs=0.06)

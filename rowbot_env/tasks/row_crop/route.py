@@ -232,10 +232,13 @@ class RowRoute(Trajectory):
             side = direction  # next row is to the left when driving +along
             name, r, pieces = self._turn_plan(gap)
             v_t = self._turn_speed(r)
+            # no speed ramp when the turn is driven at the working speed (slow working
+            # speeds, wide gaps): a piece of zero length would have no duration (issue 19)
             run = _ramp_length(v_w, v_t, acc)
-            plan.append((run, 0.0, 0.0, v_w, v_t, -1, 0))
+            ramps = [(run, 0.0, 0.0, v_w, v_t, -1, 0)] if run > 0.0 else []
+            plan.extend(ramps)
             plan.extend((ln, side * k0, side * k1, v_t, v_t, -1, 0) for ln, k0, k1 in pieces)
-            plan.append((run, 0.0, 0.0, v_t, v_w, -1, 0))
+            plan.extend((run, 0.0, 0.0, v_t, v_w, -1, 0) for _ in ramps)
             depth.append(run + self._max_along(pieces))
             patterns.append(name)
             radii.append(r)

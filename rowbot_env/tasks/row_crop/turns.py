@@ -36,9 +36,12 @@ def integrate(x0: Real, y0: Real, th0: Real, k0: Real, dk: Real,
 
 
 def advance(state: tuple[float, float, float], pieces: list[Piece]) -> tuple[float, float, float]:
-    """State ``(x, y, heading)`` after driving ``pieces`` from ``state``."""
+    """State ``(x, y, heading)`` after driving ``pieces`` from ``state`` (a piece of zero
+    length moves nothing)."""
     x, y, th = state
     for length, k0, k1 in pieces:
+        if length == 0.0:
+            continue
         dk = (k1 - k0) / length
         x, y = (float(v) for v in integrate(x, y, th, k0, dk, length))
         th += length * (k0 + k1) / 2.0
