@@ -301,3 +301,31 @@ def test_wide_rows_and_slow_speeds_run_to_the_routes_end(kwargs):
     route = env.unwrapped.route
     assert terminated and not info["diverged"]
     assert steps * env.unwrapped.dt == pytest.approx(route.duration_s, abs=0.06)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"length": 1e6}, "length \\(the row length\\) must be at most 2000 m, got 1e\\+06 m"),
+    ({"length": 1e8}, "must be at most 2000 m"),
+    ({"n_rows": 10**9}, "n_rows must be an integer from 1 to 2000, got 1000000000"),
+    ({"n_rows": 100, "length": 1000.0}, "the total row length\\) must be at most 50000 m"),
+    ({"n_rows": 2, "spacing": 1e5}, "the field width .* must be at most 10000 m"),
+    ({"headland": 1e3}, "headland must be at most 100 m"),
+    ({"origin": (2e6, 0.0)}, "origin .* must be at most 10000 m, got 2e\\+06 m"),
+])
+def test_an_unbounded_field_is_refused_at_once(kwargs, match):
+    """Issue 19, 3 and 4: a row of 1e6 m took a minute and 3 GB, 1e8 m asked 15 GiB; a
+    field origin 2e6 m away diverged at step 0."""
+    import time
+
+    import gymnasium as gym
+
+    from rowbot_env.tasks.row_crop.field import CropField
+
+    started = time.perf_counter()
+    with pytest.raises(ValueError, match=match):
+        CropField.regular(**kwargs)
+    with pytest.raises(ValueError, match=match):
+        gym.make("RowBot/RowCrop-v0", field=kwargs)
+    assert time.perf_counter() - started < 5.0
+    CropField.regular(n_rows=2000, length=25.0)  # the bounds themselves are valid
+    CropField.regular(length=2000.0, origin=(7000.0, 7000.0), headland=100.0)

@@ -40,10 +40,30 @@ GENERATE_SPACING_CLIP = 0.03
 """[m] the gap jitter is clipped to +- this."""
 _TOL = 1e-6  # [m] / [rad] geometric tolerance for a user's row lines
 
+# Bounds of a field (issue 19: a row of 1e6 m took a minute and 3 GB, every weed of the
+# field being held): long field rows are 1-2 km; the total bounds the weeds held (about
+# 0.7 MB per km of row at the default weed density); the world frame is a local one, in
+# which float64 positions keep sub-millimetre steps.
+MAX_ROWS = 2000
+"""Most rows of a field."""
+MAX_ROW_LENGTH = 2000.0
+"""[m] longest row."""
+MAX_TOTAL_ROW_LENGTH = 50_000.0
+"""[m] longest sum of the rows' lengths (rows x length)."""
+MAX_FIELD_WIDTH = 10_000.0
+"""[m] widest field, row 0 to the last row."""
+MAX_HEADLAND = 100.0
+"""[m] deepest headland."""
+MAX_ORIGIN_DISTANCE = 10_000.0
+"""[m] farthest start of row 0 from the world origin (the frame is local)."""
+
 
 def _rows_count(n_rows: object) -> int:
-    if isinstance(n_rows, bool) or not isinstance(n_rows, (int, np.integer)) or n_rows < 1:
-        raise ValueError(f"n_rows must be an integer >= 1, got {n_rows!r}")
+    """``n_rows`` as an int from 1 to :data:`MAX_ROWS`, else ``ValueError`` (checked
+    before the rows are built)."""
+    if isinstance(n_rows, bool) or not isinstance(n_rows, (int, np.integer)) \
+            or not 1 <= n_rows <= MAX_ROWS:
+        raise ValueError(f"n_rows must be an integer from 1 to {MAX_ROWS}, got {n_rows!r}")
     return int(n_rows)
 
 
@@ -83,6 +103,25 @@ class CropField:
         object.__setattr__(self, "headland", positive_float("headland", self.headland))
         object.__setattr__(self, "origin", float_vector("origin", self.origin, 2))
         object.__setattr__(self, "heading", float_vector("heading", [self.heading], 1)[0])
+        self._check_size()
+
+    def _check_size(self) -> None:
+        """``ValueError`` naming the quantity, its value and the bound for a field larger
+        than the bounds of this module (:data:`MAX_ROW_LENGTH`, ...)."""
+        _rows_count(self.n_rows)
+        checks = (
+            ("length (the row length)", self.length, MAX_ROW_LENGTH),
+            ("n_rows x length (the total row length)", self.n_rows * self.length,
+             MAX_TOTAL_ROW_LENGTH),
+            ("the field width (offsets[-1], row 0 to the last row)", self.offsets[-1],
+             MAX_FIELD_WIDTH),
+            ("headland", self.headland, MAX_HEADLAND),
+            ("origin (its distance from the world origin)", math.hypot(*self.origin),
+             MAX_ORIGIN_DISTANCE),
+        )
+        for what, value, bound in checks:
+            if value > bound:
+                raise ValueError(f"{what} must be at most {bound:g} m, got {value:.6g} m")
 
     # ------------------------------------------------------------ construction
     @classmethod
