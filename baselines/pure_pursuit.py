@@ -36,14 +36,15 @@ from __future__ import annotations
 
 import numpy as np
 
+from rowbot_env.validation import positive_float
+
 from .base import BaselineController, ControllerContext, Fields, positive_gain
 
 
-def _non_negative(name: str, value: float) -> float:
-    out = float(value)
-    if not np.isfinite(out) or out < 0.0:
-        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
-    return out
+def _non_negative(name: str, value: object) -> float:
+    """A gain that must be a finite number >= 0; a string or a bool is refused, as by
+    the other baselines (``ValueError`` naming ``name``)."""
+    return positive_float(name, value, allow_zero=True)
 
 
 class PurePursuitController(BaselineController):

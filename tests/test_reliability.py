@@ -329,3 +329,18 @@ def test_an_unbounded_field_is_refused_at_once(kwargs, match):
     assert time.perf_counter() - started < 5.0
     CropField.regular(n_rows=2000, length=25.0)  # the bounds themselves are valid
     CropField.regular(length=2000.0, origin=(7000.0, 7000.0), headland=100.0)
+
+
+# ---------------------------------------------------- 4. the pure-pursuit gains
+@pytest.mark.parametrize("gain", ["k_velocity", "speed_lead", "lookahead_time"])
+@pytest.mark.parametrize("value, match", [
+    ("1", "must be a real number, got '1'"), (True, "must be a real number, got True"),
+    (-1.0, "must be a finite number >= 0, got -1.0"), (float("nan"), "must be a finite number >= 0, got nan")])
+def test_pure_pursuit_refuses_a_string_or_bool_gain_like_the_others(gain, value, match):
+    import gymnasium as gym
+    import rowbot_baselines
+
+    env = gym.make("RowBot/FigureEight-v0")
+    with pytest.raises(ValueError, match=f"^{gain} {match}"):
+        rowbot_baselines.make("pure_pursuit", env, **{gain: value})
+    assert rowbot_baselines.make("pure_pursuit", env, **{gain: 0}) is not None
