@@ -94,6 +94,8 @@ class AgentPolicy:
         if obs.ndim != 2 or obs.shape[1] != self.obs_dim:
             raise ValueError(f"observation must have shape ({self.obs_dim},) or (n_envs, "
                              f"{self.obs_dim}), got {np.shape(observation)}")
+        if not np.all(np.isfinite(obs)):  # as the baselines (rowbot_baselines.base.as_batch)
+            raise ValueError("observation must be finite; got NaN or inf entries")
         starts = episode_starts(episode_start, len(obs))
         base = None
         x = obs
@@ -164,13 +166,61 @@ class AgentPolicy:
 
 
 # ----------------------------------------------------------------------- files
-def _algo_of(path: Path, algo: str | None) -> str:
-    if algo is not None:
-        return algo
+class AgentFileError(ValueError):
+    """An agent's file (zip or card) that cannot be read: the message names the file."""
+
+
+def _zip_data(path: Path) -> dict[str, Any]:
+    """The JSON ``data`` entry of the SB3 zip ``path``; :class:`AgentFileError` naming
+    the file if it is not a zip, lacks ``data`` or holds no JSON object there."""
     import zipfile
 
-    with zipfile.ZipFile(path) as archive:
-        data = json.loads(archive.read("data"))
+    try:
+        with zipfile.ZipFile(path) as archive:
+            data = json.loads(archive.read("data"))
+    except zipfile.BadZipFile as why:
+        raise AgentFileError(f"{str(path)!r} is not a Stable-Baselines3 model: not a "
+                             f"readable zip file ({why})") from None
+    except KeyError:
+        raise AgentFileError(f"{str(path)!r} is not a Stable-Baselines3 model: the zip "
+                             f"has no 'data' entry") from None
+    except (ValueError, UnicodeDecodeError) as why:  # JSONDecodeError is a ValueError
+        raise AgentFileError(f"{str(path)!r} is not a Stable-Baselines3 model: its 'data' "
+                             f"entry is not JSON ({why})") from None
+    except OSError as why:
+        raise AgentFileError(f"cannot read {str(path)!r}: {why.strerror or why}") from None
+    if not isinstance(data, dict):
+        raise AgentFileError(f"{str(path)!r} is not a Stable-Baselines3 model: its 'data' "
+                             f"entry is not a JSON object")
+    return data
+
+
+def _read_card(path: Path) -> dict[str, Any]:
+    """The model card ``path`` (JSON with a ``pipeline`` object holding
+    :data:`PIPELINE_KEYS`); :class:`AgentFileError` naming the file otherwise."""
+    try:
+        card = json.loads(path.read_text())
+    except OSError as why:
+        raise AgentFileError(f"cannot read the model card {str(path)!r}: "
+                             f"{why.strerror or why}") from None
+    except (ValueError, UnicodeDecodeError) as why:
+        raise AgentFileError(f"the model card {str(path)!r} is not valid JSON ({why})") \
+            from None
+    pipeline = card.get("pipeline") if isinstance(card, dict) else None
+    if not isinstance(pipeline, dict):
+        raise AgentFileError(f"the model card {str(path)!r} has no 'pipeline' object (it "
+                             f"needs one with {list(PIPELINE_KEYS)})")
+    missing = [k for k in PIPELINE_KEYS if k not in pipeline]
+    if missing:
+        raise AgentFileError(f"the model card {str(path)!r}: 'pipeline' lacks {missing}")
+    return card
+
+
+def _algo_of(path: Path, algo: str | None) -> str:
+    """``algo``, or the algorithm of the SB3 zip ``path`` read from its policy class."""
+    if algo is not None:
+        return algo
+    data = _zip_data(path)
     # the policy class is pickled by reference: its module and name are plain bytes
     import base64
 
@@ -193,10 +243,19 @@ def load_model(path: str | Path, algo: str | None = None, cache: bool = False) -
     from .train import algo_class
 
     path = Path(path).resolve()
-    key = (str(path), path.stat().st_mtime, algo or "")
+    try:
+        key = (str(path), path.stat().st_mtime, algo or "")
+    except OSError as why:
+        raise AgentFileError(f"cannot read {str(path)!r}: {why.strerror or why}") from None
     if cache and key in _MODELS:
         return _MODELS[key]
-    model = algo_class(_algo_of(path, algo)).load(path, device="cpu")
+    name = _algo_of(path, algo)
+    _zip_data(path)  # a clear error for a file that is not an SB3 zip
+    try:
+        model = algo_class(name).load(path, device="cpu")
+    except Exception as why:  # noqa: BLE001  (a damaged file fails in many ways inside SB3)
+        raise AgentFileError(f"cannot load the {name.upper()} model {str(path)!r}: "
+                             f"{type(why).__name__}: {why}") from why
     if cache:
         _MODELS[key] = model
     return model
@@ -205,10 +264,15 @@ def load_model(path: str | Path, algo: str | None = None, cache: bool = False) -
 def load_shipped(directory: str | Path, name: str, env: Any = None) -> AgentPolicy:
     """The agent ``name`` of ``directory`` (``name.zip``, ``name.json``, ``name.npz``)."""
     directory = Path(directory)
-    card = json.loads((directory / f"{name}.json").read_text())
+    card = _read_card(directory / f"{name}.json")
     pipeline = card["pipeline"]
     npz = directory / f"{name}.npz"
-    normalization = dict(np.load(npz)) if npz.exists() else None
+    import zipfile
+
+    try:
+        normalization = dict(np.load(npz)) if npz.exists() else None
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as why:
+        raise AgentFileError(f"cannot read the normalisation {str(npz)!r}: {why}") from None
     model = load_model(directory / f"{name}.zip", pipeline["algo"], cache=True)
     if env is None and pipeline["residual"] is not None:
         import gymnasium as gym

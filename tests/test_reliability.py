@@ -344,3 +344,73 @@ def test_pure_pursuit_refuses_a_string_or_bool_gain_like_the_others(gain, value,
     with pytest.raises(ValueError, match=f"^{gain} {match}"):
         rowbot_baselines.make("pure_pursuit", env, **{gain: value})
     assert rowbot_baselines.make("pure_pursuit", env, **{gain: 0}) is not None
+
+
+# ----------------------------------------------- 5. artefacts that gave a traceback
+def _bad_zips(tmp_path):
+    """The damaged files of issue 19, 5, each with what the error must say."""
+    import json
+    import shutil
+    import zipfile
+
+    from rowbot_agents.pretrained import DIRECTORY
+
+    good = DIRECTORY / "ppo.zip"
+    text = tmp_path / "text.zip"
+    text.write_text("not a zip")
+    empty = tmp_path / "empty.zip"
+    empty.write_bytes(b"")
+    truncated = tmp_path / "truncated.zip"
+    truncated.write_bytes(good.read_bytes()[: good.stat().st_size // 2])
+    no_data = tmp_path / "no_data.zip"
+    with zipfile.ZipFile(good) as src, zipfile.ZipFile(no_data, "w") as dst:
+        for item in src.namelist():
+            if item != "data":
+                dst.writestr(item, src.read(item))
+    bad_data = tmp_path / "bad_data.zip"
+    with zipfile.ZipFile(bad_data, "w") as dst:
+        dst.writestr("data", "{not json")
+    damaged = tmp_path / "damaged.zip"  # a valid "data" but no weights
+    with zipfile.ZipFile(good) as src, zipfile.ZipFile(damaged, "w") as dst:
+        dst.writestr("data", src.read("data"))
+    cases = [(text, "not a readable zip"), (empty, "not a readable zip"),
+             (truncated, "not a readable zip|has no 'data' entry"), (no_data, "has no 'data' entry"),
+             (bad_data, "'data' entry is not JSON"), (damaged, "cannot load the PPO model")]
+    cards = []
+    for name, content, match in [("bad_json", "{", "is not valid JSON"),
+                                 ("no_pipeline", json.dumps({"training": {}}),
+                                  "has no 'pipeline' object"),
+                                 ("short_pipeline", json.dumps({"pipeline": {"algo": "ppo"}}),
+                                  "'pipeline' lacks")]:
+        shutil.copy(good, tmp_path / f"{name}.zip")
+        (tmp_path / f"{name}.json").write_text(content)
+        cards.append((tmp_path / f"{name}.zip", match))
+    return cases + cards
+
+
+def test_a_damaged_agent_file_is_an_error_naming_it(tmp_path):
+    import rowbot_agents
+    from rowbot_agents.policy import AgentFileError
+
+    for path, match in _bad_zips(tmp_path):
+        with pytest.raises(AgentFileError, match=match) as exc:
+            rowbot_agents.load(str(path), trust=True)
+        shown = str(path.with_suffix(".json")) if "card" in str(exc.value) else str(path)
+        assert shown in str(exc.value), (path, exc.value)
+    from rowbot_agents.policy import load_model
+
+    with pytest.raises(AgentFileError, match="not a readable zip"):  # the algorithm given
+        load_model(tmp_path / "text.zip", "ppo")
+    with pytest.raises(AgentFileError, match="cannot read .*missing.zip"):
+        load_model(tmp_path / "missing.zip", "ppo")
+
+
+def test_agent_policy_refuses_a_non_finite_observation_like_the_baselines():
+    import gymnasium as gym
+    import rowbot_agents
+
+    agent = rowbot_agents.load("ppo")
+    obs, _ = gym.make("RowBot/FigureEight-v0").reset(seed=0)
+    obs[0] = np.nan
+    with pytest.raises(ValueError, match="observation must be finite; got NaN or inf"):
+        agent.predict(obs)
