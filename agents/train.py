@@ -183,9 +183,21 @@ def load_hyperparams(conf_file: str | Path, env_id: str, algo: str,
     path = Path(conf_file)
     if not path.is_file():
         raise ValueError(f"conf_file {str(path)!r} does not exist")
-    entries = yaml.safe_load(path.read_text()) or {}
+    try:
+        entries = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as why:
+        raise ValueError(f"conf_file {str(path)!r} is not valid YAML: "
+                         f"{' '.join(str(why).split())}") from None
+    except (OSError, UnicodeDecodeError) as why:
+        raise ValueError(f"conf_file {str(path)!r} cannot be read: {why}") from None
+    if not isinstance(entries, dict):
+        raise ValueError(f"conf_file {str(path)!r} must map environment ids to entries, "
+                         f"got a {type(entries).__name__}")
     if env_id not in entries:
-        raise ValueError(f"{path} has no entry for {env_id!r}; it has {sorted(entries)}")
+        raise ValueError(f"{path} has no entry for {env_id!r}; it has {sorted(map(str, entries))}")
+    if not isinstance(entries[env_id], dict):
+        raise ValueError(f"{path} [{env_id}] must be a mapping of keys to values, got "
+                         f"{entries[env_id]!r}")
     params = {**entries[env_id], **dict(overrides or {})}
     valid = set(ZOO_KEYS) | set(inspect.signature(algo_class(algo).__init__).parameters) - {
         "self", "env", "seed", "device", "tensorboard_log", "_init_setup_model"}
@@ -384,11 +396,49 @@ def task_slug(env_id: str) -> str:
     return env_id.split("/")[-1]
 
 
+def checkpoints(run_dir: Path) -> list[tuple[int, Path]]:
+    """``(steps, path)`` of every checkpoint in ``run_dir``, newest first."""
+    return sorted(((int(m.group(1)), p) for p in (run_dir / "checkpoints").glob("*.zip")
+                   if (m := _CHECKPOINT.match(p.name))), reverse=True)
+
+
 def last_checkpoint(run_dir: Path) -> tuple[int, Path] | None:
-    """``(steps, path)`` of the newest complete checkpoint in ``run_dir``, if any."""
-    found = [(int(m.group(1)), p) for p in (run_dir / "checkpoints").glob("*.zip")
-             if (m := _CHECKPOINT.match(p.name))]
-    return max(found) if found else None
+    """``(steps, path)`` of the newest checkpoint in ``run_dir``, if any."""
+    found = checkpoints(run_dir)
+    return found[0] if found else None
+
+
+def _resume(run_dir: Path, recipe: EnvRecipe, cls: type, seed: int,
+            tb: str | None) -> tuple[Any, Any, int, Path]:
+    """Load the newest checkpoint of ``run_dir`` that loads whole (the model, its
+    ``VecNormalize`` statistics and replay buffer): ``(model, env, steps, path)``. A damaged one
+    (a run killed while writing it, a truncated copy) is reported on stderr and the one
+    before it is tried; ``ValueError`` naming the files if none loads."""
+    failed: list[str] = []
+    for steps, path in checkpoints(run_dir):
+        folder = run_dir / "checkpoints"
+        stats = folder / f"{CHECKPOINT_PREFIX}_vecnormalize_{steps}_steps.pkl"
+        buffer = folder / f"{CHECKPOINT_PREFIX}_replay_buffer_{steps}_steps.pkl"
+        env = None
+        try:
+            env = recipe.train_env(seed, stats if recipe.normalize is not None else None)
+            model = cls.load(path, env=env, device="cpu", tensorboard_log=tb)
+            if buffer.exists():
+                model.load_replay_buffer(buffer)
+        except Exception as why:  # noqa: BLE001  (damaged files fail in many ways in SB3)
+            if env is not None:
+                env.close()
+            failed.append(f"{path.name}: {type(why).__name__}: {why}")
+            print(f"rowbot-train: cannot resume from {path} ({type(why).__name__}: {why}); "
+                  f"trying the checkpoint before it", file=sys.stderr)
+            continue
+        if failed:
+            print(f"rowbot-train: resuming from {path.name}, the newest checkpoint that "
+                  f"loads ({len(failed)} newer one(s) skipped)", file=sys.stderr)
+        return model, env, steps, path
+    raise ValueError(f"no checkpoint of {run_dir / 'checkpoints'} loads: "
+                     + "; ".join(failed) + " (delete them to start afresh, or choose "
+                     "another run name)")
 
 
 @dataclass
@@ -466,7 +516,11 @@ def train(algo: str, env_id: str = rowbot_env.FIGURE_EIGHT_ID, *,
     if checkpoint is not None and not resume:
         raise FileExistsError(f"{run_dir} holds checkpoints (last: {checkpoint[1].name}); "
                               f"resume it or choose another run name")
-    run_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        run_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as why:
+        raise ValueError(f"log_folder {str(log_folder)!r}: cannot create the run folder "
+                         f"{str(run_dir)!r}: {why.strerror or why}") from None
     saved = run_dir / "config.json"
     if checkpoint is not None and saved.exists():
         before = json.loads(saved.read_text())
@@ -477,14 +531,9 @@ def train(algo: str, env_id: str = rowbot_env.FIGURE_EIGHT_ID, *,
 
     cls = algo_class(algo)
     tb = str(run_dir / "tb") if tensorboard else None
+    resumed: int | None = None
     if checkpoint is not None:
-        steps, path = checkpoint
-        stats = run_dir / "checkpoints" / f"{CHECKPOINT_PREFIX}_vecnormalize_{steps}_steps.pkl"
-        env = recipe.train_env(seed, stats if recipe.normalize is not None else None)
-        model = cls.load(path, env=env, device="cpu", tensorboard_log=tb)
-        buffer = run_dir / "checkpoints" / f"{CHECKPOINT_PREFIX}_replay_buffer_{steps}_steps.pkl"
-        if buffer.exists():
-            model.load_replay_buffer(buffer)
+        model, env, resumed, path = _resume(run_dir, recipe, cls, seed, tb)
         if verbose:
             print(f"Resuming {run_dir} from {path.name} ({model.num_timesteps} steps)")
     else:
@@ -533,7 +582,7 @@ def train(algo: str, env_id: str = rowbot_env.FIGURE_EIGHT_ID, *,
     if model.get_vec_normalize_env() is not None:
         model.get_vec_normalize_env().save(str(run_dir / "final_vecnormalize.pkl"))
     env.close()
-    return TrainResult(model, run_dir, None if checkpoint is None else checkpoint[0], wall)
+    return TrainResult(model, run_dir, resumed, wall)
 
 
 # ------------------------------------------------------------------------------ CLI

@@ -5,6 +5,7 @@ issue it reproduces."""
 from __future__ import annotations
 
 import os
+import re
 
 import numpy as np
 from pathlib import Path
@@ -414,3 +415,95 @@ def test_agent_policy_refuses_a_non_finite_observation_like_the_baselines():
     obs[0] = np.nan
     with pytest.raises(ValueError, match="observation must be finite; got NaN or inf"):
         agent.predict(obs)
+
+
+# ----------------------------------------------------- 5. rowbot-train's files
+TRAIN_SMALL = {"env_kwargs": {"max_episode_steps": 40}, "policy_kwargs": {"net_arch": [16]},
+               "batch_size": 32, "n_envs": 1, "n_steps": 100, "n_epochs": 1}
+
+
+@pytest.fixture(scope="module")
+def two_checkpoints(tmp_path_factory):
+    """A stopped PPO run with checkpoints at 200 and 400 steps (normalised)."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    from rowbot_agents.train import checkpoints, train
+
+    class Stop(BaseCallback):
+        def _on_step(self):
+            if self.num_timesteps >= 500:
+                raise KeyboardInterrupt
+            return True
+
+    folder = tmp_path_factory.mktemp("logs")
+    kw = dict(overrides=TRAIN_SMALL, log_folder=folder, eval_freq=0, save_freq=200,
+              verbose=0)
+    with pytest.raises(KeyboardInterrupt):
+        train("ppo", n_timesteps=600, callbacks=[Stop()], **kw)
+    run_dir = next((folder / "ppo").iterdir())
+    assert [s for s, _ in checkpoints(run_dir)] == [400, 200]
+    return kw, run_dir
+
+
+def _copy_run(two_checkpoints, tmp_path):
+    import shutil
+
+    kw, run_dir = two_checkpoints
+    folder = tmp_path / "logs"
+    shutil.copytree(run_dir.parents[1], folder)
+    return {**kw, "log_folder": folder}, folder / "ppo" / run_dir.name / "checkpoints"
+
+
+@pytest.mark.parametrize("damage", ["model", "vecnormalize"])
+def test_resume_falls_back_to_the_previous_good_checkpoint(damage, two_checkpoints, tmp_path,
+                                                           capsys):
+    from rowbot_agents.train import train
+
+    kw, folder = _copy_run(two_checkpoints, tmp_path)
+    newest = (folder / "rl_model_400_steps.zip" if damage == "model"
+              else folder / "rl_model_vecnormalize_400_steps.pkl")
+    newest.write_bytes(newest.read_bytes()[:100])  # truncated (a copy cut short)
+    result = train("ppo", n_timesteps=600, **kw)
+    assert result.resumed_from == 200 and result.model.num_timesteps >= 600
+    err = capsys.readouterr().err
+    assert "cannot resume from" in err and "rl_model_400_steps.zip" in err
+    assert "resuming from rl_model_200_steps.zip" in err
+
+
+def test_resume_with_no_loadable_checkpoint_names_the_files(two_checkpoints, tmp_path):
+    from rowbot_agents.train import train
+
+    kw, folder = _copy_run(two_checkpoints, tmp_path)
+    for path in folder.glob("rl_model_*_steps.zip"):
+        path.write_bytes(b"")
+    with pytest.raises(ValueError, match="no checkpoint of .* loads: rl_model_400_steps.zip"):
+        train("ppo", n_timesteps=600, **kw)
+
+
+@pytest.mark.parametrize("text, match", [
+    ("RowBot/FigureEight-v0:\n  policy: [MlpPolicy\n", "is not valid YAML"),
+    ("RowBot/FigureEight-v0: just a string\n",
+     "\\[RowBot/FigureEight-v0\\] must be a mapping of keys to values, got 'just a string'"),
+    ("- a list\n", "must map environment ids to entries, got a list"),
+])
+def test_a_malformed_config_is_one_line_naming_the_file(text, match, tmp_path, capsys):
+    from rowbot_agents.train import main
+
+    conf = tmp_path / "conf.yml"
+    conf.write_text(text)
+    with pytest.raises(SystemExit) as exc:
+        main(["--algo", "ppo", "--conf-file", str(conf), "-f", str(tmp_path / "logs")])
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and str(conf) in err and len(
+        [line for line in err.splitlines() if line.startswith("rowbot-train: error")]) == 1
+    assert re.search(match, err)
+
+
+def test_an_unusable_log_folder_is_one_line_naming_it(capsys):
+    from rowbot_agents.train import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(["--algo", "ppo", "-n", "64", "--log-folder", "/dev/null"])
+    err = capsys.readouterr().err
+    assert exc.value.code == 2
+    assert "log_folder '/dev/null': cannot create the run folder" in err
