@@ -302,7 +302,7 @@ def test_quick_is_deterministic(quick, tmp_path):
                                             "kinematic, dynamic, dynamic_true_theta")),
     (["--tasks", "orchard"], "unknown task 'orchard'; valid tasks: ['figure_eight', 'row_crop']"),
     (["--dynamics", "medium"], "unknown dynamics 'medium'"),
-    (["--duration", "0"], "--duration must be a positive"),
+    (["--duration", "0"], "--duration must be a number of seconds from 1 to 3600, got 0.0"),
     (["--seeds", "x"], "invalid int value"),
 ])
 def test_bad_arguments_exit_with_a_clear_message(argv, match, capsys, tmp_path):
@@ -406,7 +406,7 @@ def test_finding_3_explanation_the_saturated_start_biases_theta_hat_on_slow():
 
 
 @pytest.mark.parametrize("argv, match", [
-    (["--delay", "-1"], "--delay must be an integer >= 0"),
+    (["--delay", "-1"], "--delay must be an integer from 0 to 40 control periods"),
     (["--disturbance", "0", "0", "1", "0", "0"], "the third, δ on ψ̇, is 0 in eq. 3"),
     (["--disturbance", "0", "0"], "expected 5 arguments"),
 ])

@@ -414,7 +414,7 @@ def test_sb3_adapter_equals_sb3_dummy_vec_env_of_single_envs():
 
 # ------------------------------------------------------------------------- errors
 @pytest.mark.parametrize("kwargs, error, match", [
-    ({"field": {"n_rows": 0}}, ValueError, r"n_rows must be an integer >= 1, got 0"),
+    ({"field": {"n_rows": 0}}, ValueError, r"n_rows must be an integer from 1 to 2000, got 0"),
     ({"field": {"spacing": -0.75}}, ValueError, r"spacing must be a finite number > 0"),
     ({"field": {"length": 0.0}}, ValueError, r"length must be a finite number > 0"),
     ({"turn": "u", "field": {"spacing": 0.2}}, ValueError,
