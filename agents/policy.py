@@ -195,7 +195,7 @@ def _zip_data(path: Path) -> dict[str, Any]:
     return data
 
 
-def _read_card(path: Path) -> dict[str, Any]:
+def read_card(path: Path) -> dict[str, Any]:
     """The model card ``path`` (JSON with a ``pipeline`` object holding
     :data:`PIPELINE_KEYS`); :class:`AgentFileError` naming the file otherwise."""
     try:
@@ -264,7 +264,7 @@ def load_model(path: str | Path, algo: str | None = None, cache: bool = False) -
 def load_shipped(directory: str | Path, name: str, env: Any = None) -> AgentPolicy:
     """The agent ``name`` of ``directory`` (``name.zip``, ``name.json``, ``name.npz``)."""
     directory = Path(directory)
-    card = _read_card(directory / f"{name}.json")
+    card = read_card(directory / f"{name}.json")
     pipeline = card["pipeline"]
     npz = directory / f"{name}.npz"
     import zipfile

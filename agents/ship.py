@@ -45,7 +45,9 @@ def task_of(name: str, directory: Path = DIRECTORY) -> str:
     the environment id in its card's pipeline."""
     from .evaluation import resolve_task
 
-    card = json.loads((directory / f"{name}.json").read_text())
+    from .policy import read_card
+
+    card = read_card(directory / f"{name}.json")  # an error naming a damaged card
     return resolve_task(card["pipeline"]["env_id"])[0]
 
 

@@ -65,7 +65,7 @@ from rowbot_agents.evaluation import (
     resolve_task,
 )
 from rowbot_env import metrics as M
-from .outputs import partial_note, publish, replaceable_dir, staged_dir
+from .outputs import partial_note, publish, replaceable_dir, stale_partials, staged_dir
 from .agent_study import PLANT_CHOICES, learning_curves, plant_records, plant_table, \
     user_agents
 
@@ -619,14 +619,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ValueError as err:
         build_parser([], []).error(str(err))
     for n, f in users.items():  # a user's agent runs on the tasks of its observation size
+        try:
+            obs_dim = f(None).obs_dim
+        except ValueError as err:  # a damaged file (rowbot_agents.policy.AgentFileError)
+            build_parser([], []).error(f"--agent: {err}")
         agents[n] = Controller(n, n, f, description="user's agent",
-                               tasks=_tasks_of_size(f(None).obs_dim))
+                               tasks=_tasks_of_size(obs_dim))
     controllers = {**BASELINES, **agents}
     settings, args = parse_settings(argv, controllers)
     if agents and not set(agents) & set(settings.controllers):
         agents_note += " Not in this run (--quick runs the baselines; name agents with --controllers)."
     labels = {name: c.label for name, c in controllers.items()}
     final = Path(settings.out)
+    stale = stale_partials(final, MARKER)
+    if stale:  # runs killed before they could say it (kill -9, a power cut)
+        print(f"rowbot-compare: note: earlier interrupted runs left partial output in "
+              f"{', '.join(map(str, stale))} (delete it when not needed)", file=sys.stderr)
     # written whole, then swapped onto --out (rowbot_scripts.outputs)
     out = staged_dir(final, marker=MARKER)
     try:

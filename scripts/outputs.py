@@ -118,6 +118,17 @@ def partial_note(staged: Path, final: str | os.PathLike[str]) -> str:
             f"needed); {str(final)!r} is as it was before the run")
 
 
+def stale_partials(final: str | os.PathLike[str], marker: str) -> list[Path]:
+    """The staging folders beside ``final`` that earlier runs left when they were killed
+    (``.<name>.partial-*`` holding ``marker``), sorted."""
+    final = Path(final)
+    try:
+        return sorted(p for p in final.parent.glob(f".{final.name}.partial-*")
+                      if (p / marker).is_file())
+    except OSError:
+        return []
+
+
 _RENAME_EXCHANGE = 2
 _AT_FDCWD = -100
 

@@ -507,3 +507,21 @@ def test_an_unusable_log_folder_is_one_line_naming_it(capsys):
     err = capsys.readouterr().err
     assert exc.value.code == 2
     assert "log_folder '/dev/null': cannot create the run folder" in err
+
+
+def test_compare_names_the_partial_folders_of_killed_runs(tmp_path, capsys):
+    """Issue 19, 1: a run killed (kill -9) leaves its hidden staging folder; the next run
+    says where it is."""
+    out = tmp_path / "results"
+    killed = outputs.staged_dir(out, marker=compare.MARKER)
+    assert compare.main([*QUICK, "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "earlier interrupted runs left partial output in" in err and str(killed) in err
+
+
+def test_compare_refuses_a_damaged_agent_file_in_one_line(tmp_path, capsys, no_run):
+    bad = tmp_path / "mine.zip"
+    bad.write_text("not a zip")
+    err = _refused([*QUICK, "--agent", str(bad), "--out", str(tmp_path / "o")], capsys,
+                   no_run)
+    assert "--agent" in err and str(bad) in err and "not a readable zip" in err
