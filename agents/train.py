@@ -33,6 +33,7 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import ast
 import copy
 import importlib
 import inspect
@@ -75,17 +76,89 @@ def algo_class(algo: str) -> type:
 
 
 # --------------------------------------------------------------------------- config
-def _eval_string(key: str, value: Any) -> Any:
-    """Zoo writes some values as Python expressions (``"dict(net_arch=[64, 64])"``);
-    evaluate those with ``dict`` and ``torch.nn`` only in scope."""
+ACTIVATIONS = ("ReLU", "ReLU6", "LeakyReLU", "PReLU", "ELU", "SELU", "CELU", "GELU",
+               "SiLU", "Mish", "Tanh", "Tanhshrink", "Sigmoid", "Hardtanh", "Hardswish",
+               "Hardsigmoid", "Softplus", "Softsign", "Identity")
+"""The ``torch.nn`` activation classes a config string may name (``nn.ReLU``,
+``th.nn.ReLU``, ``torch.nn.ReLU``), e.g. as ``activation_fn``."""
+OPTIMIZERS = ("Adam", "AdamW", "RMSprop", "SGD", "Adagrad", "Adamax", "NAdam", "RAdam")
+"""The ``torch.optim`` classes a config string may name (``th.optim.Adam``, ...), e.g. as
+``optimizer_class``."""
+_MODULES = {("nn",): ("nn", ACTIVATIONS), ("th", "nn"): ("nn", ACTIVATIONS),
+            ("torch", "nn"): ("nn", ACTIVATIONS), ("optim",): ("optim", OPTIMIZERS),
+            ("th", "optim"): ("optim", OPTIMIZERS), ("torch", "optim"): ("optim", OPTIMIZERS)}
+
+
+def _dotted(node: ast.expr) -> tuple[str, ...] | None:
+    """``("th", "nn", "ReLU")`` for the expression ``th.nn.ReLU``; ``None`` if ``node``
+    is not a chain of names."""
+    parts: list[str] = []
+    while isinstance(node, ast.Attribute):
+        parts.append(node.attr)
+        node = node.value
+    if not isinstance(node, ast.Name):
+        return None
+    return (node.id, *reversed(parts))
+
+
+def _literal(key: str, text: str, node: ast.expr) -> Any:
+    """The value of the parsed config expression ``node``: literals (numbers, strings,
+    ``True``/``False``/``None``, lists, tuples, dicts, a leading ``-``), ``dict(k=v, ...)``
+    and the classes of :data:`ACTIVATIONS` and :data:`OPTIMIZERS`; anything else (a call
+    of another name, an attribute of another object, an operator, a comprehension, a
+    lambda) is a :class:`ValueError` naming ``key``."""
+    def refuse(why: str) -> ValueError:
+        return ValueError(f"{key}: {text!r} is not accepted ({why}); a config string may "
+                          f"hold only literals, dict(name=value, ...) and the classes "
+                          f"nn.<activation> ({', '.join(ACTIVATIONS)}) and th.optim.<optimizer> "
+                          f"({', '.join(OPTIMIZERS)})")
+
+    if isinstance(node, ast.Constant):
+        if isinstance(node.value, (bool, int, float, str)) or node.value is None:
+            return node.value
+        raise refuse(f"the constant {node.value!r}")
+    if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.UAdd)) \
+            and isinstance(node.operand, ast.Constant) \
+            and isinstance(node.operand.value, (int, float)) \
+            and not isinstance(node.operand.value, bool):
+        value = node.operand.value
+        return -value if isinstance(node.op, ast.USub) else value
+    if isinstance(node, ast.List):
+        return [_literal(key, text, e) for e in node.elts]
+    if isinstance(node, ast.Tuple):
+        return tuple(_literal(key, text, e) for e in node.elts)
+    if isinstance(node, ast.Dict):
+        if any(k is None for k in node.keys):
+            raise refuse("a ** in a dict")
+        return {_literal(key, text, k): _literal(key, text, v)  # type: ignore[arg-type]
+                for k, v in zip(node.keys, node.values)}
+    if isinstance(node, ast.Call):
+        if not (isinstance(node.func, ast.Name) and node.func.id == "dict"):
+            raise refuse(f"a call of {ast.unparse(node.func)!r}; only dict(...) is called")
+        if node.args or any(k.arg is None for k in node.keywords):
+            raise refuse("dict(...) takes only name=value keywords here")
+        return {k.arg: _literal(key, text, k.value) for k in node.keywords}
+    dotted = _dotted(node)
+    if dotted is not None and dotted[:-1] in _MODULES:
+        module, names = _MODULES[dotted[:-1]]
+        if dotted[-1] in names:
+            return getattr(importlib.import_module(f"torch.{module}"), dotted[-1])
+        raise refuse(f"{'.'.join(dotted)} is not in the list")
+    raise refuse(f"the expression {ast.unparse(node)!r}")
+
+
+def config_value(key: str, value: Any) -> Any:
+    """A config value that Zoo writes as a Python expression (``"dict(net_arch=[64, 64])"``,
+    ``"dict(activation_fn=nn.Tanh)"``), parsed without running it: :func:`_literal` says
+    what is accepted. Values that are not strings are returned as they are. Nothing of
+    the string is executed, so a config file cannot run code through it."""
     if not isinstance(value, str):
         return value
-    import torch
-
     try:
-        return eval(value, {"__builtins__": {}}, {"dict": dict, "nn": torch.nn})  # noqa: S307
-    except Exception as err:  # noqa: BLE001
-        raise ValueError(f"{key}: cannot evaluate {value!r} ({err})") from None
+        tree = ast.parse(value.strip(), mode="eval")
+    except SyntaxError as err:
+        raise ValueError(f"{key}: cannot parse {value!r} ({err.msg})") from None
+    return _literal(key, value, tree.body)
 
 
 def parse_override(item: str) -> tuple[str, Any]:
@@ -110,9 +183,21 @@ def load_hyperparams(conf_file: str | Path, env_id: str, algo: str,
     path = Path(conf_file)
     if not path.is_file():
         raise ValueError(f"conf_file {str(path)!r} does not exist")
-    entries = yaml.safe_load(path.read_text()) or {}
+    try:
+        entries = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as why:
+        raise ValueError(f"conf_file {str(path)!r} is not valid YAML: "
+                         f"{' '.join(str(why).split())}") from None
+    except (OSError, UnicodeDecodeError) as why:
+        raise ValueError(f"conf_file {str(path)!r} cannot be read: {why}") from None
+    if not isinstance(entries, dict):
+        raise ValueError(f"conf_file {str(path)!r} must map environment ids to entries, "
+                         f"got a {type(entries).__name__}")
     if env_id not in entries:
-        raise ValueError(f"{path} has no entry for {env_id!r}; it has {sorted(entries)}")
+        raise ValueError(f"{path} has no entry for {env_id!r}; it has {sorted(map(str, entries))}")
+    if not isinstance(entries[env_id], dict):
+        raise ValueError(f"{path} [{env_id}] must be a mapping of keys to values, got "
+                         f"{entries[env_id]!r}")
     params = {**entries[env_id], **dict(overrides or {})}
     valid = set(ZOO_KEYS) | set(inspect.signature(algo_class(algo).__init__).parameters) - {
         "self", "env", "seed", "device", "tensorboard_log", "_init_setup_model"}
@@ -193,7 +278,7 @@ class EnvRecipe:
         n_envs = params.get("n_envs", 1)
         if isinstance(n_envs, bool) or not isinstance(n_envs, int) or n_envs < 1:
             raise ValueError(f"n_envs must be an integer >= 1, got {n_envs!r}")
-        normalize = _eval_string("normalize", params.get("normalize", False))
+        normalize = config_value("normalize", params.get("normalize", False))
         if normalize is True:
             normalize = {}
         elif normalize is False or normalize is None:
@@ -209,7 +294,7 @@ class EnvRecipe:
         if frame_stack is not None and (isinstance(frame_stack, bool) or
                                         not isinstance(frame_stack, int) or frame_stack < 1):
             raise ValueError(f"frame_stack must be an integer >= 1, got {frame_stack!r}")
-        env_kwargs = _eval_string("env_kwargs", params.get("env_kwargs") or {})
+        env_kwargs = config_value("env_kwargs", params.get("env_kwargs") or {})
         return cls(env_id, n_envs, dict(env_kwargs), wrapper_specs(params.get("env_wrapper")),
                    normalize, frame_stack)
 
@@ -288,7 +373,7 @@ def action_noise(params: Mapping[str, Any], n_actions: int) -> Any:
 
 def algo_kwargs(params: Mapping[str, Any]) -> dict[str, Any]:
     """The algorithm's keywords of a config: Zoo's schedules (``lin_3e-4``) as callables,
-    ``policy_kwargs`` evaluated, ``train_freq`` lists as tuples."""
+    ``policy_kwargs`` parsed (:func:`config_value`), ``train_freq`` lists as tuples."""
     kwargs = {k: copy.deepcopy(v) for k, v in params.items() if k not in ZOO_KEYS}
     for key in ("learning_rate", "clip_range", "clip_range_vf"):
         value = kwargs.get(key)
@@ -298,7 +383,7 @@ def algo_kwargs(params: Mapping[str, Any]) -> dict[str, Any]:
                 raise ValueError(f"{key} must be a number or 'lin_<start>', got {value!r}")
             kwargs[key] = (lambda s: lambda progress: progress * s)(float(start))
     if "policy_kwargs" in params:
-        kwargs["policy_kwargs"] = copy.deepcopy(_eval_string("policy_kwargs",
+        kwargs["policy_kwargs"] = copy.deepcopy(config_value("policy_kwargs",
                                                              params["policy_kwargs"]))
     if isinstance(kwargs.get("train_freq"), list):
         kwargs["train_freq"] = tuple(kwargs["train_freq"])
@@ -311,11 +396,49 @@ def task_slug(env_id: str) -> str:
     return env_id.split("/")[-1]
 
 
+def checkpoints(run_dir: Path) -> list[tuple[int, Path]]:
+    """``(steps, path)`` of every checkpoint in ``run_dir``, newest first."""
+    return sorted(((int(m.group(1)), p) for p in (run_dir / "checkpoints").glob("*.zip")
+                   if (m := _CHECKPOINT.match(p.name))), reverse=True)
+
+
 def last_checkpoint(run_dir: Path) -> tuple[int, Path] | None:
-    """``(steps, path)`` of the newest complete checkpoint in ``run_dir``, if any."""
-    found = [(int(m.group(1)), p) for p in (run_dir / "checkpoints").glob("*.zip")
-             if (m := _CHECKPOINT.match(p.name))]
-    return max(found) if found else None
+    """``(steps, path)`` of the newest checkpoint in ``run_dir``, if any."""
+    found = checkpoints(run_dir)
+    return found[0] if found else None
+
+
+def _resume(run_dir: Path, recipe: EnvRecipe, cls: type, seed: int,
+            tb: str | None) -> tuple[Any, Any, int, Path]:
+    """Load the newest checkpoint of ``run_dir`` that loads whole (the model, its
+    ``VecNormalize`` statistics and replay buffer): ``(model, env, steps, path)``. A damaged one
+    (a run killed while writing it, a truncated copy) is reported on stderr and the one
+    before it is tried; ``ValueError`` naming the files if none loads."""
+    failed: list[str] = []
+    for steps, path in checkpoints(run_dir):
+        folder = run_dir / "checkpoints"
+        stats = folder / f"{CHECKPOINT_PREFIX}_vecnormalize_{steps}_steps.pkl"
+        buffer = folder / f"{CHECKPOINT_PREFIX}_replay_buffer_{steps}_steps.pkl"
+        env = None
+        try:
+            env = recipe.train_env(seed, stats if recipe.normalize is not None else None)
+            model = cls.load(path, env=env, device="cpu", tensorboard_log=tb)
+            if buffer.exists():
+                model.load_replay_buffer(buffer)
+        except Exception as why:  # noqa: BLE001  (damaged files fail in many ways in SB3)
+            if env is not None:
+                env.close()
+            failed.append(f"{path.name}: {type(why).__name__}: {why}")
+            print(f"rowbot-train: cannot resume from {path} ({type(why).__name__}: {why}); "
+                  f"trying the checkpoint before it", file=sys.stderr)
+            continue
+        if failed:
+            print(f"rowbot-train: resuming from {path.name}, the newest checkpoint that "
+                  f"loads ({len(failed)} newer one(s) skipped)", file=sys.stderr)
+        return model, env, steps, path
+    raise ValueError(f"no checkpoint of {run_dir / 'checkpoints'} loads: "
+                     + "; ".join(failed) + " (delete them to start afresh, or choose "
+                     "another run name)")
 
 
 @dataclass
@@ -393,7 +516,11 @@ def train(algo: str, env_id: str = rowbot_env.FIGURE_EIGHT_ID, *,
     if checkpoint is not None and not resume:
         raise FileExistsError(f"{run_dir} holds checkpoints (last: {checkpoint[1].name}); "
                               f"resume it or choose another run name")
-    run_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        run_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as why:
+        raise ValueError(f"log_folder {str(log_folder)!r}: cannot create the run folder "
+                         f"{str(run_dir)!r}: {why.strerror or why}") from None
     saved = run_dir / "config.json"
     if checkpoint is not None and saved.exists():
         before = json.loads(saved.read_text())
@@ -404,14 +531,9 @@ def train(algo: str, env_id: str = rowbot_env.FIGURE_EIGHT_ID, *,
 
     cls = algo_class(algo)
     tb = str(run_dir / "tb") if tensorboard else None
+    resumed: int | None = None
     if checkpoint is not None:
-        steps, path = checkpoint
-        stats = run_dir / "checkpoints" / f"{CHECKPOINT_PREFIX}_vecnormalize_{steps}_steps.pkl"
-        env = recipe.train_env(seed, stats if recipe.normalize is not None else None)
-        model = cls.load(path, env=env, device="cpu", tensorboard_log=tb)
-        buffer = run_dir / "checkpoints" / f"{CHECKPOINT_PREFIX}_replay_buffer_{steps}_steps.pkl"
-        if buffer.exists():
-            model.load_replay_buffer(buffer)
+        model, env, resumed, path = _resume(run_dir, recipe, cls, seed, tb)
         if verbose:
             print(f"Resuming {run_dir} from {path.name} ({model.num_timesteps} steps)")
     else:
@@ -460,7 +582,7 @@ def train(algo: str, env_id: str = rowbot_env.FIGURE_EIGHT_ID, *,
     if model.get_vec_normalize_env() is not None:
         model.get_vec_normalize_env().save(str(run_dir / "final_vecnormalize.pkl"))
     env.close()
-    return TrainResult(model, run_dir, None if checkpoint is None else checkpoint[0], wall)
+    return TrainResult(model, run_dir, resumed, wall)
 
 
 # ------------------------------------------------------------------------------ CLI

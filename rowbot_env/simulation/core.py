@@ -146,6 +146,10 @@ SAFE_STATE = 1e6
 :func:`rowbot_env.simulation.dynamics.bounded`)."""
 
 
+MAX_NUM_ENVS = 1 << 20
+"""The most robots of one core (issue 19: ``num_envs=10**9`` asked 97 GiB)."""
+
+
 class TrackingCore:
     """N robots of one task.
 
@@ -180,8 +184,10 @@ class TrackingCore:
 
     def __init__(self, config: TaskConfig, num_envs: int = 1, scalar: bool = False,
                  integrator: str = "auto") -> None:
-        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
-            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) \
+                or not 1 <= num_envs <= MAX_NUM_ENVS:
+            raise ValueError(f"num_envs must be an integer from 1 to {MAX_NUM_ENVS} (about "
+                             f"100 bytes of state per robot), got {num_envs!r}")
         if scalar and num_envs != 1:
             raise ValueError(f"scalar=True needs num_envs=1, got num_envs={num_envs!r}")
         self.config = config

@@ -150,6 +150,17 @@ REALITY_KEYS = ("tank_kg", "drift_u_std", "drift_omega_std", "slip_std", "bump_r
 """Keywords that switch a reality off when set to 0 (the clean task)."""
 
 
+RANGES = {
+    "weed_density": (0.0, 1000.0),  # [weeds/m^2]: every weed of the field is held
+    "slope_rad": (0.0, 0.35),  # [rad] about 20 deg, past which a field robot slides
+    "track_width": (0.1, 5.0),  # [m]
+    "mass_full_kg": (1.0, 10_000.0),  # [kg]
+    "gnss_position_std": (0.0, 10.0),  # [m] (an uncorrected GNSS is about 3 m)
+    "gnss_heading_std": (0.0, 1.0),  # [rad]
+}
+"""Accepted ranges of row-crop keywords whose larger values are not a field robot."""
+
+
 @dataclass(frozen=True)
 class RowCropSpec:
     """The checked row-crop keywords, the field and the route."""
@@ -177,6 +188,9 @@ def build_spec(cfg: dict[str, Any], limits: Any) -> RowCropSpec:
         values[key] = positive_float(key, cfg[key], allow_zero=key in REALITY_KEYS or key in (
             "reward_weed_weight", "reward_damage_weight", "bump_u_std", "bump_omega_std",
             "weed_density"))
+    for key, (low, high) in RANGES.items():  # issue 19: physically meaningful values only
+        if not low <= values[key] <= high:
+            raise ValueError(f"{key} must be from {low:g} to {high:g}, got {values[key]!r}")
     if values["tank_kg"] >= values["mass_full_kg"]:
         raise ValueError(f"tank_kg must be below mass_full_kg = {values['mass_full_kg']} kg, "
                          f"got {values['tank_kg']!r}")
