@@ -8,6 +8,8 @@ name                controller                              paper
 ``adaptive_dynamic``dynamic controller + on-line estimator  eq. 36 (25-34), sec. III-D
 ``mrac``            direct MRAC with leakage                Table I, eq. 56, sec. III-E
 ``pure_pursuit``    pure pursuit on the preview points      (a practitioner's baseline)
+``stanley``         Stanley's steering law                  (Hoffmann et al. 2007)
+``lqr``             LQR about the reference, point h        (Siciliano et al. 2009)
 =================== ======================================= ==========================
 
 Each follows Stable-Baselines3's ``predict`` protocol, so
@@ -35,12 +37,15 @@ from .dynamic import PAPER_THETA_HAT0, DynamicController
 from .estimator import ParameterEstimator
 from .kinematic import KinematicController
 from .mrac import MRACController
+from .lqr_tracker import LQRTrackerController
 from .pure_pursuit import PurePursuitController
+from .stanley import StanleyController
 
 CONTROLLERS: dict[str, type[BaselineController]] = {
     cls.name: cls
     for cls in (KinematicController, DynamicController, AdaptiveDynamicController,
-                MRACController, PurePursuitController)
+                MRACController, PurePursuitController,
+                StanleyController, LQRTrackerController)
 }
 """The baselines by name."""
 
@@ -66,5 +71,6 @@ def make(name: str, env: EnvLike, **gains: Any) -> BaselineController:
 __all__ = [
     "CONTROLLERS", "PAPER_THETA_HAT0", "AdaptiveDynamicController", "BaselineController",
     "ControllerContext", "DynamicController", "KinematicController", "MRACController",
-    "ParameterEstimator", "PurePursuitController", "controller_context", "make",
+    "LQRTrackerController", "ParameterEstimator", "PurePursuitController",
+    "StanleyController", "controller_context", "make",
 ]

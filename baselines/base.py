@@ -11,6 +11,7 @@ on the true state or the true theta in ``info``.
 from __future__ import annotations
 
 import inspect
+import math
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar, Protocol, TypeVar, Union, cast
@@ -213,6 +214,17 @@ def positive_gain(name: str, value: object) -> float:
     if isinstance(value, bool):
         raise ValueError(f"{name} must be a finite number > 0, got {value!r}")  # noqa: TRY004
     return positive_float(name, value)
+
+
+def non_negative_gain(name: str, value: object) -> float:
+    """A gain that must be a finite float >= 0 (``ValueError`` otherwise)."""
+    try:
+        out = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        out = math.nan
+    if isinstance(value, bool) or not math.isfinite(out) or out < 0.0:
+        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+    return out
 
 
 def positive_gains(name: str, value: ArrayLike, length: int) -> np.ndarray:

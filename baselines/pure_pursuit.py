@@ -36,14 +36,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import BaselineController, ControllerContext, Fields, positive_gain
-
-
-def _non_negative(name: str, value: float) -> float:
-    out = float(value)
-    if not np.isfinite(out) or out < 0.0:
-        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
-    return out
+from .base import (
+    BaselineController,
+    ControllerContext,
+    Fields,
+    non_negative_gain as _non_negative,
+    positive_gain,
+)
 
 
 class PurePursuitController(BaselineController):
