@@ -10,6 +10,8 @@ name                controller                              paper
 ``pure_pursuit``    pure pursuit on the preview points      (a practitioner's baseline)
 ``stanley``         Stanley's steering law                  (Hoffmann et al. 2007)
 ``lqr``             LQR about the reference, point h        (Siciliano et al. 2009)
+``nmpc``            nonlinear MPC, the known model          eq. 1 (needs CasADi)
+``adaptive_nmpc``   nonlinear MPC on theta_hat              eqs. 1, 25-34 (CasADi)
 =================== ======================================= ==========================
 
 Each follows Stable-Baselines3's ``predict`` protocol, so
@@ -24,12 +26,13 @@ Each follows Stable-Baselines3's ``predict`` protocol, so
 The estimator of eqs. 25-34 also runs on its own beside any policy:
 :class:`ParameterEstimator` (``estimator.observe(obs, episode_start)``).
 
-This package imports only numpy, gymnasium and rowbot_env.
+This package imports only numpy, gymnasium and rowbot_env (the NMPC also CasADi,
+when one is built).
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 from .adaptive_dynamic import AdaptiveDynamicController
 from .base import BaselineController, ControllerContext, controller_context
@@ -38,6 +41,7 @@ from .estimator import ParameterEstimator
 from .kinematic import KinematicController
 from .mrac import MRACController
 from .lqr_tracker import LQRTrackerController
+from .nmpc import AdaptiveNMPCController, NMPCController
 from .pure_pursuit import PurePursuitController
 from .stanley import StanleyController
 
@@ -45,7 +49,8 @@ CONTROLLERS: dict[str, type[BaselineController]] = {
     cls.name: cls
     for cls in (KinematicController, DynamicController, AdaptiveDynamicController,
                 MRACController, PurePursuitController,
-                StanleyController, LQRTrackerController)
+                StanleyController, LQRTrackerController, NMPCController,
+                AdaptiveNMPCController)
 }
 """The baselines by name."""
 
@@ -65,12 +70,16 @@ def make(name: str, env: EnvLike, **gains: Any) -> BaselineController:
         raise ValueError(f"unknown baseline {name!r}; valid names: {list(CONTROLLERS)}")
     cls = CONTROLLERS[name]
     cls.check_gains(gains)
-    return cls(controller_context(env), **gains)
+    context = controller_context(env)
+    from_env = getattr(cls, "from_env", None)  # a baseline that reads the task (the NMPC)
+    if from_env is not None and not isinstance(env, ControllerContext):
+        return cast(BaselineController, from_env(env, context, **gains))
+    return cls(context, **gains)
 
 
 __all__ = [
-    "CONTROLLERS", "PAPER_THETA_HAT0", "AdaptiveDynamicController", "BaselineController",
+    "CONTROLLERS", "PAPER_THETA_HAT0", "AdaptiveDynamicController", "AdaptiveNMPCController", "BaselineController",
     "ControllerContext", "DynamicController", "KinematicController", "MRACController",
-    "LQRTrackerController", "ParameterEstimator", "PurePursuitController",
+    "LQRTrackerController", "NMPCController", "ParameterEstimator", "PurePursuitController",
     "StanleyController", "controller_context", "make",
 ]

@@ -1,0 +1,278 @@
+"""Nonlinear MPC on the known model (eq. 1 with the true theta), and the adaptive NMPC
+fed by the on-line estimator's theta_hat (eqs. 25-34): the limit of what a controller
+can do with the model, and the strongest adaptive baseline. Needs CasADi
+(``pip install "rowbot-env[mpc]"``).
+
+At each control period, from the measured state ``x_0 = [h, psi, u, omega]`` (``h =
+h_d(t) - position_error_world``, psi from ``heading_cos_sin``, ``velocity``), the
+controller solves over ``N`` periods of ``dt``::
+
+    min   sum_k=1..N q |h_k - h_d(t + k dt)|^2 + r sum_k=0..N-1 |W (nu_k - nu_k-1)|^2
+    s.t.  x_k+1 = F(x_k, nu_k; theta, a)            (the env's RK4 step, rowbot_env.symbolic)
+          |nu_k| <= command_limit                    (the command box)
+          |u_dot(x_k, nu_k)| <= u_dot_max, |omega_dot(x_k, nu_k)| <= omega_dot_max
+
+and applies ``nu_0``; ``nu_-1`` is the command applied over the last period
+(``last_command``), ``W = diag(1, 1/3)``. The acceleration limits of the dynamics preset
+are constraints on eq. 1's accelerations at the start of each period (where they are
+largest: within a period under a held command they decay); the prediction model is eq. 1
+without the saturation, which these constraints keep inactive, so the graph stays
+smooth. Multiple shooting on SX graphs (:mod:`rowbot_env.symbolic.casadi_model`),
+solved by IPOPT warm-started from the previous solution shifted by one period
+(``solver="ipopt"``), or by CasADi's SQP method on the ``qrqp`` QP solver with a few
+iterations from the same warm start (``solver="sqp"``, real-time iterations when
+``max_iter = 1``).
+
+The reference over the horizon comes from the task's trajectory (the figure eight or
+the row-crop route), read by :meth:`NMPCController.from_env` from the environment with
+the nominal robot's theta and acceleration limits (``rowbot_baselines.make("nmpc",
+env)``); the time is the number of periods since the episode start times dt.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any, ClassVar
+
+import numpy as np
+
+from .base import (
+    BaselineController,
+    BatchMemory,
+    Component,
+    ControllerContext,
+    Fields,
+    positive_gain,
+)
+from .estimator import ParameterEstimator
+from rowbot_env.simulation.dynamics import substeps_for
+from rowbot_env.simulation.model import resolve_theta
+from rowbot_env.simulation.trajectories import Trajectory
+
+SOLVERS = ("ipopt", "sqp")
+UNLIMITED = 1e9
+"""The saturation level handed to the prediction model (never reached: the acceleration
+limits are constraints)."""
+
+
+def task_of(env: Any) -> Any:
+    """The resolved task configuration (``rowbot_env.TaskConfig``) of a rowbot_env
+    environment, a Gymnasium vector env of them, or a Stable-Baselines3 VecEnv."""
+    base = getattr(env, "unwrapped", env)
+    task = getattr(base, "task", None)
+    if task is None and hasattr(env, "get_attr"):
+        task = env.get_attr("task")[0]
+    if task is None:
+        raise TypeError(f"{env!r} is not a rowbot_env environment (no task configuration)")
+    return task
+
+
+def build_problem(dt: float, horizon: int, substeps: int, solver: str, max_iter: int,
+                  tolerance: float, jit: bool = False) -> tuple[Any, dict[str, Any]]:
+    """The NLP solver and its bounds; parameters ``[x0 (5), reference (2 N), theta (6),
+    a, accel_limit (2), nu_prev (2), command_limit (2), weights q, r]``."""
+    from rowbot_env.symbolic.casadi_model import Symbols, casadi_module, step_function
+
+    ca = casadi_module()
+    n = horizon
+    step = step_function(dt, substeps)
+    X = ca.SX.sym("X", 5, n)
+    U = ca.SX.sym("U", 2, n)
+    p = Symbols.create()
+    x0, ref, nu_prev = ca.SX.sym("x0", 5), ca.SX.sym("ref", 2, n), ca.SX.sym("nu_prev", 2)
+    q, r = ca.SX.sym("q"), ca.SX.sym("r")
+    free = ca.DM([UNLIMITED, UNLIMITED])
+    t1, t2, t3, t4, t5, t6 = (p.theta[i] for i in range(6))
+    cost, gaps, accels = 0, [], []
+    x, previous = x0, nu_prev
+    weight = ca.DM([1.0, 1.0 / 3.0])
+    for k in range(n):
+        nu = U[:, k]
+        u, w = x[3], x[4]
+        accels.append(ca.vertcat((t3 * w * w - t4 * u + nu[0]) / t1,
+                                 (-t5 * u * w - t6 * w + nu[1]) / t2))
+        gaps.append(X[:, k] - step(x, nu, p.theta, p.a, free, ca.DM.zeros(4)))
+        cost += q * ca.sumsqr(X[0:2, k] - ref[:, k]) + r * ca.sumsqr(weight * (nu - previous))
+        x, previous = X[:, k], nu
+    params = ca.vertcat(x0, ca.vec(ref), p.theta, p.a, p.accel_limit, nu_prev, q, r)
+    nlp = {"x": ca.vertcat(ca.vec(X), ca.vec(U)), "p": params, "f": cost,
+           "g": ca.vertcat(*gaps, *accels)}
+    if solver == "ipopt":
+        options: dict[str, Any] = {
+            "print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes",
+            "ipopt.max_iter": max_iter, "ipopt.tol": tolerance,
+            "ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-4,
+            "ipopt.warm_start_bound_push": 1e-8, "ipopt.warm_start_mult_bound_push": 1e-8}
+    else:
+        options = {"qpsol": "qrqp", "print_time": False, "print_header": False,
+                   "print_iteration": False, "print_status": False, "max_iter": max_iter,
+                   "tol_pr": tolerance, "tol_du": tolerance, "error_on_fail": False,
+                   "convexify_strategy": "regularize",
+                   "qpsol_options": {"print_iter": False, "print_header": False,
+                                     "print_info": False, "error_on_fail": False}}
+    if jit:  # the NLP's functions compiled by the system C compiler (seconds, once)
+        options.update({"jit": True, "compiler": "shell",
+                        "jit_options": {"flags": ["-O2"], "verbose": False}})
+    nlp_solver = ca.nlpsol("nmpc", "ipopt" if solver == "ipopt" else "sqpmethod", nlp,
+                           options)
+    return nlp_solver, {"n_gaps": 5 * n, "n_x": 5 * n}
+
+
+class NMPCController(BaselineController):
+    """The NMPC of the module docstring with a fixed model ``theta``.
+
+    Arguments:
+        context: the environment's declared configuration.
+        trajectory: the task's reference h_d(t) (:meth:`from_env` reads it).
+        theta: the model's theta1..theta6 (6 numbers or a preset name); the known-model
+            NMPC gets the environment's (:meth:`from_env`).
+        accel_limit: ``(u_dot_max, omega_dot_max)`` or None (no constraint).
+        horizon: N periods, >= 1.
+        q: weight [1/m^2] of the position error, > 0.
+        r: weight of the command changes, > 0.
+        solver: ``"ipopt"`` or ``"sqp"``.
+        max_iter: iterations per period (IPOPT or SQP), >= 1.
+        tolerance: the solver's tolerance, > 0.
+        jit: compile the NLP's functions with the system C compiler (CasADi's JIT).
+    """
+
+    name = "nmpc"
+
+    def __init__(
+        self,
+        context: ControllerContext,
+        *,
+        trajectory: Trajectory | None = None,
+        theta: str | Sequence[float] | np.ndarray = "paper",
+        accel_limit: Sequence[float] | None = None,
+        horizon: int = 20,
+        q: float = 100.0,
+        r: float = 0.01,
+        solver: str = "ipopt",
+        max_iter: int = 30,
+        tolerance: float = 1e-8,
+        jit: bool = False,
+    ) -> None:
+        super().__init__(context)
+        if not isinstance(trajectory, Trajectory):
+            raise TypeError("the NMPC needs the task's trajectory: build it with "
+                            "rowbot_baselines.make('nmpc', env) or pass trajectory=")
+        if solver not in SOLVERS:
+            raise ValueError(f"solver must be one of {list(SOLVERS)}, got {solver!r}")
+        if isinstance(horizon, bool) or int(horizon) != horizon or horizon < 1:
+            raise ValueError(f"horizon must be an integer >= 1, got {horizon!r}")
+        if isinstance(max_iter, bool) or int(max_iter) != max_iter or max_iter < 1:
+            raise ValueError(f"max_iter must be an integer >= 1, got {max_iter!r}")
+        self.trajectory = trajectory
+        self.theta = np.array(resolve_theta(theta, name="theta"))
+        self.accel_limit = (np.array([math.inf, math.inf]) if accel_limit is None
+                            else np.array([positive_gain("accel_limit[0]", accel_limit[0]),
+                                           positive_gain("accel_limit[1]", accel_limit[1])]))
+        self.horizon = int(horizon)
+        self.weights = np.array([positive_gain("q", q), positive_gain("r", r)])
+        n_sub = int(substeps_for(self.theta[None], context.dt)[0])
+        self.solver, sizes = build_problem(context.dt, self.horizon, n_sub, solver,
+                                           int(max_iter), positive_gain("tolerance", tolerance),
+                                           bool(jit))
+        n = self.horizon
+        self._lbx = np.concatenate([np.full(5 * n, -np.inf),
+                                    np.tile(-np.array(context.command_limit), n)])
+        self._ubx = -self._lbx[5 * n:]
+        self._ubx = np.concatenate([np.full(5 * n, np.inf), self._ubx])
+        lim = np.tile(self.accel_limit, n)
+        self._lbg = np.concatenate([np.zeros(sizes["n_gaps"]), -lim])
+        self._ubg = np.concatenate([np.zeros(sizes["n_gaps"]), lim])
+        self.memory = BatchMemory(steps=np.zeros(()), w=np.zeros(7 * n),
+                                  lam_g=np.zeros(len(self._lbg)), lam_x=np.zeros(7 * n))
+        self.last_stats: dict[str, Any] = {}
+
+    @classmethod
+    def from_env(cls, env: Any, context: ControllerContext, **gains: Any) -> NMPCController:
+        """The known-model NMPC of ``env``: its trajectory, its nominal theta and the
+        acceleration limits of its dynamics preset (``gains`` override)."""
+        task = task_of(env)
+        model = task.model
+        known = {"trajectory": task.trajectory, "theta": model.theta,
+                 "accel_limit": model.accel_limit}
+        return cls(context, **{**known, **gains})
+
+    def memories(self) -> tuple[BatchMemory, ...]:
+        return (self.memory,)
+
+    def model_theta(self, fields: Fields, fresh: np.ndarray) -> np.ndarray:
+        """theta of the prediction model per env ``(n_envs, 6)``."""
+        return np.broadcast_to(self.theta, (len(fresh), 6))
+
+    def act(self, fields: Fields, fresh: np.ndarray) -> np.ndarray:
+        dt, n = self.context.dt, self.horizon
+        theta = self.model_theta(fields, fresh)
+        mem = self.memory
+        t = mem["steps"] * dt
+        out = np.empty((len(fresh), 2))
+        for i in range(len(fresh)):
+            times = t[i] + dt * np.arange(n + 1)
+            px, py = (np.asarray(v, dtype=np.float64) for v in self.trajectory.evaluate(times)[:2])
+            h = np.array([px[0], py[0]]) - fields["position_error_world"][i]
+            cos, sin = fields["heading_cos_sin"][i]
+            x0 = np.array([h[0], h[1], math.atan2(sin, cos), *fields["velocity"][i]])
+            ref = np.stack([px[1:], py[1:]], 0)
+            if fresh[i]:  # the robot held where it is, the last command repeated
+                mem["w"][i] = np.concatenate([np.tile(x0, n),
+                                              np.tile(fields["last_command"][i], n)])
+            else:  # the previous solution shifted by one period
+                w = mem["w"][i]
+                xs, us = w[:5 * n].reshape(n, 5), w[5 * n:].reshape(n, 2)
+                mem["w"][i] = np.concatenate([np.vstack([xs[1:], xs[-1:]]).ravel(),
+                                              np.vstack([us[1:], us[-1:]]).ravel()])
+            params = np.concatenate([x0, ref.T.ravel(), theta[i], [self.context.a],
+                                     self.accel_limit, fields["last_command"][i],
+                                     self.weights])
+            sol = self.solver(x0=mem["w"][i], p=params, lbx=self._lbx, ubx=self._ubx,
+                              lbg=self._lbg, ubg=self._ubg, lam_g0=mem["lam_g"][i],
+                              lam_x0=mem["lam_x"][i])
+            mem["w"][i] = np.asarray(sol["x"]).ravel()
+            mem["lam_g"][i] = np.asarray(sol["lam_g"]).ravel()
+            mem["lam_x"][i] = np.asarray(sol["lam_x"]).ravel()
+            out[i] = mem["w"][i][5 * n:5 * n + 2]
+        self.last_stats = self.solver.stats()
+        mem["steps"] = mem["steps"] + 1.0
+        return out
+
+
+class AdaptiveNMPCController(NMPCController):
+    """The NMPC whose model theta is the on-line estimate theta_hat of eqs. 25-34
+    (:class:`~rowbot_baselines.estimator.ParameterEstimator`), updated every period from
+    the observation; ``theta`` is the initial estimate theta_hat(0) (default the paper's
+    theta_hat_0 = [1, 1, 0, 1, 0, 1]). Takes the NMPC's gains and the estimator's
+    (``gamma, lam, theta_min``)."""
+
+    name = "adaptive_nmpc"
+    parts: ClassVar[tuple[type[Component], ...]] = (NMPCController, ParameterEstimator)
+
+    def __init__(self, context: ControllerContext, *,
+                 theta: str | Sequence[float] | np.ndarray = "paper_initial_estimate",
+                 **gains: Any) -> None:
+        own = set(ParameterEstimator.gain_names()) - {"theta_hat"}
+        estimator_gains = {k: gains.pop(k) for k in sorted(own) if k in gains}
+        super().__init__(context, theta=theta, **gains)
+        self.estimator = ParameterEstimator(context, theta_hat=self.theta, **estimator_gains)
+
+    @classmethod
+    def from_env(cls, env: Any, context: ControllerContext, **gains: Any) -> NMPCController:
+        """The adaptive NMPC of ``env``: its trajectory and acceleration limits, not its
+        theta (estimated)."""
+        task = task_of(env)
+        known = {"trajectory": task.trajectory, "accel_limit": task.model.accel_limit}
+        return cls(context, **{**known, **gains})
+
+    @property
+    def theta_hat(self) -> np.ndarray:
+        """The current estimates, shape ``(n_envs, 6)``."""
+        return self.estimator.theta_hat
+
+    def memories(self) -> tuple[BatchMemory, ...]:
+        return (self.memory, self.estimator.memory)
+
+    def model_theta(self, fields: Fields, fresh: np.ndarray) -> np.ndarray:
+        return self.estimator.update(fields, fresh)
