@@ -71,6 +71,7 @@ TARGETS = {
     "rowcrop_vector": (">= 0.15x CartPole vector", lambda r: r >= 0.15),
     "rowcrop_single": ("<= 3x CartPole's step time", lambda r: r <= 3.0),
     "rowcrop_field": ("<= 0.3 s CPU", lambda r: r <= 0.3),
+    "nmpc_step": ("<= 5 ms median", lambda r: r <= 5.0),
 }
 ROW_CROP_ID = rowbot_env.ROW_CROP_ID
 FIELD_CONTROLLER = "adaptive_dynamic"
@@ -419,6 +420,32 @@ def bench_baselines(s: BenchSettings) -> tuple[list[Row], list[str]]:
     return rows, missing
 
 
+def bench_nmpc(s: BenchSettings) -> tuple[list[Row], list[str]]:
+    """The known-model NMPC's step: ``predict`` timed over one figure-eight run with the
+    slow preset (838 steps; quick: 100), median and 95th percentile [ms]."""
+    try:
+        import casadi  # noqa: F401
+        import rowbot_baselines
+    except ImportError as err:
+        return [], [f"nmpc not measured ({err}): pip install 'rowbot-env[mpc]'"]
+    steps = 100 if s.quick else 838
+    env = gym.make(ENV_ID, dynamics="slow")
+    controller = rowbot_baselines.make("nmpc", env)
+    obs, _ = env.reset(seed=s.seed)
+    times = []
+    for k in range(steps):
+        start = time.perf_counter()
+        action, _ = controller.predict(obs, episode_start=k == 0)
+        times.append(time.perf_counter() - start)
+        obs, *_ = env.step(action)
+    env.close()
+    median = 1e3 * float(np.median(times))
+    return [Row("nmpc", f"nmpc.predict, figure eight slow, {steps} steps", 1, median,
+                unit="ms/step (median)", target="nmpc_step",
+                notes={"p95_ms": 1e3 * float(np.percentile(times, 95.0)),
+                       "solver": "ipopt"})], []
+
+
 # ---------------------------------------------------------------------- (d) PPO
 def ppo_rate(make_env: Callable[[], Any], s: BenchSettings) -> float:
     """Timesteps/s of ``PPO.learn`` (rollouts and updates) on the VecEnv ``make_env()``."""
@@ -548,7 +575,7 @@ def parse_settings(argv: Sequence[str] | None) -> BenchSettings:
     p.add_argument("--torch-threads", type=int, default=1)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--skip", nargs="*", default=[],
-                   choices=["single", "import", "vector", "rowcrop", "baselines", "ppo"],
+                   choices=["single", "import", "vector", "rowcrop", "baselines", "nmpc", "ppo"],
                    help="sections to leave out")
     p.add_argument("--out", default="results/bench.md",
                    help="Markdown table (the JSON goes beside it)")
@@ -595,6 +622,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "vector": lambda: (bench_vector(s), []),
         "rowcrop": lambda: (bench_row_crop(s), []),
         "baselines": lambda: bench_baselines(s),
+        "nmpc": lambda: bench_nmpc(s),
         "ppo": lambda: (bench_ppo(s), []),
     }
     for name, section in sections.items():

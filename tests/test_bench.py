@@ -39,7 +39,7 @@ def test_quick_bench_writes_table_and_json(tmp_path, capsys):
 
 def test_skip_and_sizes(tmp_path):
     out = tmp_path / "b.md"
-    bench.main(["--quick", "--skip", "ppo", "baselines", "import", "rowcrop", "--sizes", "2",
+    bench.main(["--quick", "--skip", "ppo", "baselines", "import", "rowcrop", "nmpc", "--sizes", "2",
                 "--repeats", "1", "--out", str(out)])
     rows = json.loads(out.with_suffix(".json").read_text())["rows"]
     assert {r["section"] for r in rows} == {"single", "vector"}
