@@ -36,15 +36,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from rowbot_env.validation import positive_float
-
-from .base import BaselineController, ControllerContext, Fields, positive_gain
-
-
-def _non_negative(name: str, value: object) -> float:
-    """A gain that must be a finite number >= 0; a string or a bool is refused, as by
-    the other baselines (``ValueError`` naming ``name``)."""
-    return positive_float(name, value, allow_zero=True)
+from .base import (
+    BaselineController,
+    ControllerContext,
+    Fields,
+    non_negative_gain as _non_negative,
+    positive_gain,
+)
 
 
 class PurePursuitController(BaselineController):
