@@ -29,6 +29,7 @@ torch (the ``train`` extra).
 from __future__ import annotations
 
 import json
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -231,7 +232,10 @@ def export(name_or_model: Any, path: str | Path, *, env: Any = None, trust: bool
     was_training = policy.training
     policy.set_training_mode(False)
     try:
-        with torch.no_grad():
+        with torch.no_grad(), warnings.catch_warnings():
+            # torch.distributions' argument checks are Python branches on constant shapes:
+            # the tracer warns about each; the test compares the file with the loader.
+            warnings.simplefilter("ignore", torch.jit.TracerWarning)
             torch.onnx.export(_module(agent), args, str(path), dynamo=False,
                               input_names=list(inputs), output_names=[output],
                               dynamic_axes={k: {0: "n"} for k in [*inputs, output]},
