@@ -122,3 +122,12 @@ def test_bad_input_is_refused_clearly(tmp_path):
     stacked = type(agent)(agent.model, {**agent.pipeline, "frame_stack": 2}, None, None, "s")
     with pytest.raises(ValueError, match="stacks 2 frames"):
         rowbot_agents.export(stacked, tmp_path / "a.onnx")
+
+
+def test_a_bare_sb3_model_exports_as_a_direct_agent_on_its_input(tmp_path):
+    model = rowbot_agents.load("ppo_rowcrop").model  # no normalisation: the raw input
+    info = rowbot_agents.export(model, tmp_path / "m.onnx")
+    obs = np.random.default_rng(1).normal(size=(50, 24)).astype(np.float32)
+    (command,) = ort.InferenceSession(str(info.path)).run(None, {"observation": obs})
+    expected, _ = model.predict(obs, deterministic=True)
+    assert np.abs(command - expected).max() < TOLERANCE
