@@ -11,7 +11,6 @@ on the true state or the true theta in ``info``.
 from __future__ import annotations
 
 import inspect
-import math
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar, Protocol, TypeVar, Union, cast
@@ -217,14 +216,9 @@ def positive_gain(name: str, value: object) -> float:
 
 
 def non_negative_gain(name: str, value: object) -> float:
-    """A gain that must be a finite float >= 0 (``ValueError`` otherwise)."""
-    try:
-        out = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        out = math.nan
-    if isinstance(value, bool) or not math.isfinite(out) or out < 0.0:
-        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
-    return out
+    """A gain that must be a finite number >= 0; a string or a bool is refused, as by the
+    other gains (``ValueError`` naming ``name``)."""
+    return positive_float(name, value, allow_zero=True)
 
 
 def positive_gains(name: str, value: ArrayLike, length: int) -> np.ndarray:
