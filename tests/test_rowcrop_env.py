@@ -549,13 +549,16 @@ def test_episode_length_follows_the_route_and_leaving_the_field_terminates():
 
 # ---------------------------------------------------------------------- rendering
 def colours(frame):
-    return {tuple(c) for c in frame.reshape(-1, 3)}
+    """The colours of the field (the rows above the legend strip, whose swatches hold
+    every colour: the field's soil reaches column 0, the legend's white does not)."""
+    soil = np.flatnonzero(np.all(frame[:, 0] == SOIL_COLOR, axis=1))
+    return {tuple(c) for c in frame[: soil.max() + 1].reshape(-1, 3)}
 
 
 def test_rgb_array_frame_shows_the_field_and_treated_weeds_green(clean):
     env, _, _ = clean
     frame = env.render()  # after the clean drive: every weed treated
-    assert frame.shape == (600, 600, 3) and frame.dtype == np.uint8
+    assert frame.shape[1:] == (900, 3) and frame.shape[0] < 900 and frame.dtype == np.uint8
     seen = colours(frame)
     assert {SOIL_COLOR, ROW_COLOR, WEED_TREATED_COLOR} <= seen
     assert WEED_AHEAD_COLOR not in seen
@@ -567,7 +570,7 @@ def test_rgb_array_frame_shows_the_field_and_treated_weeds_green(clean):
                         field=SMALL, render_mode="rgb_array")
     venv.reset(seed=0)
     frames = venv.render()
-    assert len(frames) == 2 and all(f.shape == (600, 600, 3) for f in frames)
+    assert len(frames) == 2 and all(f.shape == frame.shape for f in frames)
     assert WEED_MISSED_COLOR != WEED_TREATED_COLOR
 
 
