@@ -518,11 +518,13 @@ def write_figures(records: Sequence[EpisodeRecord], settings: StudySettings,
             written += figures_rowcrop.write(recs, labels, out, task)
             continue
         made = [
-            figures.fig8_comparison(recs, labels, out / f"fig8_{task}.png", PAPER_PANELS),
+            figures.fig8_comparison(recs, labels, out / f"fig8_{task}.png", PAPER_PANELS,
+                                    tolerance_cm=100 * settings.tolerance),
             figures.fig6_theta_hat(recs, ROLES["adaptive"], out / f"fig6_{task}.png",
                                    labels.get(ROLES["adaptive"])),
             figures.fig5_mrac_gains(recs, ROLES["mrac"], out / f"fig5_{task}.png",
-                                    labels.get(ROLES["mrac"]), mrac_ideal_gains(recs)),
+                                    labels.get(ROLES["mrac"]), mrac_ideal_gains(recs),
+                                    mrac_ideal_label(recs)),
             figures.fig7_commands(recs, [ROLES["mrac"], ROLES["adaptive"]], labels,
                                   out / f"fig7_{task}.png",
                                   dynamics="slow" if "slow" in dynamics else dynamics[0],
@@ -562,6 +564,16 @@ def mrac_ideal_gains(records: Sequence[EpisodeRecord]) -> dict[str, float] | Non
     models = [defaults[k].default for k in ("a_m", "b_m", "c_m", "d_m")]
     values = ideal_gains(run.theta, *models, u0=float(np.mean(run.state[:, 3])))
     return dict(zip(MRAC_GAINS, map(float, values)))
+
+
+def mrac_ideal_label(records: Sequence[EpisodeRecord]) -> str:
+    """What :func:`mrac_ideal_gains` evaluates eq. 42 at, for Fig. 5's legend."""
+    runs = [r for r in records if r.policy == ROLES["mrac"]]
+    if not runs:
+        return "eq. 42"
+    run = next((r for r in runs if r.dynamics == "slow"), runs[0])
+    return (f"eq. 42: true θ, default reference models, linearised at "
+            f"u0 = {float(np.mean(run.state[:, 3])):.3f} m/s ({run.dynamics} run's mean)")
 
 
 def run_length(records: Sequence[EpisodeRecord], plan: TaskPlan) -> str:

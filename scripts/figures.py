@@ -58,19 +58,36 @@ def _reference_path(record: Any) -> np.ndarray:
 WIDTHS = ({"lw": 2.4, "alpha": 0.55}, {"lw": 0.9}, {"lw": 0.9, "alpha": 0.8})
 """Line widths of the presets in Fig. 8: the first wide and pale, the others thin, so a
 thin curve inside a wide one shows where the runs coincide."""
-ERROR_FLOOR_CM = 1e-3
-"""Lower end of Fig. 8's logarithmic error axis [cm] (the error at a sample can be ~0)."""
+ERROR_FLOOR_CM = 1e-5
+"""The lowest the logarithmic error axis of Fig. 8 goes [cm] (an error sample can be ~0);
+its floor is the decade below the smallest error drawn, not lower than this."""
+FIG8_COLUMNS = 4
+"""Panels per row of Fig. 8 (about 230 px each at a page's ~900 px)."""
+PAGE_WIDTH_IN = 8.4
+"""Width of the figures meant for a page [in] (924 px at :data:`DPI`)."""
+
+
+def error_floor_cm(records: Sequence[Any]) -> float:
+    """The lower end of Fig. 8's error axis [cm]: the decade below the smallest error of
+    ``records`` (at least :data:`ERROR_FLOOR_CM`)."""
+    smallest = min((float(np.min(100.0 * r.error[np.isfinite(r.error)]))
+                    for r in records if np.isfinite(r.error).any()), default=1.0)
+    return max(10.0 ** np.floor(np.log10(max(smallest, ERROR_FLOOR_CM))), ERROR_FLOOR_CM)
 
 
 def fig8_comparison(records: Sequence[Any], labels: Mapping[str, str], path: Path,
-                    paper_panels: Mapping[str, tuple[str, str]] | None = None) -> Path | None:
-    """Fig. 8: for each controller, the reference and travelled paths (top row) and the
-    tracking error over time on a logarithmic axis (bottom row, so that settled errors of
-    0.03-1 cm and start errors of 20 cm both show), one line per dynamics preset.
+                    paper_panels: Mapping[str, tuple[str, str]] | None = None,
+                    tolerance_cm: float = 2.5) -> Path | None:
+    """Fig. 8, laid out for a page: the reference and travelled paths of each controller
+    in a grid (top, all on the same axes), then the tracking error of each controller
+    over time in a grid of the same layout, on shared logarithmic axes whose floor is the
+    decade below the smallest error (so settled errors of 0.001-1 cm and start errors of
+    20 cm all show), the ±``tolerance_cm`` band shaded. One line per dynamics preset in
+    every panel (the first wide and pale, the others thin).
 
     ``paper_panels`` maps a policy to the letters of the paper's Fig. 8 panels showing it
-    (path, error); those columns come first, in that order, and each panel is labelled
-    with its letter; other columns get ``–``."""
+    (path, error); those controllers come first, in that order, their panels titled
+    ``(letter) name``; the others have no letter."""
     runs = first_runs(records)
     policies = list(dict.fromkeys(r.policy for r in records))
     paper_panels = dict(paper_panels or {})
@@ -80,13 +97,18 @@ def fig8_comparison(records: Sequence[Any], labels: Mapping[str, str], path: Pat
     if not policies:
         return None
     n = len(policies)
-    fig, axes = plt.subplots(2, n, figsize=(2.9 * n + 0.6, 6.9), squeeze=False,
-                             gridspec_kw={"height_ratios": [1.15, 1.0]})
+    cols = min(n, FIG8_COLUMNS)
+    rows = -(-n // cols)
+    fig = plt.figure(figsize=(PAGE_WIDTH_IN, 2.25 * rows * 2 + 1.2), layout="constrained")
+    top, bottom = fig.subfigures(2, 1, height_ratios=[1.08, 1.0])
+    path_axes = top.subplots(rows, cols, sharex=True, sharey=True, squeeze=False)
+    err_axes = bottom.subplots(rows, cols, sharex=True, sharey=True, squeeze=False)
     kept = [r for r in runs.values() if not r.terminated] or list(runs.values())
-    error_max = min(max(100.0 * float(np.max(r.error)) for r in kept), 100.0)
+    error_max = min(max(100.0 * float(np.nanmax(r.error)) for r in kept), 100.0)
+    floor = error_floor_cm(list(runs.values()))
     handles: dict[str, Any] = {}
     for j, policy in enumerate(policies):
-        ax_path, ax_err = axes[0, j], axes[1, j]
+        ax_path, ax_err = path_axes[j // cols, j % cols], err_axes[j // cols, j % cols]
         ref = None
         for d in dyn:
             r = runs.get((d, policy))
@@ -95,44 +117,55 @@ def fig8_comparison(records: Sequence[Any], labels: Mapping[str, str], path: Pat
             color, ls = _style(d)
             width = WIDTHS[dyn.index(d) % len(WIDTHS)]
             ref = _reference_path(r) if ref is None else ref
-            suffix = " (failed)" if r.terminated else ""
             (line,) = ax_path.plot(r.state[:, 0], r.state[:, 1], color=color, ls=ls, **width)
-            ax_err.plot(r.time, np.maximum(100.0 * r.error, ERROR_FLOOR_CM), color=color,
-                        ls=ls, **width)
-            handles.setdefault(f"{d}{suffix} ({'wide' if dyn.index(d) == 0 else 'thin'})",
+            ax_err.plot(r.time, np.maximum(100.0 * r.error, floor), color=color, ls=ls,
+                        **width)
+            handles.setdefault(f"{d} dynamics ({'wide' if dyn.index(d) == 0 else 'thin'})",
                                line)
             if r.terminated:
-                ax_path.plot(*r.state[-1, :2], "x", color=color, ms=7)
-                ax_err.annotate(f"{d}: failed at {r.time[-1]:.1f} s", xy=(0.98, 0.92),
+                (cross,) = ax_path.plot(*r.state[-1, :2], "x", color=color, ms=7)
+                handles.setdefault("run failed (×)", cross)
+                ax_err.annotate(f"{d}: failed at {r.time[-1]:.1f} s", xy=(0.97, 0.92),
                                 xycoords="axes fraction", ha="right", fontsize=7, color=color)
         if ref is not None:  # on top of the paths, so it stays visibly dashed
             (line,) = ax_path.plot(ref[:, 0], ref[:, 1], color="k", ls=(0, (3, 3)), lw=0.9,
                                    zorder=5)
             handles.setdefault("reference (dashed)", line)
-        letters = paper_panels.get(policy, ("–", "–"))
-        ax_path.set_title(f"({letters[0]}) {labels.get(policy, policy)}: path", fontsize=9)
-        ax_err.set_title(f"({letters[1]}) {labels.get(policy, policy)}: error", fontsize=9)
-        ax_path.set_aspect("equal", adjustable="datalim")
-        ax_path.set_xlabel("x [m]")
-        ax_err.set_xlabel("time [s]")
+        name = labels.get(policy, policy)
+        letters = paper_panels.get(policy)
+        ax_path.set_title(f"({letters[0]}) {name}" if letters else name, fontsize=9)
+        ax_err.set_title(f"({letters[1]}) {name}: error" if letters else f"{name}: error",
+                         fontsize=9)
+        ax_path.set_aspect("equal", adjustable="box")
         ax_err.set_yscale("log")
-        ax_err.set_ylim(ERROR_FLOOR_CM * 10, error_max * 1.5)
-        ax_err.axhline(2.5, color="k", lw=0.6, ls=":")
-        ax_err.grid(alpha=0.3, which="both")
+        ax_err.set_ylim(floor, error_max * 1.5)
+        ax_err.axhspan(floor, tolerance_cm, color="tab:green", alpha=0.07, lw=0)
+        band = ax_err.axhline(tolerance_cm, color="tab:green", lw=1.0)
+        handles.setdefault(f"±{tolerance_cm:g} cm band (shaded below)", band)
+        ax_err.grid(alpha=0.3, which="major")
         ax_path.grid(alpha=0.3)
-        if j == 0:
-            ax_path.set_ylabel("y [m]")
-            ax_err.set_ylabel("tracking error [cm], log scale")
-    dotted = plt.Line2D([], [], color="k", lw=0.6, ls=":")
-    fig.legend([*handles.values(), dotted], [*handles, "±2.5 cm band"], loc="lower center",
-               ncol=len(handles) + 1, fontsize=8, frameon=False)
-    fig.suptitle(f"Comparison of the controllers on {records[0].task} (seed {records[0].seed}). "
-                 "Letters: the paper's Fig. 8 panels (our reading: paths a-d, errors e-h on "
-                 "the slow system;\nits i, j are the fast runs of MRAC and the adaptive "
-                 "dynamic controller, here the orange curves); – : no counterpart. A thin curve "
-                 "inside a wide one: the runs coincide",
-                 fontsize=9)
-    fig.tight_layout(rect=(0, 0.04, 1, 1))
+    for k in range(n, rows * cols):
+        path_axes[k // cols, k % cols].set_visible(False)
+        err_axes[k // cols, k % cols].set_visible(False)
+    for ax in path_axes[-1]:
+        ax.set_xlabel("x [m]")
+    for ax in err_axes[-1]:
+        ax.set_xlabel("time [s]")
+    for k in range(n, rows * cols):  # the last row's x labels on the panels above a gap
+        path_axes[k // cols - 1, k % cols].set_xlabel("x [m]")
+        path_axes[k // cols - 1, k % cols].xaxis.set_tick_params(labelbottom=True)
+        err_axes[k // cols - 1, k % cols].set_xlabel("time [s]")
+        err_axes[k // cols - 1, k % cols].xaxis.set_tick_params(labelbottom=True)
+    for ax in path_axes[:, 0]:
+        ax.set_ylabel("y [m]")
+    for ax in err_axes[:, 0]:
+        ax.set_ylabel("error [cm]")
+    top.suptitle(f"Paths of h on {records[0].task} (seed {records[0].seed}); (a)-(h): the "
+                 "paper's Fig. 8 panels (our reading)", fontsize=10)
+    bottom.suptitle("Tracking error |h - h_d(t)|, log scale, same axes in every panel",
+                    fontsize=10)
+    fig.legend(list(handles.values()), list(handles), loc="outside lower center",
+               ncol=min(len(handles), 3), fontsize=8, frameon=False)
     return _save(fig, path)
 
 
@@ -174,32 +207,46 @@ MRAC_GAINS = ("k_u", "l_u", "k_omega", "l_omega")
 
 def fig5_mrac_gains(records: Sequence[Any], policy: str, path: Path,
                     label: str | None = None,
-                    ideal: Mapping[str, float] | None = None) -> Path | None:
+                    ideal: Mapping[str, float] | None = None,
+                    ideal_label: str = "eq. 42") -> Path | None:
     """Fig. 5: the MRAC gains k_u, l_u, k_ω, l_ω (dimensionless) over time, one line per
     dynamics preset (wide solid, thin dashed, ...: where only one shows, they coincide),
-    and the values of eq. 42 ``ideal`` (gain name -> value) as dotted lines."""
+    and the values of eq. 42 ``ideal`` (gain name -> value) as dotted lines labelled
+    ``ideal_label`` (say what eq. 42 is evaluated at). The axes fit the gains: a value of
+    eq. 42 outside them is an arrow and its number at the edge, not a squashed panel."""
     runs = {d: r for (d, p), r in first_runs(records).items()
             if p == policy and all(g in r.internals for g in MRAC_GAINS)}
     if not runs:
         return None
-    fig, axes = plt.subplots(2, 2, figsize=(8.5, 5.6), sharex=True)
+    fig, axes = plt.subplots(2, 2, figsize=(PAGE_WIDTH_IN, 5.6), sharex=True,
+                             layout="constrained")
     for n_ax, (ax, gain) in enumerate(zip(axes.flat, MRAC_GAINS)):
         for k, (d, r) in enumerate(runs.items()):
             color, _ = _style(d)
             ax.plot(r.time[1:], np.ravel(r.internals[gain]), color=color,
-                    **LINE_STYLES[k % len(LINE_STYLES)], label=d)
+                    **LINE_STYLES[k % len(LINE_STYLES)], label=f"{d} dynamics")
+        low, high = ax.get_ylim()
         if ideal and gain in ideal:
-            ax.axhline(ideal[gain], color="k", ls=":", lw=1.0, label="eq. 42")
+            value = ideal[gain]
+            ax.axhline(value, color="k", ls=":", lw=1.0, label=ideal_label)
+            if not low <= value <= high:  # keep the gains' own range, point to the value
+                ax.set_ylim(low, high)
+                below = value < low
+                ax.annotate(f"{ideal_label.split(':')[0]}: {value:.2f} "
+                            f"({'below' if below else 'above'})", xy=(0.5, 0.0 if below else 1.0),
+                            xytext=(0.5, 0.14 if below else 0.86), xycoords="axes fraction",
+                            ha="center", va="center", fontsize=8,
+                            arrowprops={"arrowstyle": "->", "lw": 0.8})
         name = gain.replace("omega", "ω")
         ax.set_title(f"({'abcd'[n_ax]}) {name}", fontsize=10)
-        ax.set_ylabel(f"{name} [-]")
+        ax.set_ylabel(f"{name} (dimensionless)")
         ax.grid(alpha=0.3)
     for ax in axes[1]:
         ax.set_xlabel("time [s]")
-    axes.flat[0].legend(fontsize=7)
+    fig.legend(*axes.flat[0].get_legend_handles_labels(), loc="outside lower center",
+               ncol=3, fontsize=8, frameon=False)
     fig.suptitle(f"Gains of the {label or policy} controller (Table I). Where one preset's "
                  "curve hides the other's, they coincide", fontsize=10)
-    fig.tight_layout()
     return _save(fig, path)
 
 

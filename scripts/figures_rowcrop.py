@@ -11,16 +11,21 @@ Both read only :class:`rowbot_agents.evaluation.EpisodeRecord` objects (their ``
 
 from __future__ import annotations
 
+import textwrap
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .figures import DPI, LINE_STYLES, PNG_METADATA, plt
+from .figures import DPI, LINE_STYLES, PAGE_WIDTH_IN, PNG_METADATA, plt
 
 COLORS = ("tab:red", "tab:blue", "tab:green", "tab:orange", "tab:purple", "tab:brown",
-          "tab:pink", "tab:gray", "tab:olive", "tab:cyan")
+          "tab:pink", "tab:gray", "tab:cyan", "black")
+"""One colour per controller in the lateral-error figure (no olive: it reads as the crop)."""
+PATH_COLOR = "tab:blue"
+"""The path of h in every panel of the field figure (one controller per panel)."""
+FIELD_COLUMNS = 2
 MARGIN_CM = 2.5
 """±2.5 cm: the nozzle margin (array half-width 7.5 cm minus the weed band's 5 cm)."""
 COINCIDE_CM = 0.1
@@ -63,51 +68,55 @@ def along_row(record: Any, row: int) -> tuple[np.ndarray, np.ndarray]:
 
 def field_paths(records: Sequence[Any], labels: Mapping[str, str], path: Path,
                 dynamics: str | None = "slow") -> Path | None:
-    """The field (crop rows, route), each controller's travelled path of h, its treated
-    (green dots) and missed (red crosses) weeds: one panel per controller."""
+    """The field (crop rows, route), each controller's travelled path of h (blue in every
+    panel), its treated (green dots) and missed (red crosses) weeds: one panel per
+    controller, two columns, laid out for a page."""
     runs = chosen_runs(records, dynamics)
     if not runs:
         return None
     n = len(runs)
-    first = runs[0].task_data
-    route = first["route_xy"]
+    cols = min(n, FIELD_COLUMNS)
+    nrows = -(-n // cols)
+    route = runs[0].task_data["route_xy"]
     span = np.ptp(route, axis=0)
-    width = 11.0
-    height = min(max(1.0, width * span[1] / max(span[0], 1e-9)) + 0.6, 2.6)
-    fig, axes = plt.subplots(n, 1, figsize=(width, height * n + 1.0), squeeze=False,
-                             sharex=True)
-    for k, (ax, r) in enumerate(zip(axes[:, 0], runs)):
+    panel_w = PAGE_WIDTH_IN / cols
+    panel_h = min(max(0.8, panel_w * span[1] / max(span[0], 1e-9)), 2.4) + 0.55
+    fig, axes = plt.subplots(nrows, cols, figsize=(PAGE_WIDTH_IN, panel_h * nrows + 1.1),
+                             squeeze=False, sharex=True, sharey=True, layout="constrained")
+    flat = list(axes.flat)
+    for ax in flat[n:]:
+        fig.delaxes(ax)
+    for k, (ax, r) in enumerate(zip(flat, runs)):
         data = r.task_data
         for i, (a, b) in enumerate(data["row_lines"]):
             ax.plot([a[0], b[0]], [a[1], b[1]], color="yellowgreen", lw=3.0, alpha=0.5,
                     label="crop row" if i == 0 else None, zorder=1)
         ax.plot(*data["route_xy"].T, color="k", ls=(0, (3, 3)), lw=0.8, label="route",
                 zorder=3)
-        ax.plot(r.state[:, 0], r.state[:, 1], color=COLORS[k % len(COLORS)], lw=1.2,
-                label="path of h", zorder=2)
+        ax.plot(r.state[:, 0], r.state[:, 1], color=PATH_COLOR, lw=1.1, label="path of h",
+                zorder=2)
         xy, treated = data["weeds_xy"], data["weeds_treated"]
         missed = ~treated
-        ax.plot(*xy[treated].T, ".", color="forestgreen", ms=2.5, label="treated weed",
+        ax.plot(*xy[treated].T, ".", color="forestgreen", ms=2.0, label="treated weed",
                 zorder=4)
-        ax.plot(*xy[missed].T, "x", color="red", ms=5, mew=1.2, label="missed weed", zorder=5)
+        ax.plot(*xy[missed].T, "x", color="red", ms=4, mew=1.0, label="missed weed", zorder=5)
         status = "finished" if r.metrics.get("finished") else (
-            f"did not finish (ended at {r.time[-1]:.1f} s)")
+            f"ended at {r.time[-1]:.1f} s")
         ax.set_title(f"({'abcdefghijklmnop'[k % 16]}) {labels.get(r.policy, r.policy)}: "
-                     f"{int(missed.sum())} of {len(xy)} weeds missed, lateral RMS "
+                     f"{int(missed.sum())} of {len(xy)} weeds missed,\nlateral RMS "
                      f"{100 * r.metrics.get('lateral_rms', np.nan):.2f} cm, {status}",
-                     fontsize=9, loc="left")
-        ax.set_aspect("equal", adjustable="datalim")
+                     fontsize=8, loc="left")
+        ax.set_aspect("equal", adjustable="box")
         ax.set_ylabel("y [m]")
         ax.grid(alpha=0.3)
-    axes[-1, 0].set_xlabel("x [m]")
-    fig.legend(*axes[0, 0].get_legend_handles_labels(), loc="lower center", ncol=5,
-               fontsize=7, frameon=False)
-    fig.suptitle(f"{runs[0].task}: paths and missed weeds ({runs[0].dynamics} dynamics, seed "
-                 f"{runs[0].seed}). At this scale a path covers the route (the lateral "
-                 "errors are about 1 cm: next figure); the other panels' paths\nhave their own "
-                 "colours, the crop rows are wide green, weeds treated green dots, missed red "
-                 "crosses", fontsize=9)
-    fig.tight_layout(rect=(0, 0.03, 1, 1))
+        if k >= n - cols:  # the lowest panel of its column
+            ax.set_xlabel("x [m]")
+            ax.xaxis.set_tick_params(labelbottom=True)
+    fig.legend(*flat[0].get_legend_handles_labels(), loc="outside lower center", ncol=5,
+               fontsize=8, frameon=False)
+    fig.suptitle(f"{runs[0].task}: paths of h and missed weeds ({runs[0].dynamics} dynamics, "
+                 f"seed {runs[0].seed}). At this scale a path covers the route: the lateral "
+                 "errors\nof about 1 cm are in the next figure", fontsize=9)
     return _save(fig, path)
 
 
@@ -134,16 +143,17 @@ def coinciding(runs: Sequence[Any], labels: Mapping[str, str],
 def lateral_along_rows(records: Sequence[Any], labels: Mapping[str, str], path: Path,
                        dynamics: str | None = "slow") -> Path | None:
     """The true lateral error [cm] against the distance along each row [m], one panel per
-    row, one curve per controller (distinct colours and line styles), the ±2.5 cm nozzle
-    margin dotted; a note names the curves that coincide (hide each other)."""
+    row, one curve per controller (distinct colours and line styles, one legend for all
+    panels under them), the ±2.5 cm nozzle margin dotted; a note names the curves that
+    coincide (hide each other)."""
     runs = chosen_runs(records, dynamics)
     if not runs:
         return None
     n_rows = len(runs[0].task_data["row_lines"])
     cols = min(n_rows, 2)
     nrows = -(-n_rows // cols)
-    fig, axes = plt.subplots(nrows, cols, figsize=(6.2 * cols, 3.2 * nrows + 1.0),
-                             squeeze=False, sharey=True)
+    fig, axes = plt.subplots(nrows, cols, figsize=(PAGE_WIDTH_IN, 2.7 * nrows + 2.0),
+                             squeeze=False, sharey=True, layout="constrained")
     for i in range(n_rows):
         ax = axes[i // cols, i % cols]
         for k, r in enumerate(runs):
@@ -153,7 +163,8 @@ def lateral_along_rows(records: Sequence[Any], labels: Mapping[str, str], path: 
                                                                                 r.policy),
                     **style)
         for sign in (-1, 1):
-            ax.axhline(sign * MARGIN_CM, color="k", lw=0.7, ls=":")
+            ax.axhline(sign * MARGIN_CM, color="k", lw=0.7, ls=":",
+                       label=f"±{MARGIN_CM:g} cm nozzle margin" if sign > 0 else None)
         direction = "start to end" if i % 2 == 0 else "end to start"
         ax.set_title(f"({'abcdefghijklmnop'[i % 16]}) row {i} (driven {direction})",
                      fontsize=9, loc="left")
@@ -162,18 +173,18 @@ def lateral_along_rows(records: Sequence[Any], labels: Mapping[str, str], path: 
         ax.grid(alpha=0.3)
     for j in range(n_rows, nrows * cols):
         axes[j // cols, j % cols].set_visible(False)
-    axes[0, 0].legend(fontsize=7, ncol=2)
+    fig.legend(*axes[0, 0].get_legend_handles_labels(), loc="outside lower center",
+               ncol=4, fontsize=8, frameon=False)
     same = coinciding(runs, labels)
     note = ("Curves within {:g} cm of each other everywhere (one hides the other): "
             .format(COINCIDE_CM) + "; ".join(f"{a} and {b} (max {d:.3f} cm)"
-                                             for a, b, d in same)) if same else (
+                                             for a, b, d in same) + ".") if same else (
         f"No two curves are within {COINCIDE_CM:g} cm of each other everywhere.")
-    fig.suptitle(f"{runs[0].task}: true lateral error of h while the route is inside a row "
-                 f"(left of the driving direction positive; {runs[0].dynamics} dynamics, "
-                 f"seed {runs[0].seed}); dotted: the ±{MARGIN_CM:g} cm nozzle margin.\n"
-                 "A distance below 0 or a curve ending early: h lags behind the route "
-                 "(spraying follows the route's row).\n" + note, fontsize=8)
-    fig.tight_layout()
+    text = (f"{runs[0].task}: true lateral error of h while the route is inside a row (left "
+            f"of the driving direction positive; {runs[0].dynamics} dynamics, seed "
+            f"{runs[0].seed}). A distance below 0 or a curve ending early: h lags behind "
+            "the route (spraying follows the route's row). " + note)
+    fig.suptitle(textwrap.fill(text, 150), fontsize=8)
     return _save(fig, path)
 
 

@@ -462,10 +462,27 @@ def test_figures_show_what_the_findings_rest_on(monkeypatch, tmp_path):
         assert any(t.startswith(f"({letter}) {who}") for t in titles), letter
     errors = [ax for ax in fig8.axes if "error" in ax.get_title()]
     assert len(errors) == len(compare.BASELINES) and all(ax.get_yscale() == "log" for ax in errors)
+    # laid out for a page: at most 4 panels a row, shared axes, the floor below every error
+    assert fig8.get_figwidth() * fig8.dpi <= 1000
+    assert len({round(ax.get_position().x0, 3) for ax in errors}) <= figures.FIG8_COLUMNS
+    assert len({ax.get_ylim() for ax in errors}) == 1
+    smallest = min(100 * float(np.min(r.error)) for r in records)
+    assert errors[0].get_ylim()[0] <= smallest
+    paths = [ax for ax in fig8.axes if ax not in errors and ax.get_visible()]
+    assert len({(ax.get_xlim(), ax.get_ylim()) for ax in paths}) == 1
+    assert not any("–" in t for t in titles)
     labels6 = [ax.get_ylabel() for ax in seen["fig6_figure_eight.png"].axes]
     assert labels6 == ["θ1 [s]", "θ2 [s]", "θ3 [s·m/rad²]", "θ4 [-]", "θ5 [s/m]", "θ6 [-]"]
     fig5 = seen["fig5_figure_eight.png"]
-    assert all("eq. 42" in [line.get_label() for line in ax.lines] for ax in fig5.axes)
+    assert all(any(line.get_label().startswith("eq. 42: true θ") for line in ax.lines)
+               for ax in fig5.axes)
+    for ax in fig5.axes:  # the axes fit the gains; eq. 42 outside them is an arrow
+        gains = np.concatenate([line.get_ydata() for line in ax.lines
+                                if not line.get_label().startswith("eq. 42")])
+        low, high = ax.get_ylim()
+        assert high - low < 3 * np.ptp(gains) + 0.5
+        assert all(t.get_text().startswith("eq. 42: ") for t in ax.texts)
+    assert all("[-]" not in ax.get_ylabel() for ax in fig5.axes)
     texts = " ".join(t.get_text() for t in seen["fig7_figure_eight.png"].texts)
     assert "θ̂2 = 1 against θ2 = 0.4" in texts and "saturated" in texts
     plt.close("all")
@@ -647,12 +664,19 @@ def test_row_crop_figures_label_every_panel_and_name_hidden_curves(monkeypatch, 
             f"({letter}) {labels[rec.policy]}: {missed} of ")
     assert all(ax.get_ylabel() == "y [m]" for ax in field.axes)
     assert field.axes[-1].get_xlabel() == "x [m]"
+    # every panel's path in the legend's colour (one controller per panel)
+    legend_path = next(h for h, t in zip(*field.axes[0].get_legend_handles_labels())
+                       if t == "path of h")
+    assert all(line.get_color() == legend_path.get_color() for ax in field.axes
+               for line in ax.lines if line.get_label() == "path of h")
+    assert "tab:olive" not in figures_rowcrop.COLORS
     lateral = seen["lateral_row_crop.png"]
     visible = [ax for ax in lateral.axes if ax.get_visible()]
     assert [ax.get_title(loc="left")[:10] for ax in visible] == ["(a) row 0 ", "(b) row 1 "]
     assert all(ax.get_ylabel() == "lateral error [cm]" and "[m]" in ax.get_xlabel()
                for ax in visible)
-    note = lateral._suptitle.get_text()
+    assert len(lateral.legends) == 1 and not any(ax.get_legend() for ax in lateral.axes)
+    note = lateral._suptitle.get_text().replace("\n", " ")
     same = figures_rowcrop.coinciding(figures_rowcrop.chosen_runs(records), labels)
     assert ("dynamic (θ̂0) and adaptive dynamic" in note) == any(
         {a, b} == {"dynamic (θ̂0)", "adaptive dynamic"} for a, b, _ in same)
