@@ -242,7 +242,9 @@ def build_parser(controllers: Sequence[str], tasks: Sequence[str]) -> argparse.A
     parser.add_argument("--tasks", nargs="+", metavar="TASK",
                         help="tasks to run (default: every registered task)")
     parser.add_argument("--controllers", nargs="+", metavar="NAME",
-                        help="controllers to run (default: all baselines and learned agents)")
+                        help="controllers to run (default: all baselines and learned agents; "
+                             "--quick: the baselines and the --agent files). A file given "
+                             "with --agent PATH/NAME.zip is the controller user:NAME")
     parser.add_argument("--dynamics", nargs="+", metavar="PRESET",
                         help=f"dynamics presets for every task (default: "
                              f"{' '.join(DEFAULT_DYNAMICS)}; row crop: "
@@ -266,8 +268,11 @@ def build_parser(controllers: Sequence[str], tasks: Sequence[str]) -> argparse.A
                         help="actuator delay in control periods (rowbot_agents.wrappers.ActionDelay; "
                              "default 0)")
     parser.add_argument("--agent", action="append", default=[], metavar="PATH.zip",
-                        help="add your own SB3 model to the study (repeatable). Loading it "
-                             "unpickles it, which can run code: name only files you trust")
+                        help="add your own SB3 model to the study (repeatable), as the "
+                             "controller user:NAME for PATH/NAME.zip, on every task whose "
+                             "observation has its size; it runs with --quick too, and a "
+                             "--controllers list must name it. Loading it unpickles it, "
+                             "which can run code: name only files you trust")
     parser.add_argument("--plants", default="nominal", choices=PLANT_CHOICES,
                         help="nominal (the task's robot, over --seeds; default) or a fixed "
                              "set of randomised plants (held_out: 60, the test set)")
@@ -372,7 +377,8 @@ def parse_settings(argv: Sequence[str] | None, controllers: Mapping[str, Control
         # --quick is a smoke run of the baselines: the learned agents (torch, more runs)
         # only when named with --controllers
         controllers=_pick(parser, "controllers", args.controllers, list(controllers),
-                          [n for n in controllers if not (args.quick and n not in BASELINES)]),
+                          [n for n in controllers if not (args.quick and n not in BASELINES
+                                                          and not n.startswith("user:"))]),
         dynamics=list(dict.fromkeys(dynamics)),
         seeds=list(dict.fromkeys(seeds)),
         duration=duration,
@@ -620,6 +626,13 @@ def main(argv: Sequence[str] | None = None) -> int:
                                tasks=_tasks_of_size(f(None).obs_dim))
     controllers = {**BASELINES, **agents}
     settings, args = parse_settings(argv, controllers)
+    for n in users:  # an --agent is run or refused, never dropped
+        if n not in settings.controllers:
+            build_parser([], []).error(f"--agent {n[5:]}.zip is not in --controllers; add {n}")
+        if not any(runs_on(controllers[n], t) for t in settings.tasks):
+            build_parser([], []).error(
+                f"--agent {n[5:]}.zip fits none of the tasks {settings.tasks} (its observation "
+                f"has the size of {', '.join(controllers[n].tasks or ()) or 'no task'})")
     if agents and not set(agents) & set(settings.controllers):
         agents_note += " Not in this run (--quick runs the baselines; name agents with --controllers)."
     labels = {name: c.label for name, c in controllers.items()}

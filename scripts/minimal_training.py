@@ -45,7 +45,6 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument("--torch-threads", type=int, default=1)
     p.add_argument("--out", default="results/agents", help="folder for the zip and the json")
     args = p.parse_args(argv)
-    writable_dir(args.out)  # fail now, not after training
     defaults = (512, 2, 2) if args.quick else (100_000, 8, 8)
     for name, default in zip(("timesteps", "n_envs", "eval_episodes"), defaults):
         if getattr(args, name) is None:
@@ -55,6 +54,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
                     f"got {getattr(args, name)}")
     if args.torch_threads < 1:
         p.error("--torch-threads must be >= 1")
+    writable_dir(args.out)  # fail now, not after training (and only for valid arguments)
     return args
 
 

@@ -438,3 +438,24 @@ def test_stored_learning_curve_levels_are_the_baselines_on_the_validation_plants
         curve = pretrained.DIRECTORY / f"{name}_curve.npz"
         if curve.exists():
             assert "baseline_levels" in np.load(curve)
+
+
+def test_compare_agent_is_run_with_quick_or_refused_with_a_message(tmp_path, capsys):
+    """``--agent`` is honoured by ``--quick`` (which otherwise runs the baselines only),
+    and refused when ``--controllers`` leaves it out or no task fits it."""
+    from rowbot_scripts import compare
+
+    mine = tmp_path / "mine.zip"
+    mine.write_bytes((pretrained.DIRECTORY / "ppo.zip").read_bytes())
+    assert compare.main(["--quick", "--tasks", "figure_eight", "--seeds", "0", "--duration",
+                         "1", "--no-figures", "--no-progress", "--out", str(tmp_path / "out"),
+                         "--agent", str(mine)]) == 0
+    assert "| user:mine |" in (tmp_path / "out" / "table.md").read_text()
+    for extra, message in ((["--controllers", "kinematic"], "is not in --controllers; add "
+                             "user:mine"),
+                           (["--tasks", "row_crop"], "fits none of the tasks")):
+        with pytest.raises(SystemExit):
+            compare.main(["--quick", "--no-figures", "--no-progress", "--out",
+                          str(tmp_path / "x"), "--agent", str(mine), *extra])
+        assert message in capsys.readouterr().err
+    assert "user:NAME" in compare.build_parser([], []).format_help()

@@ -207,6 +207,10 @@ def test_train_script_quick_saves_a_model(tmp_path):
     assert report["timesteps"] >= 512 and (tmp_path / "ppo_figureeight_v0.zip").exists()
     model = PPO.load(tmp_path / "ppo_figureeight_v0.zip", device="cpu")
     assert model.observation_space.shape == (22,)
-    bad = subprocess.run([sys.executable, "scripts/minimal_training.py", "--timesteps", "0"],
-                         check=False, capture_output=True, text=True, timeout=120, cwd=ROOT)
+    elsewhere = tmp_path / "cwd"
+    elsewhere.mkdir()
+    bad = subprocess.run([sys.executable, str(ROOT / "scripts/minimal_training.py"),
+                          "--timesteps", "0"],
+                         check=False, capture_output=True, text=True, timeout=120, cwd=elsewhere)
     assert bad.returncode == 2 and "--timesteps" in bad.stderr
+    assert not any(elsewhere.iterdir())  # refused arguments leave no (empty) results/agents/
