@@ -1,7 +1,10 @@
 """Ship a trained agent: export it from its run folder and write its model card.
 
-``python -m rowbot_agents.ship NAME RUN_DIR`` exports the run's best model (chosen on the
-validation plants) to ``agents/pretrained/NAME.{zip,npz,json}``, evaluates it with
+``python -m rowbot_agents.ship NAME RUN_DIR [--into DIR]`` exports the run's best model
+(chosen on the validation plants) to ``DIR/NAME.{zip,npz,json}`` (default ``shipped/`` in
+the current folder: a user's agent does not join the installed package's
+``rowbot_agents/pretrained``, which only ``--into`` names; ``rowbot-compare --agent
+DIR/NAME.zip`` runs it), evaluates it with
 :mod:`rowbot_agents.evaluation` and writes the model card. A figure-eight agent is evaluated on
 the nominal plant (slow and fast dynamics, seeds 0-4) and on the held-out plant set
 (:func:`rowbot_agents.plants.plant_set`); a row-crop agent on the default field (the task's
@@ -170,18 +173,26 @@ def write_curve_levels(names: Sequence[str], directory: Path = DIRECTORY) -> Non
         np.savez(path, **data)
 
 
+USER_DIRECTORY = Path("shipped")
+"""Where ``python -m rowbot_agents.ship`` writes without ``--into`` (relative to the
+current folder)."""
+
+
 def ship(name: str, run_dir: str | Path, description: str = "",
-         train_command: str = "", which: str = "best") -> dict[str, Any]:
-    """Export ``run_dir``'s model as ``name`` and write its model card; returns the card."""
+         train_command: str = "", which: str = "best",
+         directory: str | Path = DIRECTORY) -> dict[str, Any]:
+    """Export ``run_dir``'s model as ``name`` into ``directory`` and write its model
+    card there; returns the card."""
     from .policy import export
 
     run_dir = Path(run_dir)
-    export(run_dir, DIRECTORY, name, which)
+    folder = Path(directory)
+    export(run_dir, folder, name, which)
     config = json.loads((run_dir / "config.json").read_text())
     walls = json.loads((run_dir / "wall.json").read_text())
     selected = int(np.load(run_dir / "best_timesteps.npy")) if which == "best" else \
         walls[-1]["to_steps"]
-    pipeline = json.loads((DIRECTORY / f"{name}.json").read_text())["pipeline"]
+    pipeline = json.loads((folder / f"{name}.json").read_text())["pipeline"]
     card = {
         "name": name, "description": description, "pipeline": pipeline,
         "training": {**config, "timesteps": walls[-1]["to_steps"],
@@ -190,21 +201,22 @@ def ship(name: str, run_dir: str | Path, description: str = "",
                      "machine": walls[-1]["machine"],
                      "torch_threads": walls[-1]["torch_threads"], "runs": walls},
         "commands": [train_command or "(training command not recorded)",
-                     f"python -m rowbot_agents.ship {name} {run_dir.as_posix()}"],
+                     f"python -m rowbot_agents.ship {name} {run_dir.as_posix()} --into "
+                     f"{folder.as_posix()}"],
         "evaluate_command": f"python -m rowbot_agents.ship {name} --evaluate-only",
     }
-    (DIRECTORY / f"{name}.json").write_text(json.dumps(card, indent=1) + "\n")
-    card["evaluation"] = evaluation(name)
+    (folder / f"{name}.json").write_text(json.dumps(card, indent=1) + "\n")
+    card["evaluation"] = evaluation(name, directory=folder)
     card["check"] = {"command": f"python -m rowbot_agents.ship {name} --evaluate-only --quick",
-                     "evaluation": evaluation(name, quick=True)}
-    (DIRECTORY / f"{name}.json").write_text(json.dumps(card, indent=1) + "\n")
-    (DIRECTORY / f"{name}.md").write_text(card_markdown(name, card))
+                     "evaluation": evaluation(name, quick=True, directory=folder)}
+    (folder / f"{name}.json").write_text(json.dumps(card, indent=1) + "\n")
+    (folder / f"{name}.md").write_text(card_markdown(name, card))
     curve = run_dir / "tracking.npz"
     if curve.exists():  # the learning curve, for scripts/agent_study.py
         data = np.load(curve)
-        np.savez(DIRECTORY / f"{name}_curve.npz", timesteps=data["timesteps"],
+        np.savez(folder / f"{name}_curve.npz", timesteps=data["timesteps"],
                  settled_rms=data["settled_rms"], runaways=data["runaways"])
-        write_curve_levels([name])
+        write_curve_levels([name], folder)
     return card
 
 
@@ -223,6 +235,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                    help="only (re)compute the baselines' levels stored in NAME's learning curve "
                         "(NAME may be 'all')")
     p.add_argument("--quick", action="store_true", help="with --evaluate-only: the short check")
+    p.add_argument("--into", default=str(USER_DIRECTORY), metavar="DIR",
+                   help="folder to write NAME.{zip,npz,json,md} into (default: shipped/ in "
+                        "the current folder; the shipped agents' folder, which rowbot-compare "
+                        f"runs by default, is {DIRECTORY})")
     args = p.parse_args(argv)
     if args.curve_levels:
         from .pretrained import available
@@ -234,7 +250,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     if args.run_dir is None:
         p.error("run_dir is required unless --evaluate-only")
-    card = ship(args.name, args.run_dir, args.description, args.train_command, args.which)
+    into = Path(args.into)
+    into.mkdir(parents=True, exist_ok=True)
+    card = ship(args.name, args.run_dir, args.description, args.train_command, args.which,
+                into)
+    print(f"Wrote {into / args.name}.zip and its card (rowbot-compare --agent "
+          f"{into / args.name}.zip runs it)", file=sys.stderr)
     print(card_markdown(args.name, card))
     return 0
 

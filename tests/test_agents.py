@@ -459,3 +459,19 @@ def test_compare_agent_is_run_with_quick_or_refused_with_a_message(tmp_path, cap
                           str(tmp_path / "x"), "--agent", str(mine), *extra])
         assert message in capsys.readouterr().err
     assert "user:NAME" in compare.build_parser([], []).format_help()
+
+
+def test_ship_writes_where_the_user_says_not_into_the_installed_package(capsys):
+    """``python -m rowbot_agents.ship NAME RUN`` defaults to ``shipped/`` in the current
+    folder; the installed package's pretrained folder only when ``--into`` names it."""
+    import inspect
+
+    from rowbot_agents import ship as S
+
+    with pytest.raises(SystemExit):
+        S.main(["--help"])
+    assert "--into DIR" in capsys.readouterr().out
+    assert S.USER_DIRECTORY == Path("shipped") and not S.USER_DIRECTORY.is_absolute()
+    assert inspect.signature(S.ship).parameters["directory"].default == pretrained.DIRECTORY
+    source = inspect.getsource(S.ship)
+    assert "DIRECTORY" not in source.split('"""')[-1]  # every file goes to `directory`
