@@ -11,8 +11,10 @@
   reward and saves no ``VecNormalize`` statistics with it. This subclass also records each
   evaluation episode's tracking error (``info["tracking_error"]``), keeps the best model by
   (runaways, median settled error) with its normalisation statistics, and writes
-  ``tracking.npz`` (timesteps, settled RMS per episode, runaways) beside SB3's
-  ``evaluations.npz``; both can be restored on resume.
+  ``tracking.npz`` (timesteps, settled RMS per episode, runaways; on the row crop also
+  each episode's lateral RMS inside the rows and fraction of the weeds treated, what the
+  study's table ranks by) beside SB3's ``evaluations.npz``; both can be restored on
+  resume.
 """
 
 from __future__ import annotations
@@ -79,9 +81,12 @@ class TrackingEvalCallback(EvalCallback):
         self.tracking_timesteps: list[int] = []
         self.tracking_settled: list[list[float]] = []
         self.tracking_runaways: list[int] = []
+        self.tracking_lateral: list[list[float]] = []
+        self.tracking_weeds: list[list[float]] = []
         self.best_key: tuple[float, float] = (np.inf, np.inf)
         self._errors: dict[int, list[float]] = {}
-        self._episodes: list[tuple[float, bool]] = []
+        self._lateral: dict[int, list[float]] = {}
+        self._episodes: list[tuple[float, bool, float, float]] = []
 
     def restore(self, up_to: int) -> None:
         """Reload the evaluations at or before ``up_to`` timesteps (a resumed run)."""
@@ -97,6 +102,9 @@ class TrackingEvalCallback(EvalCallback):
             self.tracking_timesteps = old["timesteps"][keep].tolist()
             self.tracking_settled = old["settled_rms"][keep].tolist()
             self.tracking_runaways = old["runaways"][keep].tolist()
+            if "lateral_rms" in old:
+                self.tracking_lateral = old["lateral_rms"][keep].tolist()
+                self.tracking_weeds = old["weeds_treated"][keep].tolist()
             for settled, runaways in zip(self.tracking_settled, self.tracking_runaways):
                 self.best_key = min(self.best_key, (runaways, float(np.median(settled))))
 
@@ -105,26 +113,38 @@ class TrackingEvalCallback(EvalCallback):
         i, info = locals_["i"], locals_["info"]
         if "tracking_error" in info:
             self._errors.setdefault(i, []).append(float(info["tracking_error"]))
+        if info.get("row", -1) >= 0 and "lateral_error" in info:  # the row crop, in a row
+            self._lateral.setdefault(i, []).append(float(info["lateral_error"]))
         if locals_["done"]:
             # a run that ended early; a task that ends by success (the row crop's
             # route done: info["is_success"]) is no runaway
             runaway = not (info.get("TimeLimit.truncated", False) or info.get("is_success", False))
-            self._episodes.append((settled_rms(self._errors.pop(i, [])), runaway))
+            lateral = np.asarray(self._lateral.pop(i, []), dtype=np.float64)
+            total = float(info.get("weeds_total", 0.0))
+            self._episodes.append((
+                settled_rms(self._errors.pop(i, [])), runaway,
+                float(np.sqrt(np.mean(lateral ** 2))) if lateral.size else float("nan"),
+                float(info["weeds_treated"]) / total if total > 0 else float("nan")))
 
     def _on_step(self) -> bool:
-        self._errors, self._episodes = {}, []
+        self._errors, self._lateral, self._episodes = {}, {}, []
         result = super()._on_step()
         if not self._episodes:
             return result
-        settled = [s for s, _ in self._episodes]
-        runaways = sum(r for _, r in self._episodes)
+        settled = [e[0] for e in self._episodes]
+        runaways = sum(e[1] for e in self._episodes)
         median = float(np.median(settled))
         self.tracking_timesteps.append(self.num_timesteps)
         self.tracking_settled.append(settled)
         self.tracking_runaways.append(runaways)
+        self.tracking_lateral.append([e[2] for e in self._episodes])
+        self.tracking_weeds.append([e[3] for e in self._episodes])
         if self.tracking_path is not None:
+            rowcrop = {} if not np.isfinite(self.tracking_weeds).any() else {
+                "lateral_rms": self.tracking_lateral, "weeds_treated": self.tracking_weeds}
             _savez_atomic(self.tracking_path, timesteps=self.tracking_timesteps,
-                          settled_rms=self.tracking_settled, runaways=self.tracking_runaways)
+                          settled_rms=self.tracking_settled, runaways=self.tracking_runaways,
+                          **rowcrop)
         self.logger.record("eval/settled_median_cm", 100 * median)
         self.logger.record("eval/runaways", runaways)
         key = (runaways, median)

@@ -140,7 +140,7 @@ def _rowcrop_lines(e: Mapping[str, Any]) -> list[str]:
                     "Load only files you trust: an SB3 zip is unpickled when loaded.", ""]
 
 
-BASELINE_LEVEL_NAMES = ("kinematic", "dynamic", "adaptive_dynamic", "mrac")
+BASELINE_LEVEL_NAMES = ("kinematic", "dynamic", "adaptive_dynamic", "mrac", "pure_pursuit")
 
 
 def baseline_levels(task: str = "figure_eight",
@@ -215,7 +215,8 @@ def ship(name: str, run_dir: str | Path, description: str = "",
     if curve.exists():  # the learning curve, for scripts/agent_study.py
         data = np.load(curve)
         np.savez(folder / f"{name}_curve.npz", timesteps=data["timesteps"],
-                 settled_rms=data["settled_rms"], runaways=data["runaways"])
+                 settled_rms=data["settled_rms"], runaways=data["runaways"],
+                 **{k: data[k] for k in ("lateral_rms", "weeds_treated") if k in data})
         write_curve_levels([name], folder)
     return card
 

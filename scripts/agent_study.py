@@ -79,14 +79,36 @@ def plant_table(records: Sequence[Any], labels: Mapping[str, str]) -> str:
     return "\n".join(lines)
 
 
+LEVEL_LABELS = {"kinematic": "kinematic", "dynamic": "dynamic (θ̂0)",
+                "adaptive_dynamic": "adaptive dynamic", "mrac": "MRAC",
+                "pure_pursuit": "pure pursuit"}
+
+
+def _plain_log_axis(ax: Any) -> None:
+    """Label a logarithmic y axis at 1, 2, 5 × 10^k with plain numbers."""
+    from matplotlib.ticker import FuncFormatter, LogLocator
+
+    plain = FuncFormatter(lambda v, _: f"{v:g}")
+    ax.yaxis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
+    ax.yaxis.set_major_formatter(plain)
+    ax.yaxis.set_minor_formatter(FuncFormatter(lambda v, _: ""))
+
+
 def learning_curve(name: str, out: Path, levels: Mapping[str, float] | None = None,
-                   task: str = "figure_eight") -> Path | None:
+                   task: str = "figure_eight", directory: Path | None = None) -> Path | None:
     """The learning-curve figure of the shipped agent ``name`` (``None`` without a curve),
     trained on ``task``, with the baselines' ``levels`` on the same validation plants
-    (default: those stored in the curve file by ``rowbot_agents.ship``, else computed)."""
+    (default: those stored in the curve file by ``rowbot_agents.ship``, else computed).
+
+    The median over the validation plants of the settled tracking RMS to h_d(t) against
+    training steps, log axis labelled at 1, 2, 5; evaluations where runs ended early
+    (a runaway: off the field or past ``max_error``; a finished field is none) are
+    crossed, with their count where it changes. A row-crop curve that recorded them
+    (``lateral_rms``, ``weeds_treated``: what the study's table ranks by) gets two more
+    panels: the weeds treated and the lateral RMS inside the rows."""
     from rowbot_agents.pretrained import DIRECTORY
 
-    path = DIRECTORY / f"{name}_curve.npz"
+    path = (directory or DIRECTORY) / f"{name}_curve.npz"
     if not path.exists():
         return None
     import matplotlib
@@ -99,24 +121,51 @@ def learning_curve(name: str, out: Path, levels: Mapping[str, float] | None = No
         levels = (dict(zip(data["baseline_names"].tolist(), data["baseline_levels"].tolist()))
                   if "baseline_levels" in data else baseline_levels(task))
     steps = data["timesteps"]
+    n_plants = len(data["settled_rms"][0])
+    rowcrop = "weeds_treated" in data
+    fig, axes = plt.subplots(3 if rowcrop else 1, 1, figsize=(8.4, 8.4 if rowcrop else 4.2),
+                             sharex=True, squeeze=False, layout="constrained")
+    ax = axes[0, 0]
     median = np.median(data["settled_rms"], axis=1)
-    fig, ax = plt.subplots(figsize=(7, 4))
     ax.semilogy(steps, 100 * median, "o-", color="k", label=f"{name} (median)")
     runaway = data["runaways"] > 0
     if runaway.any():
         ax.semilogy(steps[runaway], 100 * median[runaway], "x", color="r", ms=9,
-                    label="evaluation with runaways")
+                    label=f"evaluation with runs ended early (of {n_plants})")
+        previous = None
+        for x, y, count in zip(steps[runaway], median[runaway], data["runaways"][runaway]):
+            if count != previous:
+                ax.annotate(f"{count}/{n_plants}", (x, 100 * y), xytext=(0, 7),
+                            textcoords="offset points", ha="center", fontsize=7, color="r")
+            previous = count
     for (baseline, level), color in zip(levels.items(), plt.cm.tab10.colors):
-        ax.axhline(100 * level, ls="--", color=color, label=baseline)
-    ax.set_xlabel("training steps")
-    ax.set_ylabel("median settled RMS error [cm]")
-    ax.set_title(f"{name}: validation plants ({len(data['settled_rms'][0])}), {task}")
-    ax.legend(fontsize=8)
-    ax.grid(True, which="both", alpha=0.3)
-    fig.tight_layout()
+        ax.axhline(100 * level, ls="--", color=color, label=LEVEL_LABELS.get(baseline, baseline))
+    low, high = ax.get_ylim()
+    ax.set_ylim(low, high * 1.5)  # room for the counts above the top points
+    ax.set_ylabel("median settled tracking\nRMS to h_d(t) [cm]")
+    _plain_log_axis(ax)
+    ax.grid(True, which="major", alpha=0.3)
+    ax.legend(fontsize=7, loc="upper right", ncol=2)
+    title = f"{name}: learning curve on {n_plants} validation plants, {task}"
+    if task == "row_crop" and not rowcrop:
+        title += ("\n(this curve recorded the tracking RMS only; the study's table ranks by "
+                  "weeds treated and lateral error)")
+    if rowcrop:
+        weeds = 100 * np.median(data["weeds_treated"], axis=1)
+        lateral = 100 * np.median(data["lateral_rms"], axis=1)
+        axes[1, 0].plot(steps, weeds, "o-", color="forestgreen")
+        axes[1, 0].set_ylabel("median weeds\ntreated [%]")
+        axes[1, 0].set_ylim(0, 105)
+        axes[2, 0].semilogy(steps, lateral, "o-", color="tab:blue")
+        axes[2, 0].set_ylabel("median lateral RMS\nin the rows [cm]")
+        _plain_log_axis(axes[2, 0])
+        for a in axes[1:, 0]:
+            a.grid(True, alpha=0.3)
+    axes[-1, 0].set_xlabel("training steps")
+    fig.suptitle(title, fontsize=10)
     out.mkdir(parents=True, exist_ok=True)
     target = out / f"learning_{name}.png"
-    fig.savefig(target, dpi=110)
+    fig.savefig(target, dpi=110, metadata={"Software": None})
     plt.close(fig)
     return target
 

@@ -475,3 +475,54 @@ def test_ship_writes_where_the_user_says_not_into_the_installed_package(capsys):
     assert inspect.signature(S.ship).parameters["directory"].default == pretrained.DIRECTORY
     source = inspect.getsource(S.ship)
     assert "DIRECTORY" not in source.split('"""')[-1]  # every file goes to `directory`
+
+
+def test_learning_curve_figure_ranks_the_row_crop_by_weeds_and_lateral_error(tmp_path):
+    """A curve file with the row crop's weeds and lateral RMS gets their panels; runs
+    ended early are crossed with their count; the log axes are labelled at 1, 2, 5; the
+    baselines include pure pursuit."""
+    import matplotlib.pyplot as plt
+
+    from rowbot_scripts import agent_study
+
+    names = ["kinematic", "dynamic", "adaptive_dynamic", "mrac", "pure_pursuit"]
+    np.savez(tmp_path / "mine_curve.npz", timesteps=np.array([100, 200, 300]),
+             settled_rms=np.full((3, 4), 0.2), runaways=np.array([4, 4, 0]),
+             lateral_rms=np.full((3, 4), 0.011), weeds_treated=np.full((3, 4), 0.9),
+             baseline_names=np.array(names), baseline_levels=np.linspace(0.01, 0.2, 5))
+    seen = {}
+    close = plt.close
+    plt.close = lambda fig=None: seen.setdefault("fig", fig)
+    try:
+        assert agent_study.learning_curve("mine", tmp_path / "out", task="row_crop",
+                                          directory=tmp_path) is not None
+    finally:
+        plt.close = close
+    fig = seen["fig"]
+    labels = [ax.get_ylabel() for ax in fig.axes]
+    assert any("weeds" in t for t in labels) and any("lateral RMS" in t for t in labels)
+    top = fig.axes[0]
+    legend = [t.get_text() for t in top.get_legend().get_texts()]
+    assert "pure pursuit" in legend and any("ended early (of 4)" in t for t in legend)
+    assert [t.get_text() for t in top.texts] == ["4/4"]  # the count, where it changes
+    fig.canvas.draw()
+    ticks = [t.get_text() for t in top.get_yticklabels() if t.get_text()]
+    assert len(ticks) >= 3 and all("10^" not in t and "$" not in t for t in ticks)
+    close(fig)
+
+
+def test_validation_callback_records_the_row_crops_lateral_error_and_weeds():
+    from rowbot_agents.callbacks import TrackingEvalCallback
+
+    cb = TrackingEvalCallback(gym.make("RowBot/RowCrop-v0"))
+    steps = [{"tracking_error": 0.1, "row": -1, "lateral_error": 0.5},
+             {"tracking_error": 0.1, "row": 0, "lateral_error": 0.03},
+             {"tracking_error": 0.1, "row": 0, "lateral_error": -0.04}]
+    for k, info in enumerate(steps):
+        done = k == len(steps) - 1
+        if done:
+            info = {**info, "is_success": True, "weeds_total": 10.0, "weeds_treated": 7.0}
+        cb._log_success_callback({"i": 0, "info": info, "done": done}, {})
+    (settled, runaway, lateral, weeds), = cb._episodes
+    assert not runaway and weeds == pytest.approx(0.7)
+    assert lateral == pytest.approx(np.sqrt((0.03 ** 2 + 0.04 ** 2) / 2))  # in the rows only
