@@ -250,7 +250,9 @@ def build_parser(controllers: Sequence[str], tasks: Sequence[str]) -> argparse.A
     parser.add_argument("--tasks", nargs="+", metavar="TASK",
                         help="tasks to run (default: every registered task)")
     parser.add_argument("--controllers", nargs="+", metavar="NAME",
-                        help="controllers to run (default: all baselines and learned agents)")
+                        help="controllers to run (default: all baselines and learned agents; "
+                             "--quick: the baselines and the --agent files). A file given "
+                             "with --agent PATH/NAME.zip is the controller user:NAME")
     parser.add_argument("--dynamics", nargs="+", metavar="PRESET",
                         help=f"dynamics presets for every task (default: "
                              f"{' '.join(DEFAULT_DYNAMICS)}; row crop: "
@@ -274,8 +276,11 @@ def build_parser(controllers: Sequence[str], tasks: Sequence[str]) -> argparse.A
                         help="actuator delay in control periods (rowbot_agents.wrappers.ActionDelay; "
                              "default 0)")
     parser.add_argument("--agent", action="append", default=[], metavar="PATH.zip",
-                        help="add your own SB3 model to the study (repeatable). Loading it "
-                             "unpickles it, which can run code: name only files you trust")
+                        help="add your own SB3 model to the study (repeatable), as the "
+                             "controller user:NAME for PATH/NAME.zip, on every task whose "
+                             "observation has its size; it runs with --quick too, and a "
+                             "--controllers list must name it. Loading it unpickles it, "
+                             "which can run code: name only files you trust")
     parser.add_argument("--plants", default="nominal", choices=PLANT_CHOICES,
                         help="nominal (the task's robot, over --seeds; default) or a fixed "
                              "set of randomised plants (held_out: 60, the test set)")
@@ -387,7 +392,8 @@ def parse_settings(argv: Sequence[str] | None, controllers: Mapping[str, Control
         # --quick is a smoke run of the baselines: the learned agents (torch, more runs)
         # only when named with --controllers
         controllers=_pick(parser, "controllers", args.controllers, list(controllers),
-                          [n for n in controllers if not (args.quick and n not in BASELINES)]),
+                          [n for n in controllers if not (args.quick and n not in BASELINES
+                                                          and not n.startswith("user:"))]),
         dynamics=list(dict.fromkeys(dynamics)),
         seeds=list(dict.fromkeys(seeds)),
         duration=duration,
@@ -533,11 +539,13 @@ def write_figures(records: Sequence[EpisodeRecord], settings: StudySettings,
             written += figures_rowcrop.write(recs, labels, out, task)
             continue
         made = [
-            figures.fig8_comparison(recs, labels, out / f"fig8_{task}.png", PAPER_PANELS),
+            figures.fig8_comparison(recs, labels, out / f"fig8_{task}.png", PAPER_PANELS,
+                                    tolerance_cm=100 * settings.tolerance),
             figures.fig6_theta_hat(recs, ROLES["adaptive"], out / f"fig6_{task}.png",
                                    labels.get(ROLES["adaptive"])),
             figures.fig5_mrac_gains(recs, ROLES["mrac"], out / f"fig5_{task}.png",
-                                    labels.get(ROLES["mrac"]), mrac_ideal_gains(recs)),
+                                    labels.get(ROLES["mrac"]), mrac_ideal_gains(recs),
+                                    mrac_ideal_label(recs)),
             figures.fig7_commands(recs, [ROLES["mrac"], ROLES["adaptive"]], labels,
                                   out / f"fig7_{task}.png",
                                   dynamics="slow" if "slow" in dynamics else dynamics[0],
@@ -577,6 +585,16 @@ def mrac_ideal_gains(records: Sequence[EpisodeRecord]) -> dict[str, float] | Non
     models = [defaults[k].default for k in ("a_m", "b_m", "c_m", "d_m")]
     values = ideal_gains(run.theta, *models, u0=float(np.mean(run.state[:, 3])))
     return dict(zip(MRAC_GAINS, map(float, values)))
+
+
+def mrac_ideal_label(records: Sequence[EpisodeRecord]) -> str:
+    """What :func:`mrac_ideal_gains` evaluates eq. 42 at, for Fig. 5's legend."""
+    runs = [r for r in records if r.policy == ROLES["mrac"]]
+    if not runs:
+        return "eq. 42"
+    run = next((r for r in runs if r.dynamics == "slow"), runs[0])
+    return (f"eq. 42: true θ, default reference models, linearised at "
+            f"u0 = {float(np.mean(run.state[:, 3])):.3f} m/s ({run.dynamics} run's mean)")
 
 
 def run_length(records: Sequence[EpisodeRecord], plan: TaskPlan) -> str:
@@ -627,6 +645,13 @@ def main(argv: Sequence[str] | None = None) -> int:
                                tasks=_tasks_of_size(obs_dim))
     controllers = {**BASELINES, **agents}
     settings, args = parse_settings(argv, controllers)
+    for n in users:  # an --agent is run or refused, never dropped
+        if n not in settings.controllers:
+            build_parser([], []).error(f"--agent {n[5:]}.zip is not in --controllers; add {n}")
+        if not any(runs_on(controllers[n], t) for t in settings.tasks):
+            build_parser([], []).error(
+                f"--agent {n[5:]}.zip fits none of the tasks {settings.tasks} (its observation "
+                f"has the size of {', '.join(controllers[n].tasks or ()) or 'no task'})")
     if agents and not set(agents) & set(settings.controllers):
         agents_note += " Not in this run (--quick runs the baselines; name agents with --controllers)."
     labels = {name: c.label for name, c in controllers.items()}
