@@ -209,11 +209,11 @@ class TaskPlan:
 
 ROWCROP_SEEDS = (0, 1)
 """Seeds of the row-crop task in the default study. One run drives the whole default
-field (4 rows of 10 m, a 111.3 s route, 2226 steps), about 2.5-3.5 s of CPU against 0.15 s
-for a figure-eight run (the row-crop step costs about 1 ms against 0.14 ms): with 3
-seeds the default study took 129 s on 2 shared cores (70 s of CPU), with 2 it stays under
-2 minutes (README, "The comparison study"). The field stays the default one, since the
-bars are about it."""
+field (4 rows of 10 m, a 111.3 s route, 2226 steps), 1.2-1.9 s of CPU with the adaptive
+dynamic controller on this session's AMD EPYC (``rowbot-bench``; about half of it the
+controller's own code) against about 0.15 s for a figure-eight run: 2 seeds keep the
+default study near 2 minutes (README, "The comparison study"). The field stays the
+default one, since the bars are about it."""
 QUICK_FIELD = {"n_rows": 2, "length": 2.0}
 """The row-crop field of ``--quick``: 2 rows of 2 m (a 22.8 s route), driven to its end."""
 STUDY_PLANS: dict[str, TaskPlan] = {

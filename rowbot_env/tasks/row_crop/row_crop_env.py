@@ -179,9 +179,10 @@ class RowCropVectorEnv(TrackingVectorEnv):
 
     # ------------------------------------------------------------------- rendering
     def render(self) -> tuple[np.ndarray, ...] | None:
-        """One ``rgb_array`` frame per robot: field, rows, weeds (treated green, missed
-        red, still ahead grey), the route, the travelled path and the robot with its
-        wheels and nozzle array, with a 1 m scale bar."""
+        """One ``rgb_array`` frame per robot: field, rows, weeds (orange ahead, dark green
+        treated, red missed), the route, the travelled path and the robot with its
+        wheels and nozzle array, a legend and a labelled 1 m scale bar
+        (:func:`rowbot_env.rendering.frames.draw_field_scene`)."""
         if self.render_mode is None:
             return None
         state = self.core.state_array()
@@ -264,7 +265,10 @@ class RowCropEnv(TaskAttributes, gym.Env[np.ndarray, np.ndarray]):
 
     ## Version History
 
-    * v0: initial version.
+    * v0: initial version. (The task now runs on compiled kernels with the same numbers:
+      equal counts, rewards and true state on a recorded episode; the observation within
+      one float32 ulp, since the GNSS error now enters the measured pose before the
+      observation is rounded. Not a new version: no definition changed.)
     """
 
     metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 20}  # noqa: RUF012
