@@ -19,6 +19,7 @@ you trust. :func:`load_zip` therefore needs ``trust=True``.
 from __future__ import annotations
 
 import json
+import warnings
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -298,6 +299,12 @@ def load_zip(path: str | Path, env: Any = None, *, trust: bool = False,
         raise ValueError(f"path {str(path)!r} is not a file")
     if path.with_suffix(".json").exists():
         return load_shipped(path.parent, path.stem, env)
+    warnings.warn(
+        f"{str(path)!r} has no model card ({path.with_suffix('.json').name}) beside it: it "
+        f"runs as a direct agent on the raw observation, with no observation normalisation, "
+        f"action rescaling or residual baseline; an agent trained with those (rowbot-train "
+        f"records them) acts wrongly without its card (rowbot_agents.ship writes it)",
+        UserWarning, stacklevel=2)
     model = load_model(path, algo)
     obs_dim = int(np.prod(model.observation_space.shape))
     pipeline = {"algo": _algo_of(path, algo), "env_id": "", "residual": None,

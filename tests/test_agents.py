@@ -526,3 +526,13 @@ def test_validation_callback_records_the_row_crops_lateral_error_and_weeds():
     (settled, runaway, lateral, weeds), = cb._episodes
     assert not runaway and weeds == pytest.approx(0.7)
     assert lateral == pytest.approx(np.sqrt((0.03 ** 2 + 0.04 ** 2) / 2))  # in the rows only
+
+
+def test_a_zip_without_its_card_loads_with_a_warning_naming_what_is_missing(tmp_path):
+    """Issue 20: a copied zip without its .json ran on the raw observation (settling at
+    54 cm for the shipped PPO) with no word; it now warns that the pipeline is unknown."""
+    copy = tmp_path / "ppo_copy.zip"
+    copy.write_bytes((pretrained.DIRECTORY / "ppo.zip").read_bytes())
+    with pytest.warns(UserWarning, match="has no model card .*ppo_copy.json.* raw observation"):
+        agent = rowbot_agents.load(str(copy), gym.make(rowbot_env.FIGURE_EIGHT_ID), trust=True)
+    assert agent.pipeline["residual"] is None
