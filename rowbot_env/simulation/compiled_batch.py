@@ -74,39 +74,44 @@ def derivatives(state, command, coef, a, out):  # pragma: no cover (compiled)
 
 
 @register_jitable
-def step_robot(i, state, heading, command, limit, coef, a, h, n, moving, steps, table,
-               neg_error_scale, effort_u, effort_w, worst_reward, safe, out_state,
-               out_command, obs, reference, error, rewards):  # pragma: no cover (compiled)
-    """Robot ``i``'s step and its outputs (see :func:`step_outputs`), written once for
-    every compiled loop that steps robots (the core's, the row crop's)."""
-    x, y, psi, u, w = state[0, i], state[1, i], state[2, i], state[3, i], state[4, i]
-    cu, cw = 0.0, 0.0
-    if moving[i]:
-        cu = clip(command[0, i], -limit[0], limit[0])
-        cw = clip(command[1, i], -limit[1], limit[1])
-        x, y, psi, u, w = rk4(
-            x, y, psi, u, w, heading[0, i], heading[1, i], cu, cw,
-            coef[0, i], coef[1, i], coef[2, i], coef[3, i], coef[4, i], coef[5, i],
-            coef[6, i], coef[7, i], coef[8, i], coef[9, i], coef[10, i],
-            coef[11, i], a, h[i], n[i])
-    out_command[0, i], out_command[1, i] = cu, cw
-    out_state[0, i], out_state[1, i], out_state[2, i] = x, y, psi
-    out_state[3, i], out_state[4, i] = u, w
-    ok = healthy(x, y, psi, u, w)
-    if not ok:
-        x, y, psi = bounded(x, safe), bounded(y, safe), bounded(psi, safe)
-        u, w = bounded(u, safe), bounded(w, safe)
-    c = math.cos(psi)
-    s = math.sin(psi)
-    out_state[5, i] = c
-    out_state[6, i] = s
-    out_state[7, i] = 0.0 if ok else 1.0
-    row = table[steps[i]]
-    for k in range(6):
-        reference[k, i] = row[k]
-    e, exponent = tracking_outputs(x, y, c, s, u, w, cu, cw, row, obs[i], neg_error_scale)
-    error[i] = e
-    rewards[i] = reward(exponent, cu, cw, effort_u, effort_w) if ok else worst_reward
+def step_robots(state, heading, command, limit, coef, a, h, n, moving, steps, table,
+                neg_error_scale, effort_u, effort_w, worst_reward, safe, out_state,
+                out_command, obs, reference, error, rewards):  # pragma: no cover (compiled)
+    """Every robot's step and its outputs (see :func:`step_outputs`), written once for
+    every compiled loop that steps robots (the core's, the row crop's).
+
+    The loop over the robots is in here, not in the callers: a call per robot with these
+    sixteen arrays is not inlined and costs an NRT incref and decref of each array per
+    robot, more than the step itself (about 300 us against 150 us for 1024 robots)."""
+    for i in range(state.shape[1]):
+        x, y, psi, u, w = state[0, i], state[1, i], state[2, i], state[3, i], state[4, i]
+        cu, cw = 0.0, 0.0
+        if moving[i]:
+            cu = clip(command[0, i], -limit[0], limit[0])
+            cw = clip(command[1, i], -limit[1], limit[1])
+            x, y, psi, u, w = rk4(
+                x, y, psi, u, w, heading[0, i], heading[1, i], cu, cw,
+                coef[0, i], coef[1, i], coef[2, i], coef[3, i], coef[4, i], coef[5, i],
+                coef[6, i], coef[7, i], coef[8, i], coef[9, i], coef[10, i],
+                coef[11, i], a, h[i], n[i])
+        out_command[0, i], out_command[1, i] = cu, cw
+        out_state[0, i], out_state[1, i], out_state[2, i] = x, y, psi
+        out_state[3, i], out_state[4, i] = u, w
+        ok = healthy(x, y, psi, u, w)
+        if not ok:
+            x, y, psi = bounded(x, safe), bounded(y, safe), bounded(psi, safe)
+            u, w = bounded(u, safe), bounded(w, safe)
+        c = math.cos(psi)
+        s = math.sin(psi)
+        out_state[5, i] = c
+        out_state[6, i] = s
+        out_state[7, i] = 0.0 if ok else 1.0
+        row = table[steps[i]]
+        for k in range(6):
+            reference[k, i] = row[k]
+        e, exponent = tracking_outputs(x, y, c, s, u, w, cu, cw, row, obs[i], neg_error_scale)
+        error[i] = e
+        rewards[i] = reward(exponent, cu, cw, effort_u, effort_w) if ok else worst_reward
 
 
 @register_jitable
@@ -141,10 +146,9 @@ def step_outputs(state, heading, command, limit, coef, a, h, n, moving, steps, t
     :func:`tracking_outputs`), ``reference[:, i]`` (the 6 reference values), ``error[i]``
     and ``rewards[i]`` (:func:`reward`, ``worst_reward`` for a diverged robot, whose
     outputs are those of its state :func:`bounded` by ``safe``)."""
-    for i in range(state.shape[1]):
-        step_robot(i, state, heading, command, limit, coef, a, h, n, moving, steps, table,
-                   neg_error_scale, effort_u, effort_w, worst_reward, safe, out_state,
-                   out_command, obs, reference, error, rewards)
+    step_robots(state, heading, command, limit, coef, a, h, n, moving, steps, table,
+                neg_error_scale, effort_u, effort_w, worst_reward, safe, out_state,
+                out_command, obs, reference, error, rewards)
 
 
 @_jit

@@ -30,7 +30,7 @@ from numba.extending import register_jitable
 
 # Importing the compiled batch loops registers the core's scalar formulas (rk4,
 # tracking_outputs and the rest) with register_jitable, once, in one place.
-from rowbot_env.simulation.compiled_batch import robot_coefficients, step_robot
+from rowbot_env.simulation.compiled_batch import robot_coefficients, step_robots
 from rowbot_env.simulation.dynamics import bounded
 from rowbot_env.simulation.tracking_outputs import tracking_outputs
 
@@ -389,21 +389,21 @@ def step(noise, old_steps, base_theta, base_delta, drift, params, scale_intercep
          scale_slope, columns, substeps, state, heading, command, limit, coef, a, h,
          moving, steps, table, neg_error_scale, effort_u, effort_w, worst_reward, safe,
          out_state, out_command, obs, reference, error, rewards):  # pragma: no cover
-    """The row crop's period of every robot in one loop: for a moving robot, its plant
-    of the period (:func:`next_plant`, then its coefficients,
-    :func:`rowbot_env.simulation.compiled_batch.robot_coefficients`); then its step and
-    tracking outputs as the core's loop computes them
-    (:func:`rowbot_env.simulation.compiled_batch.step_robot`: the arguments from
-    ``state`` on are that loop's)."""
+    """The row crop's period of every robot: for each moving robot, its plant of the
+    period (:func:`next_plant`, then its coefficients,
+    :func:`rowbot_env.simulation.compiled_batch.robot_coefficients`); then every robot's
+    step and tracking outputs as the core's loop computes them
+    (:func:`rowbot_env.simulation.compiled_batch.step_robots`: the arguments from
+    ``state`` on are that loop's; a robot's step reads only its own plant column)."""
     dt = params[0]
     for i in range(state.shape[1]):
         if moving[i]:
             next_plant(i, noise, old_steps, heading, columns, base_theta, base_delta,
                        drift, params, scale_intercept, scale_slope)
             robot_coefficients(columns, coef, substeps, h, i, dt)
-        step_robot(i, state, heading, command, limit, coef, a, h, substeps, moving, steps,
-                   table, neg_error_scale, effort_u, effort_w, worst_reward, safe,
-                   out_state, out_command, obs, reference, error, rewards)
+    step_robots(state, heading, command, limit, coef, a, h, substeps, moving, steps, table,
+                neg_error_scale, effort_u, effort_w, worst_reward, safe, out_state,
+                out_command, obs, reference, error, rewards)
 
 
 # ----------------------------------------------------------------------- weeds
