@@ -6,7 +6,7 @@
 (:mod:`rowbot_env.simulation.compiled_batch`, also the row-crop kernels) inline the same
 functions, registered with :func:`numba.extending.register_jitable` (``ref`` a table row,
 ``out`` the robot's row of the ``(N, 12 + 2K)`` float32 observation). One source, one
-set of math functions (:func:`math.hypot`, :func:`math.exp`) on both.
+set of math functions (:func:`math.sqrt`, :func:`math.exp`) on both.
 """
 
 from __future__ import annotations
@@ -47,7 +47,7 @@ def tracking_outputs(x: float, y: float, c: float, s: float, u: float, w: float,
         dy = ref[k + 1] - y
         out[k + 6] = c * dx + s * dy
         out[k + 7] = c * dy - s * dx
-    error = math.hypot(ex, ey)
+    error = math.sqrt(ex * ex + ey * ey)  # |h_d - h|; no overflow below 1e154 m
     return error, error / neg_error_scale
 
 
