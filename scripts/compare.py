@@ -209,7 +209,7 @@ class TaskPlan:
 
 ROWCROP_SEEDS = (0, 1)
 """Seeds of the row-crop task in the default study. One run drives the whole default
-field (4 rows of 10 m, a 111.3 s route, 2226 steps), 1.2-1.9 s of CPU with the adaptive
+field (4 rows of 10 m, a 111.3 s route, 2226 steps), 1-2 s of CPU with the adaptive
 dynamic controller on this session's AMD EPYC (``rowbot-bench``; about half of it the
 controller's own code) against about 0.15 s for a figure-eight run: 2 seeds keep the
 default study near 2 minutes (README, "The comparison study"). The field stays the
