@@ -547,3 +547,15 @@ def test_row_crop_values_outside_a_physical_range_are_refused(key, value, match)
     with pytest.raises(ValueError, match=match):
         gym.make("RowBot/RowCrop-v0", **{key: value})
     gym.make("RowBot/RowCrop-v0", **{key: 0.1 if key != "track_width" else 1.0}).reset(seed=0)
+
+
+@pytest.mark.parametrize("env_id", ["RowBot/FigureEight-v0", "RowBot/RowCrop-v0"])
+@pytest.mark.parametrize("vector", [False, True])
+def test_a_reset_state_of_none_is_refused_on_every_task(env_id, vector):
+    """Issue 19, 4: options={"state": None} silently became a random start on the figure
+    eight while the row crop refused it; a given option is honoured or refused."""
+    env = (gym.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point")
+           if vector else gym.make(env_id))
+    with pytest.raises(ValueError, match=r"options\['state'\] must be"):
+        env.reset(seed=0, options={"state": None})
+    env.reset(seed=0)  # leaving the key out draws the start

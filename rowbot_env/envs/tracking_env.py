@@ -45,6 +45,10 @@ def check_reset_options(options: dict[str, Any] | None, valid: tuple[str, ...]) 
     unknown = sorted(set(options) - set(valid))
     if unknown:
         raise ValueError(f"reset options {unknown} are unknown; valid options: {list(valid)}")
+    if "state" in options and options["state"] is None:  # given, so honoured or refused
+        raise ValueError("options['state'] must be the start state [x, y, psi, u, omega] "
+                         "(one per env for a vector env); leave the key out for a start "
+                         "drawn from the seeded generator, got None")
     return options
 
 
