@@ -435,27 +435,6 @@ class RowCropState:
         tank's eq. 2 scaling of theta is ``intercept + slope * mass``."""
         return self._plant_params, self._scale[0], self._scale[1]
 
-    def mass_kg(self, time_s: np.ndarray) -> np.ndarray:
-        """The mass [kg] of each robot at ``time_s`` (the tank empties over the route)."""
-        spec = self.spec
-        used = np.clip(np.asarray(time_s, dtype=np.float64) / self.duration_s, 0.0, 1.0)
-        return spec.mass_full_kg - spec.tank_kg * used
-
-    def row(self, xy: np.ndarray) -> np.ndarray:
-        """The row whose strip holds the points ``xy`` ``(N, 2)`` (the robot is "in a
-        row"), -1 in the headland (:meth:`rowbot_env.tasks.row_crop.field.CropField.row_at`)."""
-        return self.spec.field.row_at(xy)
-
-    def lateral(self, xy: np.ndarray, row: np.ndarray | None = None) -> np.ndarray:
-        """Signed offset [m] of ``xy`` ``(N, 2)`` from the centre line of the row it is
-        in, left of the route's driving direction in that row positive; 0 in the
-        headland."""
-        row = self.row(xy) if row is None else row
-        safe = np.maximum(row, 0)
-        route = self.spec.route
-        error = route.field.lateral_offset(safe, xy) * route.row_direction(safe)
-        return np.where(row >= 0, error, 0.0)
-
     def account(self, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Treated weeds and crop-damage events of the step just made (true states
         ``(5, N)`` after the step): ``(treated (N,), damage (N,))``. The nozzles spray
