@@ -114,3 +114,14 @@ def test_import_and_the_single_env_stay_free_of_numba_torch_and_matplotlib():
     out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
                          check=True, cwd=ROOT)
     assert out.stdout.strip() == "[]", out.stdout
+
+
+def test_no_merge_or_editor_leftovers_are_tracked():
+    """A ``.orig``/``.rej`` file from a merge or a ``~`` backup in git would install a stale copy
+    of a module beside the real one."""
+    import subprocess
+
+    tracked = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True,
+                             check=False).stdout.split()
+    leftovers = [name for name in tracked if name.endswith((".orig", ".rej", "~"))]
+    assert not leftovers, f"tracked leftovers: {leftovers}"
