@@ -1,4 +1,4 @@
-"""Two minimal subclasses of Stable-Baselines3's callbacks, for what SB3 does not do.
+"""Three minimal subclasses of Stable-Baselines3's callbacks, for what SB3 does not do.
 
 * :class:`AtomicCheckpointCallback`: SB3's ``CheckpointCallback`` writes each file in
   place, so a kill in the middle leaves a truncated ``rl_model_N_steps.zip`` that looks
@@ -15,16 +15,27 @@
   each episode's lateral RMS inside the rows and fraction of the weeds treated, what the
   study's table ranks by) beside SB3's ``evaluations.npz``; both can be restored on
   resume.
+* :class:`StepsProgressBar` (``rowbot-train --progress``): SB3's ``ProgressBarCallback``
+  draws a ``tqdm.rich`` bar, which rich renders live only on a terminal (into a pipe or a
+  log file it appears once, at the end) and which SB3's log tables, printed with
+  ``tqdm.write``, do not move out of the way; its total is the steps asked for, so an
+  on-policy run that ends on a whole rollout reads 20,480/20,000. This subclass draws a
+  plain ``tqdm`` bar on stderr (the log tables go above it), counts from the steps a
+  resumed run already has, ends at the step count the run will actually reach, and
+  redraws at every rollout's end, so the bar shows during training wherever it goes.
 """
 
 from __future__ import annotations
 
+import math
 import os
+import sys
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
+from stable_baselines3.common.callbacks import (CheckpointCallback, EvalCallback,
+                                                ProgressBarCallback)
 
 TMP_TAG = ".tmp"
 
@@ -168,3 +179,48 @@ class TrackingEvalCallback(EvalCallback):
         self.model.save(tmp)
         os.replace(tmp, self.best_path / "best_model.zip")
         np.save(self.best_path / "best_timesteps.npy", np.array(self.num_timesteps))
+
+
+def planned_end(model: Any, start: int, total: int) -> tuple[int, int] | None:
+    """``(end, chunk)``: the step count ``model.learn`` reaches going from ``start`` to
+    ``total`` steps, and the steps it collects at a time. On-policy algorithms collect
+    whole rollouts of ``n_steps * n_envs`` steps, off-policy ones ``train_freq`` steps per
+    env; ``None`` when ``train_freq`` counts episodes (the end is not known in advance)."""
+    if hasattr(model, "n_steps"):  # OnPolicyAlgorithm (PPO, A2C)
+        chunk = int(model.n_steps) * int(model.n_envs)
+    else:
+        freq = getattr(model, "train_freq", None)
+        if freq is None or getattr(freq.unit, "value", None) != "step":
+            return None
+        chunk = int(freq.frequency) * int(model.n_envs)
+    return start + max(0, math.ceil((total - start) / chunk)) * chunk, chunk
+
+
+class StepsProgressBar(ProgressBarCallback):
+    """``ProgressBarCallback`` with a plain ``tqdm`` bar on stderr that shows during
+    training (see the module docstring). It counts from the steps the model already has
+    and ends at the step count the run reaches; when that is not the count asked (whole
+    rollouts), one line above the bar says so."""
+
+    def _on_training_start(self) -> None:
+        from tqdm import tqdm
+
+        start, asked = int(self.model.num_timesteps), int(self.locals["total_timesteps"])
+        plan = planned_end(self.model, start, asked)
+        end = asked if plan is None else plan[0]
+        if plan is not None and end != asked:
+            tqdm.write(f"{asked:,} steps asked, {end:,} run: {type(self.model).__name__} "
+                       f"collects {plan[1]:,} steps at a time", file=sys.stderr)
+        self.pbar = tqdm(total=end, initial=start, unit="step", dynamic_ncols=True,
+                         file=sys.stderr, desc=type(self.model).__name__, mininterval=0.5)
+
+    def _on_step(self) -> bool:
+        steps = int(self.model.num_timesteps)
+        if steps > self.pbar.total:  # an end counted in episodes: not known in advance
+            self.pbar.total = steps
+        self.pbar.update(steps - self.pbar.n)
+        return True
+
+    def _on_rollout_end(self) -> None:
+        if hasattr(self.model, "n_steps"):  # once per on-policy rollout: drawn mid-training
+            self.pbar.refresh()

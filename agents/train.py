@@ -21,8 +21,8 @@ What RL Zoo does not do, and why this command exists beside it:
   settled error) with its ``VecNormalize`` statistics.
 
 SB3 does the rest: ``EvalCallback`` (subclassed), ``CheckpointCallback`` (subclassed, with
-``VecNormalize`` statistics and the replay buffer), ``ProgressBarCallback``
-(``--progress``) and TensorBoard (``--tensorboard``).
+``VecNormalize`` statistics and the replay buffer), a progress bar
+(``--progress``, ``callbacks.StepsProgressBar``) and TensorBoard (``--tensorboard``).
 
 Usage::
 
@@ -449,6 +449,9 @@ class TrainResult:
     run_dir: Path
     resumed_from: int | None
     wall_seconds: float
+    trained: bool = True
+    """False when the run folder already held the steps asked for: nothing was trained,
+    ``wall_seconds`` is 0 and ``wall.json`` got no entry."""
 
 
 def machine() -> str:
@@ -489,9 +492,9 @@ def train(algo: str, env_id: str = rowbot_env.FIGURE_EIGHT_ID, *,
         callbacks: more SB3 callbacks (tests use one to interrupt a run).
     """
     import torch
-    from stable_baselines3.common.callbacks import CallbackList, ProgressBarCallback
+    from stable_baselines3.common.callbacks import CallbackList
 
-    from .callbacks import AtomicCheckpointCallback, TrackingEvalCallback
+    from .callbacks import AtomicCheckpointCallback, StepsProgressBar, TrackingEvalCallback
 
     if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < MAX_TRAINING_SEED:
         raise ValueError(f"seed must be an integer in [0, {MAX_TRAINING_SEED}), got {seed!r}")
@@ -561,28 +564,31 @@ def train(algo: str, env_id: str = rowbot_env.FIGURE_EIGHT_ID, *,
             evaluation.restore(start_steps)
         cbs.append(evaluation)
     if progress:
-        cbs.append(ProgressBarCallback())
+        cbs.append(StepsProgressBar())
     cbs.extend(callbacks)
+    trained = total > start_steps
     started, cpu_started = time.perf_counter(), time.process_time()
     try:
-        if total > start_steps:
+        if trained:
             model.learn(total - start_steps, callback=CallbackList(cbs),
                         reset_num_timesteps=checkpoint is None, tb_log_name=algo)
     finally:
-        wall = time.perf_counter() - started
+        wall = time.perf_counter() - started if trained else 0.0
         log = run_dir / "wall.json"
         history = json.loads(log.read_text()) if log.exists() else []
-        history.append({"from_steps": start_steps, "to_steps": int(model.num_timesteps),
-                        "wall_seconds": round(wall, 1),
-                        "cpu_seconds": round(time.process_time() - cpu_started, 1),
-                        "machine": machine(),
-                        "torch_threads": torch_threads})
-        log.write_text(json.dumps(history, indent=1) + "\n")
+        # one entry per training session; a rerun that has nothing to train adds none
+        if trained:
+            history.append({"from_steps": start_steps, "to_steps": int(model.num_timesteps),
+                            "wall_seconds": round(wall, 1),
+                            "cpu_seconds": round(time.process_time() - cpu_started, 1),
+                            "machine": machine(),
+                            "torch_threads": torch_threads})
+            log.write_text(json.dumps(history, indent=1) + "\n")
     model.save(run_dir / "final_model.zip")
     if model.get_vec_normalize_env() is not None:
         model.get_vec_normalize_env().save(str(run_dir / "final_vecnormalize.pkl"))
     env.close()
-    return TrainResult(model, run_dir, resumed, wall)
+    return TrainResult(model, run_dir, resumed, wall, trained)
 
 
 # ------------------------------------------------------------------------------ CLI
@@ -603,7 +609,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--save-freq", type=int, default=10_000, help="steps between checkpoints")
     p.add_argument("--no-resume", action="store_true",
                    help="fail instead of resuming a run folder that holds checkpoints")
-    p.add_argument("--progress", action="store_true", help="SB3's progress bar")
+    p.add_argument("--progress", action="store_true",
+                   help="a bar of the environment steps on stderr, drawn during training")
     p.add_argument("--tensorboard", action="store_true", help="TensorBoard logs in <run>/tb")
     p.add_argument("--torch-threads", type=int, default=1)
     p.add_argument("-v", "--verbose", type=int, default=1)
@@ -626,6 +633,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ValueError, FileExistsError) as err:
         parser.error(str(err))
     steps = result.model.num_timesteps
+    if not result.trained:
+        print(f"{args.algo} on {args.env}: nothing to train, the run already holds {steps} "
+              f"steps (raise -n to train on); run folder {result.run_dir}")
+        return 0
     print(f"{args.algo} on {args.env}: {steps} steps in {result.wall_seconds:.0f} s "
           f"({'resumed from ' + str(result.resumed_from) if result.resumed_from else 'fresh'}); "
           f"run folder {result.run_dir}")
