@@ -377,9 +377,10 @@ def test_training_is_determined_by_its_seed(tmp_path):
 
 @pytest.mark.parametrize("name", ["ppo_rowcrop", "sac_rowcrop"])
 def test_direct_rowcrop_agents_fail_in_the_first_turn(name):
-    # What the README says of the direct row-crop agents: they track the first row
+    # What docs/agents.md says of the direct row-crop agents: they track the first row
     # (lateral RMS under 2 cm, every weed of it treated) and end in the first headland
-    # turn, beyond row 0's exit, long before the route's end.
+    # turn, beyond row 0's exit, long before the route's end, by the tracking error
+    # passing max_error while h is still on the field (they do not leave it).
     if name not in pretrained.available():
         pytest.skip(f"{name} is not shipped")
     from rowbot_agents.evaluation import run_episode
@@ -393,12 +394,17 @@ def test_direct_rowcrop_agents_fail_in_the_first_turn(name):
     assert record.state[-1, 0] > row0_exit_x  # past the end of the first row
     assert set(np.unique(data["row"][1:])) <= {-1, 0}  # never inside another row
     assert record.metrics["lateral_rms_row0"] < 0.02
+    assert record.error[-1] > record.config["max_error"]
+    x, y, psi = record.state[-1, :3]
+    h = np.array([x + record.config["a"] * np.cos(psi), y + record.config["a"] * np.sin(psi)])
+    field = gym.make(rowbot_env.ROW_CROP_ID).unwrapped.route.field
+    assert field.contains(h), f"h = {h} has left the field"
     first_row = np.abs(data["weeds_xy"][:, 1] - data["row_lines"][0][0][1]) < 0.375
     assert data["weeds_treated"][first_row].all() and not data["weeds_treated"][~first_row].any()
 
 
 def test_time_out_of_the_band_is_the_start_transient_for_residual_and_adaptive():
-    # The README explains the held-out time-in-band miss (95.796 vs 95.798 %): the time
+    # docs/agents.md explains the held-out time-in-band miss (95.796 vs 95.798 %): the time
     # out of the +-2.5 cm band is the start from rest, the same for the adaptive dynamic
     # controller and its residual agent. Refuted if any sample leaves the band later,
     # or if the two differ by more than one sample.

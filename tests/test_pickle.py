@@ -180,7 +180,7 @@ def test_sb3_subproc_vec_env_with_spawn_runs_the_id_with_its_module():
 
 def test_sb3_subproc_vec_env_with_spawn_runs_the_plain_id_from_a_script(tmp_path):
     # A spawned worker re-imports the main script, so a script that imports rowbot_env
-    # at its top registers the ids there too: the plain id works (the README says so).
+    # at its top registers the ids there too: the plain id works (docs/environments.md says so).
     import subprocess
     import sys
 
