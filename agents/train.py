@@ -454,14 +454,27 @@ class TrainResult:
     ``wall_seconds`` is 0 and ``wall.json`` got no entry."""
 
 
+def cpu_model() -> str:
+    """The CPU's model name (``lscpu``'s "Model name", from ``/proc/cpuinfo`` on Linux),
+    else ``platform.processor()``, else ``"unknown CPU"``."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name") and ":" in line:
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown CPU"
+
+
 def machine() -> str:
+    """What ``wall.json`` and the model cards record of the machine a run trained on."""
     import os
 
     import torch
 
-    return (f"{platform.machine()}, {os.cpu_count()} cores, {platform.system()} "
-            f"{platform.release()}, Python {platform.python_version()}, torch "
-            f"{torch.__version__}")
+    return (f"{cpu_model()}, {platform.machine()}, {os.cpu_count()} cores, "
+            f"{platform.system()} {platform.release()}, Python {platform.python_version()}, "
+            f"torch {torch.__version__}")
 
 
 def train(algo: str, env_id: str = rowbot_env.FIGURE_EIGHT_ID, *,

@@ -377,10 +377,10 @@ def test_training_is_determined_by_its_seed(tmp_path):
 
 @pytest.mark.parametrize("name", ["ppo_rowcrop", "sac_rowcrop"])
 def test_direct_rowcrop_agents_fail_in_the_first_turn(name):
-    # What docs/agents.md says of the direct row-crop agents: they track the first row
-    # (lateral RMS under 2 cm, every weed of it treated) and end in the first headland
-    # turn, beyond row 0's exit, long before the route's end, by the tracking error
-    # passing max_error while h is still on the field (they do not leave it).
+    # What docs/learned_agents.md says of the direct row-crop agents: they track the
+    # first row (lateral RMS under 2 cm, every weed of it treated) and end in the first
+    # headland turn, beyond row 0's exit, long before the route's end, by the tracking
+    # error passing max_error while h is still on the field (they do not leave it).
     if name not in pretrained.available():
         pytest.skip(f"{name} is not shipped")
     from rowbot_agents.evaluation import run_episode
@@ -404,7 +404,7 @@ def test_direct_rowcrop_agents_fail_in_the_first_turn(name):
 
 
 def test_time_out_of_the_band_is_the_start_transient_for_residual_and_adaptive():
-    # docs/agents.md explains the held-out time-in-band miss (95.796 vs 95.798 %): the time
+    # docs/learned_agents.md explains the held-out time-in-band miss (95.796 vs 95.798 %): the time
     # out of the +-2.5 cm band is the start from rest, the same for the adaptive dynamic
     # controller and its residual agent. Refuted if any sample leaves the band later,
     # or if the two differ by more than one sample.

@@ -1,7 +1,7 @@
 """The NMPC on the known model (``rowbot_baselines.make("nmpc", env)``) and the adaptive
 NMPC on theta_hat (``make("adaptive_nmpc", env)``): short figure-eight runs with the slow
 acceleration limits, the constraints honoured, the vector protocol. Measured values
-next to each threshold (whole runs: docs/baselines.md, section "The limit")."""
+next to each threshold (whole runs: docs/controllers.md, section "The limit")."""
 
 from __future__ import annotations
 

@@ -14,7 +14,7 @@ pytest.importorskip("stable_baselines3")
 from stable_baselines3.common.callbacks import BaseCallback  # noqa: E402
 
 from rowbot_agents.callbacks import planned_end  # noqa: E402
-from rowbot_agents.train import main, train  # noqa: E402
+from rowbot_agents.train import cpu_model, main, train  # noqa: E402
 
 SMALL = {"env_kwargs": {"max_episode_steps": 40}, "policy_kwargs": {"net_arch": [16]},
          "batch_size": 32, "n_envs": 2, "n_steps": 64, "n_epochs": 1}
@@ -65,6 +65,7 @@ def test_a_resumed_run_counts_on_and_a_rerun_records_no_empty_session(tmp_path, 
     walls = json.loads((first.run_dir / "wall.json").read_text())
     assert [(w["from_steps"], w["to_steps"]) for w in walls] == [(0, 256), (256, 512)]
     assert all(w["wall_seconds"] > 0 for w in walls)
+    assert all(w["machine"].startswith(cpu_model() + ", ") for w in walls)  # names the CPU
 
     args = ["--algo", "ppo", "-n", "512", "-f", str(tmp_path), "--eval-freq", "0",
             "--save-freq", "128", "-v", "0", "-params",
