@@ -685,8 +685,8 @@ def test_row_crop_figures_label_every_panel_and_name_hidden_curves(monkeypatch, 
 
 
 def test_kinematic_misses_explanation_its_lateral_error_passes_the_margin():
-    """docs/study.md (finding 8), row crop: the kinematic controller's untreated weeds are weeds its
-    array passed (none is left unreached: the nozzles spray where the robot is, so its
+    """docs/study.md (finding 8), row crop: the kinematic controller's untreated weeds are
+    weeds its array passed (none is left unreached: the nozzles spray where the robot is, so its
     lag behind the route costs nothing at the row ends) but off by more than the margin:
     its lateral error's 95th percentile passes the ±2.5 cm margin (array half-width 7.5
     cm less the weed band's 5 cm). A wider array treats them all: the misses are lateral."""

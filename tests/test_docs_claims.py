@@ -149,3 +149,18 @@ def test_statements_found_wrong_stay_out(phrase, why):
             continue  # KNOWN_GAPS: its measurements are dated by session, left to its owner
         found = re.findall(phrase, path.read_text())
         assert not found, f"{path.name} says {found[0]!r}: {why}"
+
+
+def test_the_field_figure_s_kinematic_panel_misses_no_weed():
+    """docs/study.md: the field figure (seed 0 of each controller) shows the kinematic
+    controller's wide turns but no missed weed (its misses of finding 8 are on seed 1)."""
+    pytest.importorskip("stable_baselines3")
+    import rowbot_baselines
+    from rowbot_agents.evaluation import run_episode
+
+    text = " ".join((ROOT / "docs" / "study.md").read_text().split())
+    assert "the kinematic controller misses no weed on seed 0" in text
+    record = run_episode(lambda env: rowbot_baselines.make("kinematic", env), "row_crop",
+                         seed=0, dynamics="slow")
+    treated = record.task_data["weeds_treated"]
+    assert treated.size > 0 and treated.all(), f"{(~treated).sum()} of {treated.size} missed"
