@@ -53,3 +53,8 @@ class AdaptiveDynamicController(BaselineController):
 
     def act(self, fields: Fields, fresh: np.ndarray) -> np.ndarray:
         return self.dynamic.command(fields, self.estimator.update(fields, fresh))
+
+    def act_one(self, row: list[float], fresh: bool) -> tuple[float, float]:
+        v, c = self.at["velocity"], self.at["last_command"]
+        theta = self.estimator.update_one(row[v], row[v + 1], row[c:c + 2], fresh)
+        return self.dynamic.command_one(row, theta)

@@ -11,6 +11,7 @@ on the true state or the true theta in ``info``.
 from __future__ import annotations
 
 import inspect
+import math
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar, Protocol, TypeVar, Union, cast
@@ -27,6 +28,9 @@ Fields = Mapping[str, np.ndarray]
 
 CONTEXT_ATTRIBUTES = ("dt", "a", "command_limit", "observation_layout")
 _T = TypeVar("_T")
+Num = TypeVar("Num", float, np.ndarray)
+"""One component of a formula written once for both paths of :meth:`BaselineController.predict`:
+a Python float (one env) or a column ``(n_envs,)`` of a batch."""
 
 
 class AttributeSource(Protocol):
@@ -194,6 +198,18 @@ class BatchMemory:
                 self._arrays[k][starts] = v
         return starts
 
+    def sync_one(self, start: bool) -> bool:
+        """:meth:`sync` for a batch of one env, without the arrays of a mask: whether
+        its row was (re)initialised."""
+        if self.n_envs != 1:
+            self._arrays = {k: v[None].copy() for k, v in self._initial.items()}
+            self.n_envs = 1
+            return True
+        if start:
+            for k, v in self._initial.items():
+                self._arrays[k][0] = v
+        return start
+
     def clear(self) -> None:
         """Forget every env: the next :meth:`sync` initialises all rows."""
         self._arrays, self.n_envs = {}, 0
@@ -264,6 +280,49 @@ class Component:
 
 
 # ------------------------------------------------------------------ controllers
+_ROW_DTYPES = (np.dtype(np.float32), np.dtype(np.float64))
+
+
+def single_row(observation: object, size: int) -> list[float] | None:
+    """The observation of one env as a list of Python floats, when ``observation`` is a
+    float32/float64 array of shape ``(size,)`` or ``(1, size)`` whose entries are all
+    finite; ``None`` for anything else (:func:`as_batch` then converts it or refuses it).
+
+    A float32 entry becomes the float64 that ``np.asarray(obs, dtype=np.float64)`` gives
+    (the conversion is exact), so both paths see the same numbers."""
+    if (type(observation) is not np.ndarray or observation.size != size
+            or observation.dtype not in _ROW_DTYPES
+            or not (observation.ndim == 1 or observation.shape == (1, size))):
+        return None
+    row: list[float] = observation.reshape(-1).tolist()
+    # a finite sum means every entry is finite (a NaN or an inf propagates); a sum that
+    # overflows leaves the exact check to as_batch
+    return row if math.isfinite(sum(row)) else None
+
+
+def episode_start_one(episode_start: ArrayLike | None) -> bool:
+    """:func:`episode_starts` for one env, as a bool."""
+    if episode_start is None:
+        return False
+    if isinstance(episode_start, (bool, np.bool_)):
+        return bool(episode_start)
+    if (type(episode_start) is np.ndarray and episode_start.dtype == np.bool_
+            and episode_start.size == 1):
+        return bool(episode_start.reshape(-1)[0])
+    return bool(episode_starts(episode_start, 1)[0])
+
+
+def non_finite_command(controller: object, action: np.ndarray, obs: np.ndarray,
+                       env: int) -> ValueError:
+    """The error of a non-finite command ``action`` computed for env ``env`` from
+    ``obs``."""
+    return ValueError(
+        f"{type(controller).__name__}.predict computed a non-finite command {action} "
+        f"for env {env} from the observation {obs}: the observation is outside "
+        f"what the controller's arithmetic can take (or its internal state "
+        f"diverged); check the observation or reset the episode")
+
+
 class BaselineController(Component):
     """Base of the paper's controllers as policies.
 
@@ -273,6 +332,13 @@ class BaselineController(Component):
     a single env or a ``VecEnv``. Controllers with memory hold it in
     :class:`BatchMemory` objects listed by :meth:`memories`: one row per env, sized from
     the batch, reset where ``episode_start`` is true.
+
+    A batch of one env (a single env, the study's runs) goes through :meth:`act_one`,
+    which a subclass may write on plain Python floats: NumPy's per-call overhead (about
+    a microsecond per operation) is most of the cost of a small formula on one robot.
+    Python floats are IEEE doubles like float64, so the same operations in the same
+    order give the same numbers bit for bit (``tests/test_controller_paths.py`` checks
+    it against the batch path).
     """
 
     name: ClassVar[str] = ""
@@ -280,6 +346,8 @@ class BaselineController(Component):
     def __init__(self, context: ControllerContext) -> None:
         self.context = context
         self._limit = np.array(context.command_limit)
+        self.at: dict[str, int] = {n: s.start for n, s in context.layout.slices.items()}
+        """The index of each observation field's first entry, for :meth:`act_one`."""
 
     def memories(self) -> tuple[BatchMemory, ...]:
         """The per-env memories of this controller and its parts (none by default)."""
@@ -294,6 +362,18 @@ class BaselineController(Component):
         """Commands ``(n_envs, 2)`` [u_ref, omega_ref] before saturation; ``fresh`` marks
         the envs whose memory was just initialised (episode start)."""
         raise NotImplementedError
+
+    def act_one(self, row: list[float], fresh: bool) -> tuple[float, float]:
+        """:meth:`act` for one env: ``row`` is its observation as Python floats (index a
+        field with :attr:`at`), ``fresh`` whether its memory was just initialised;
+        returns ``(u_ref, omega_ref)`` before saturation.
+
+        An override must give :meth:`act`'s numbers on a batch of one bit for bit (the
+        same float operations in the same order) and write its memory only once it has
+        computed everything. This default runs :meth:`act` on the batch of one."""
+        with np.errstate(all="ignore"):
+            action = self.act(self.context.layout.split(np.array([row])), np.array([fresh]))
+        return float(action[0, 0]), float(action[0, 1])
 
     def predict(
         self,
@@ -316,7 +396,12 @@ class BaselineController(Component):
             ``(actions, state)``: float32 commands ``(n_envs, 2)`` (``(2,)`` for a single
             observation), saturated to ``command_limit``.
         """
+        row = single_row(observation, self.context.layout.size)
+        if row is not None:
+            return self._predict_one(row, observation.ndim == 1, episode_start), state
         obs, single = as_batch(observation, self.context.layout)
+        if len(obs) == 1:
+            return self._predict_one(obs[0].tolist(), single, episode_start), state
         starts = episode_starts(episode_start, len(obs))
         fresh = starts.copy()
         for memory in self.memories():
@@ -326,13 +411,28 @@ class BaselineController(Component):
         bad = ~np.all(np.isfinite(action), axis=-1)
         if np.any(bad):
             i = int(np.flatnonzero(bad)[0])
-            raise ValueError(
-                f"{type(self).__name__}.predict computed a non-finite command {action[i]} "
-                f"for env {i} from the observation {obs[i]}: the observation is outside "
-                f"what the controller's arithmetic can take (or its internal state "
-                f"diverged); check the observation or reset the episode")
+            raise non_finite_command(self, action[i], obs[i], i)
         action = np.clip(action, -self._limit, self._limit).astype(np.float32)
         return (action[0] if single else action), state
+
+    def _predict_one(self, row: list[float], single: bool,
+                     episode_start: ArrayLike | None) -> np.ndarray:
+        """:meth:`predict` for one env (its observation ``row``, finite floats)."""
+        start = episode_start_one(episode_start)
+        fresh = start
+        for memory in self.memories():
+            fresh = memory.sync_one(start) or fresh  # every memory syncs
+        try:
+            u, omega = self.act_one(row, fresh)
+        except (ZeroDivisionError, OverflowError):  # where NumPy gives inf or NaN
+            u, omega = BaselineController.act_one(self, row, fresh)
+        if not (math.isfinite(u) and math.isfinite(omega)):
+            raise non_finite_command(self, np.array([u, omega]), np.array(row), 0)
+        u_max, omega_max = self.context.command_limit
+        # np.clip on finite numbers; the float32 cast rounds as astype does
+        action = np.array([min(max(u, -u_max), u_max), min(max(omega, -omega_max), omega_max)],
+                          dtype=np.float32)
+        return action if single else action.reshape(1, 2)
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(dt={self.context.dt}, a={self.context.a})"

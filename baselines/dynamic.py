@@ -25,7 +25,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from .base import BaselineController, ControllerContext, Fields, positive_gain
+from .base import BaselineController, ControllerContext, Fields, Num, positive_gain
 from .kinematic import KinematicController
 from rowbot_env.simulation.model import THETA_PRESETS, resolve_theta
 
@@ -33,14 +33,21 @@ PAPER_THETA_HAT0: tuple[float, ...] = THETA_PRESETS["paper_initial_estimate"]
 """The paper's initial estimate theta_hat_0 = [1, 1, 0, 1, 0, 1] (sec. IV)."""
 
 
+def eq14(theta_hat: Sequence[Num], sigma_u: Num, sigma_omega: Num, u: Num, omega: Num
+         ) -> tuple[Num, Num]:
+    """``D_hat sigma + E theta_hat`` of eq. 14 on components: each a Python float (one
+    env) or a column of a batch; ``theta_hat`` its 6 entries."""
+    th = theta_hat
+    u_ref = th[0] * sigma_u - th[2] * omega * omega + th[3] * u
+    omega_ref = th[1] * sigma_omega + th[4] * u * omega + th[5] * omega
+    return u_ref, omega_ref
+
+
 def inverse_dynamics(theta_hat: np.ndarray, sigma: np.ndarray, nu: np.ndarray) -> np.ndarray:
     """``D_hat sigma + E theta_hat`` of eq. 14 for a batch: ``theta_hat`` ``(6,)`` or
     ``(n, 6)``, ``sigma`` and ``nu = [u, omega]`` ``(n, 2)``; returns ``(n, 2)``."""
     th = np.broadcast_to(theta_hat, (len(sigma), 6))
-    u, omega = nu[:, 0], nu[:, 1]
-    u_ref = th[:, 0] * sigma[:, 0] - th[:, 2] * omega * omega + th[:, 3] * u
-    omega_ref = th[:, 1] * sigma[:, 1] + th[:, 4] * u * omega + th[:, 5] * omega
-    return np.stack([u_ref, omega_ref], axis=-1)
+    return np.stack(eq14(list(th.T), sigma[:, 0], sigma[:, 1], nu[:, 0], nu[:, 1]), axis=-1)
 
 
 class DynamicController(BaselineController):
@@ -87,6 +94,7 @@ class DynamicController(BaselineController):
         self.kinematic = KinematicController(context, **self.with_part_defaults(kinematic_gains))
         self.K = np.array([positive_gain("k_1", k_1), positive_gain("k_2", k_2)])
         self.theta_hat = np.array(resolve_theta(theta_hat, name="theta_hat"))
+        self._gains: tuple[float, float] = (float(self.K[0]), float(self.K[1]))
 
     def command(self, fields: Fields, theta_hat: np.ndarray | None = None) -> np.ndarray:
         """Eq. 14 with ``theta_hat`` (``(6,)`` or ``(n_envs, 6)``, default the fixed one)."""
@@ -95,5 +103,19 @@ class DynamicController(BaselineController):
         sigma = nu_c_dot + self.K * (nu_c - nu)
         return inverse_dynamics(self.theta_hat if theta_hat is None else theta_hat, sigma, nu)
 
+    def command_one(self, row: list[float], theta_hat: Sequence[float] | None = None
+                    ) -> tuple[float, float]:
+        """:meth:`command` for one env's observation ``row`` (Python floats): the same
+        numbers bit for bit."""
+        u_c, omega_c, u_c_dot, omega_c_dot = self.kinematic.reference_one(row, derivative=True)
+        v = self.at["velocity"]
+        u, omega = row[v], row[v + 1]
+        k_1, k_2 = self._gains
+        return eq14(self.theta_hat.tolist() if theta_hat is None else theta_hat,
+                    u_c_dot + k_1 * (u_c - u), omega_c_dot + k_2 * (omega_c - omega), u, omega)
+
     def act(self, fields: Fields, fresh: np.ndarray) -> np.ndarray:
         return self.command(fields)
+
+    def act_one(self, row: list[float], fresh: bool) -> tuple[float, float]:
+        return self.command_one(row)

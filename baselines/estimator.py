@@ -60,6 +60,7 @@ from .base import (
     Component,
     ControllerContext,
     Fields,
+    Num,
     as_batch,
     controller_context,
     episode_starts,
@@ -122,6 +123,9 @@ class ParameterEstimator(Component):
             raise ValueError(f"theta_hat[0:2] = {self.theta_hat0[:2]} must be >= theta_min "
                              f"= {self.theta_min}")
         self._decay, self._input_gain = hold_gains(self.lam, self.context.dt)
+        self._dt_gamma: list[float] = (self.context.dt * self.gamma).tolist()
+        self._theta_min: tuple[float, float] = (float(self.theta_min[0]),
+                                                float(self.theta_min[1]))
         # filters F(.) of [u_ref, omega_ref, u, omega, -omega^2, u omega]; previous
         # samples of [u, omega, -omega^2, u omega]; the estimate
         self.memory = BatchMemory(filters=np.zeros(6), previous=np.zeros(4),
@@ -147,6 +151,39 @@ class ParameterEstimator(Component):
         phi_t = filtered_regressor(now, f[:, 2:], self.lam)  # eq. 27
         return f[:, 0:2].copy(), phi_t
 
+    def _step(self, filters: Sequence[Num], previous: Sequence[Num], now: Sequence[Num],
+              command: Sequence[Num], theta: Sequence[Num]
+              ) -> tuple[list[Num], list[Num]]:
+        """One control period of eqs. 27-34 on components (Python floats for one env,
+        columns for a batch): ``filters`` (6), ``previous`` and ``now`` samples of
+        :func:`nonlinear_signals` (4), the applied ``command`` (2) and ``theta`` (6).
+        Returns the new filters and theta_hat before the projection.
+
+        ``Phi^T`` of eq. 27 (:func:`filtered_regressor`) has three non-zero entries per
+        row; the sums over them are taken in the order ``np.einsum`` takes them on
+        x86-64 with AVX2 (rows (0, 2, 3) and (1, 5, 4)), the order of the einsum
+        formulation this replaces, so its numbers are unchanged.
+        """
+        decay, gain, x, p, q = self._decay, self._input_gain, filters, previous, now
+        # the filters' zero-order-hold step; the signals held at their period's mean
+        f = [decay * x[0] + gain * command[0], decay * x[1] + gain * command[1],
+             decay * x[2] + gain * (0.5 * (p[0] + q[0])),
+             decay * x[3] + gain * (0.5 * (p[1] + q[1])),
+             decay * x[4] + gain * (0.5 * (p[2] + q[2])),
+             decay * x[5] + gain * (0.5 * (p[3] + q[3]))]
+        lam = self.lam
+        p00, p02, p03 = now[0] - lam * f[2], f[4], f[2]  # Phi^T row 1 (eq. 27)
+        p11, p14, p15 = now[1] - lam * f[3], f[5], f[3]  # row 2
+        t = theta
+        error_0 = f[0] - (p00 * t[0] + p02 * t[2] + p03 * t[3])  # z - Phi^T theta_hat
+        error_1 = f[1] - (p11 * t[1] + p15 * t[5] + p14 * t[4])
+        eps_0 = error_0 / (1.0 + (p00 * p00 + p02 * p02 + p03 * p03))  # eqs. 29, 31
+        eps_1 = error_1 / (1.0 + (p11 * p11 + p15 * p15 + p14 * p14))
+        g = self._dt_gamma  # eq. 34, forward Euler: dt Gamma Phi eps
+        return f, [t[0] + g[0] * (p00 * eps_0), t[1] + g[1] * (p11 * eps_1),
+                   t[2] + g[2] * (p02 * eps_0), t[3] + g[3] * (p03 * eps_0),
+                   t[4] + g[4] * (p14 * eps_1), t[5] + g[5] * (p15 * eps_1)]
+
     def update(self, fields: Fields, fresh: np.ndarray) -> np.ndarray:
         """One control period: filter the last period's data and apply eq. 34.
 
@@ -158,19 +195,33 @@ class ParameterEstimator(Component):
         now = self._signals(fields)
         go = ~fresh
         if go.any():
-            held = np.concatenate(
-                [fields["last_command"][go], 0.5 * (mem["previous"][go] + now[go])], axis=-1)
-            mem["filters"][go] = self._decay * mem["filters"][go] + self._input_gain * held
+            filters, theta = self._step(list(mem["filters"].T), list(mem["previous"].T),
+                                        list(now.T), list(fields["last_command"].T),
+                                        list(mem["theta_hat"].T))
+            theta[0] = np.maximum(theta[0], self.theta_min[0])  # projection
+            theta[1] = np.maximum(theta[1], self.theta_min[1])
+            keep = fresh[:, None]
+            mem["filters"] = np.where(keep, mem["filters"], np.stack(filters, axis=-1))
+            mem["theta_hat"] = np.where(keep, mem["theta_hat"], np.stack(theta, axis=-1))
         mem["previous"][:] = now
-        if go.any():
-            z, phi_t = self.regressor()
-            error = z - np.einsum("nij,nj->ni", phi_t, mem["theta_hat"])
-            eps = error / (1.0 + np.einsum("nij,nij->ni", phi_t, phi_t))  # eqs. 29, 31
-            step = self.context.dt * self.gamma * np.einsum("nij,ni->nj", phi_t, eps)  # eq. 34
-            theta = mem["theta_hat"] + np.where(go[:, None], step, 0.0)
-            theta[:, :2] = np.maximum(theta[:, :2], self.theta_min)  # projection
-            mem["theta_hat"] = theta
         return mem["theta_hat"]
+
+    def update_one(self, u: float, omega: float, command: Sequence[float],
+                   fresh: bool) -> list[float]:
+        """:meth:`update` for a batch of one env, on Python floats: its measured ``u``,
+        ``omega`` and the applied ``command`` (obs ``last_command``); returns theta_hat
+        (6 floats). The same numbers as :meth:`update` bit for bit."""
+        mem = self.memory
+        now = [u, omega, -omega * omega, u * omega]  # nonlinear_signals
+        if fresh:
+            mem["previous"][0] = now
+            return mem["theta_hat"][0].tolist()
+        filters, theta = self._step(mem["filters"][0].tolist(), mem["previous"][0].tolist(),
+                                    now, command, mem["theta_hat"][0].tolist())
+        low_1, low_2 = self._theta_min
+        theta[0], theta[1] = max(theta[0], low_1), max(theta[1], low_2)  # projection
+        mem["filters"][0], mem["previous"][0], mem["theta_hat"][0] = filters, now, theta
+        return theta
 
     def observe(self, observation: ArrayLike,
                 episode_start: ArrayLike | None = None) -> np.ndarray:

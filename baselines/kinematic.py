@@ -15,7 +15,7 @@ from typing import Literal, overload
 
 import numpy as np
 
-from .base import BaselineController, ControllerContext, Fields, positive_gain
+from .base import BaselineController, ControllerContext, Fields, Num, positive_gain
 
 
 class KinematicController(BaselineController):
@@ -49,6 +49,35 @@ class KinematicController(BaselineController):
                              f"singular at a = 0), got a={context.a!r}")
         self.k = np.array([positive_gain("k_x", k_x), positive_gain("k_y", k_y)])
         self.l = np.array([positive_gain("l_x", l_x), positive_gain("l_y", l_y)])
+        self._k: tuple[float, float] = (float(self.k[0]), float(self.k[1]))
+        self._l: tuple[float, float] = (float(self.l[0]), float(self.l[1]))
+        k_over_l = self.k / self.l
+        self._k_over_l: tuple[float, float] = (float(k_over_l[0]), float(k_over_l[1]))
+
+    # The formulas, once, on components: each argument a Python float (one env,
+    # :meth:`reference_one`) or a column of the batch (:meth:`reference`); the same
+    # operations in the same order give the same numbers in both.
+    def _eq8(self, cos: Num, sin: Num, hd_x: Num, hd_y: Num, tanh_x: Num, tanh_y: Num
+             ) -> tuple[Num, Num, Num, Num]:
+        """``(u_c, omega_c, v_x, v_y)``: eq. 8 and ``v = hd_dot + L tanh(L^{-1} K h_tilde)``."""
+        l_x, l_y = self._l
+        v_x = hd_x + l_x * tanh_x
+        v_y = hd_y + l_y * tanh_y
+        return cos * v_x + sin * v_y, (-sin * v_x + cos * v_y) / self.context.a, v_x, v_y
+
+    def _eq8_rate(self, cos: Num, sin: Num, hd_x: Num, hd_y: Num, tanh_x: Num, tanh_y: Num,
+                  hdd_x: Num, hdd_y: Num, u: Num, omega: Num, u_c: Num, omega_c: Num
+                  ) -> tuple[Num, Num]:
+        """``d(nu_ref^c)/dt`` (see :meth:`reference`)."""
+        a = self.context.a
+        k_x, k_y = self._k
+        h_dot_x = u * cos - a * omega * sin
+        h_dot_y = u * sin + a * omega * cos
+        v_dot_x = hdd_x + k_x * (1.0 - tanh_x * tanh_x) * (hd_x - h_dot_x)
+        v_dot_y = hdd_y + k_y * (1.0 - tanh_y * tanh_y) * (hd_y - h_dot_y)
+        u_c_dot = a * omega * omega_c + cos * v_dot_x + sin * v_dot_y
+        omega_c_dot = (-omega * u_c - sin * v_dot_x + cos * v_dot_y) / a
+        return u_c_dot, omega_c_dot
 
     @overload
     def reference(self, fields: Fields, derivative: Literal[False] = False) -> np.ndarray: ...
@@ -75,23 +104,42 @@ class KinematicController(BaselineController):
         measured u, omega), so no numerical differentiation of nu_ref^c is needed: no
         differentiation noise, no filter lag, and nothing to reset between episodes.
         """
-        a = self.context.a
         cos, sin = fields["heading_cos_sin"].T
-        hd_dot = fields["reference_velocity_world"]
-        tanh = np.tanh(self.k / self.l * fields["position_error_world"])
-        v = hd_dot + self.l * tanh
-        u_c = cos * v[:, 0] + sin * v[:, 1]
-        omega_c = (-sin * v[:, 0] + cos * v[:, 1]) / a
+        hd_x, hd_y = fields["reference_velocity_world"].T
+        tanh_x, tanh_y = np.tanh(self.k / self.l * fields["position_error_world"]).T
+        u_c, omega_c, _, _ = self._eq8(cos, sin, hd_x, hd_y, tanh_x, tanh_y)
         nu_c = np.stack([u_c, omega_c], axis=-1)
         if not derivative:
             return nu_c
         u, omega = fields["velocity"].T
-        h_dot = np.stack([u * cos - a * omega * sin, u * sin + a * omega * cos], axis=-1)
-        v_dot = (fields["reference_acceleration_world"]
-                 + self.k * (1.0 - tanh * tanh) * (hd_dot - h_dot))
-        u_c_dot = a * omega * omega_c + cos * v_dot[:, 0] + sin * v_dot[:, 1]
-        omega_c_dot = (-omega * u_c - sin * v_dot[:, 0] + cos * v_dot[:, 1]) / a
-        return nu_c, np.stack([u_c_dot, omega_c_dot], axis=-1)
+        hdd_x, hdd_y = fields["reference_acceleration_world"].T
+        rate = self._eq8_rate(cos, sin, hd_x, hd_y, tanh_x, tanh_y, hdd_x, hdd_y, u, omega,
+                              u_c, omega_c)
+        return nu_c, np.stack(rate, axis=-1)
+
+    def reference_one(self, row: list[float], derivative: bool = False
+                      ) -> tuple[float, ...]:
+        """:meth:`reference` for one env's observation ``row`` (Python floats, indexed
+        by :attr:`at`): ``(u_c, omega_c)``, with ``derivative``
+        ``(u_c, omega_c, u_c_dot, omega_c_dot)``; the same numbers bit for bit."""
+        at = self.at
+        i, j, m = at["heading_cos_sin"], at["reference_velocity_world"], at["position_error_world"]
+        cos, sin, hd_x, hd_y = row[i], row[i + 1], row[j], row[j + 1]
+        k_over_l_x, k_over_l_y = self._k_over_l
+        # np.tanh, not math.tanh: NumPy's SIMD tanh rounds differently from libm's
+        tanh_x = float(np.tanh(k_over_l_x * row[m]))
+        tanh_y = float(np.tanh(k_over_l_y * row[m + 1]))
+        u_c, omega_c, _, _ = self._eq8(cos, sin, hd_x, hd_y, tanh_x, tanh_y)
+        if not derivative:
+            return u_c, omega_c
+        v, h = at["velocity"], at["reference_acceleration_world"]
+        rate = self._eq8_rate(cos, sin, hd_x, hd_y, tanh_x, tanh_y, row[h], row[h + 1],
+                              row[v], row[v + 1], u_c, omega_c)
+        return u_c, omega_c, *rate
 
     def act(self, fields: Fields, fresh: np.ndarray) -> np.ndarray:
         return self.reference(fields)
+
+    def act_one(self, row: list[float], fresh: bool) -> tuple[float, float]:
+        u_c, omega_c = self.reference_one(row)
+        return u_c, omega_c

@@ -88,6 +88,7 @@ from .base import (
     BatchMemory,
     ControllerContext,
     Fields,
+    Num,
     positive_gain,
 )
 from .dynamic import PAPER_THETA_HAT0
@@ -206,6 +207,10 @@ class MRACController(BaselineController):
         self._decay = decay
         self._input_gain = self.model_gain * (1.0 - decay) / self.model_pole
         self.memory = BatchMemory(model=np.zeros(2), k=self.k0, l=self.l0)
+        # per channel (u, omega), as Python floats, for act_one
+        self._channels = [tuple(float(v[c]) for v in (
+            self.gamma_k, self.gamma_l, self.k0, self.l0, self._decay, self._input_gain))
+            for c in range(2)]
 
     def memories(self) -> tuple[BatchMemory, ...]:
         return (self.memory,)
@@ -230,11 +235,35 @@ class MRACController(BaselineController):
         reference models. Usable on any plant (e.g. a linear one, in the tests)."""
         mem = self.memory
         mem["model"][fresh] = nu[fresh]
-        error = nu - mem["model"]  # e_u, e_omega (Table I); sgn(b) = sgn(d) = +1
-        dt = self.context.dt
-        mem["k"] = mem["k"] + dt * (self.gamma_k * error * nu - self.alpha * (mem["k"] - self.k0))
-        mem["l"] = mem["l"] + dt * (-self.gamma_l * error * nu_c
-                                    - self.beta * (mem["l"] - self.l0))
-        command = -mem["k"] * nu + mem["l"] * nu_c  # eq. 43
-        mem["model"] = self._decay * mem["model"] + self._input_gain * nu_c
+        command, mem["k"], mem["l"], mem["model"] = self._law(
+            (self.gamma_k, self.gamma_l, self.k0, self.l0, self._decay, self._input_gain),
+            mem["k"], mem["l"], mem["model"], nu, nu_c)
         return command
+
+    def _law(self, gains: Sequence[Num], k_gain: Num, l_gain: Num, model: Num, nu: Num,
+             nu_c: Num) -> tuple[Num, Num, Num, Num]:
+        """Table I + eq. 56 for one period, written once for both paths: every argument
+        a batch's ``(n_envs, 2)`` array (``gains`` of shape ``(2,)``) or one channel's
+        Python float. Returns ``(nu_ref, k, l, model)``, the gains and the reference
+        model advanced."""
+        gamma_k, gamma_l, k0, l0, decay, input_gain = gains
+        dt = self.context.dt
+        error = nu - model  # e_u, e_omega (Table I); sgn(b) = sgn(d) = +1
+        k_gain = k_gain + dt * (gamma_k * error * nu - self.alpha * (k_gain - k0))
+        l_gain = l_gain + dt * (-gamma_l * error * nu_c - self.beta * (l_gain - l0))
+        command = -k_gain * nu + l_gain * nu_c  # eq. 43
+        return command, k_gain, l_gain, decay * model + input_gain * nu_c
+
+    def act_one(self, row: list[float], fresh: bool) -> tuple[float, float]:
+        mem = self.memory
+        v = self.at["velocity"]
+        nu = row[v:v + 2]
+        nu_c = self.kinematic.reference_one(row)
+        model = nu if fresh else mem["model"][0].tolist()
+        k_gains, l_gains = mem["k"][0].tolist(), mem["l"][0].tolist()
+        out = [self._law(self._channels[c], k_gains[c], l_gains[c], model[c], nu[c], nu_c[c])
+               for c in range(2)]
+        mem["k"][0] = [out[0][1], out[1][1]]
+        mem["l"][0] = [out[0][2], out[1][2]]
+        mem["model"][0] = [out[0][3], out[1][3]]
+        return out[0][0], out[1][0]
