@@ -34,12 +34,16 @@ turning toward it.
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable
+
 import numpy as np
 
 from .base import (
     BaselineController,
     ControllerContext,
     Fields,
+    Num,
     non_negative_gain as _non_negative,
     positive_gain,
 )
@@ -84,6 +88,7 @@ class PurePursuitController(BaselineController):
         self.k_along = positive_gain("k_along", k_along)
         self.speed_lead = _non_negative("speed_lead", speed_lead)
         self.k_velocity = _non_negative("k_velocity", k_velocity)
+        self.preview = context.layout.preview_steps
 
     def path(self, fields: Fields) -> np.ndarray:
         """Reference polyline ``(n_envs, K + 1, 2)`` relative to h, body frame."""
@@ -113,18 +118,72 @@ class PurePursuitController(BaselineController):
         return np.where((dist[:, 0] >= radius)[:, None], points[:, 0], goal)
 
     def act(self, fields: Fields, fresh: np.ndarray) -> np.ndarray:
-        a = self.context.a
         vel, acc = fields["reference_velocity_world"], fields["reference_acceleration_world"]
         speed = np.hypot(*vel.T)
         speed_dot = np.sum(vel * acc, -1) / np.maximum(speed, 1e-9)
         pts = self.path(fields)
         goal = self.goal(pts, self.lookahead + self.lookahead_time * speed)
-        gx, gy = goal.T
-        kappa = 2.0 * gy / np.maximum(gx * gx + gy * gy + 2.0 * a * gx, 1e-9)
-        v_h = speed + self.speed_lead * speed_dot + self.k_along * pts[:, 0, 0]
-        scale = np.sqrt(1.0 + (a * kappa) ** 2)  # h's speed / the axle's on the arc
-        u = np.maximum(v_h, 0.0) / scale
+        u, omega = fields["velocity"].T
+        return np.stack(self._command(speed, speed_dot, pts[:, 0, 0], goal[:, 0], goal[:, 1],
+                                      u, omega, np.maximum, np.sqrt), axis=-1)
+
+    def _command(self, speed: Num, speed_dot: Num, ahead: Num, gx: Num, gy: Num, u: Num,
+                 omega: Num, maximum: Callable[[Num, float], Num],
+                 sqrt: Callable[[Num], Num]) -> tuple[Num, Num]:
+        """The commands from the goal point ``(gx, gy)`` (body frame) on components: a
+        batch's columns with ``np.maximum`` and ``np.sqrt``, or one env's floats with
+        :func:`maximum` and ``math.sqrt`` (both correctly rounded)."""
+        a = self.context.a
+        kappa = 2.0 * gy / maximum(gx * gx + gy * gy + 2.0 * a * gx, 1e-9)
+        v_h = speed + self.speed_lead * speed_dot + self.k_along * ahead
+        a_kappa = a * kappa
+        # h's speed / the axle's on the arc; a * a, not a ** 2: pow(a, 2) of the C library
+        # can round differently from the product NumPy's ** 2 computes
+        scale = sqrt(1.0 + a_kappa * a_kappa)
+        u_cmd = maximum(v_h, 0.0) / scale
         # Turn at least as if moving at the reference speed (a robot that waits for the
         # reference, u = 0, still turns toward it).
-        nu = np.stack([u, np.maximum(u, speed / scale) * kappa], axis=-1)
-        return nu + self.k_velocity * (nu - fields["velocity"])
+        omega_cmd = maximum(u_cmd, speed / scale) * kappa
+        return (u_cmd + self.k_velocity * (u_cmd - u),
+                omega_cmd + self.k_velocity * (omega_cmd - omega))
+
+    def act_one(self, row: list[float], fresh: bool) -> tuple[float, float]:
+        at = self.at
+        i, j, m = at["reference_velocity_world"], at["reference_acceleration_world"], \
+            at["heading_cos_sin"]
+        vx, vy, ax, ay, cos, sin = row[i], row[i + 1], row[j], row[j + 1], row[m], row[m + 1]
+        speed = float(np.hypot(vx, vy))  # np.hypot: math.hypot rounds differently
+        speed_dot = (vx * ax + vy * ay) / maximum(speed, 1e-9)
+        e = at["position_error_world"]
+        ex, ey = row[e], row[e + 1]
+        p = at["preview_body"]
+        xs = [cos * ex + sin * ey, *row[p:p + 2 * self.preview:2]]
+        ys = [-sin * ex + cos * ey, *row[p + 1:p + 2 * self.preview:2]]
+        radius = self.lookahead + self.lookahead_time * speed
+        # goal(): the first segment that leaves the circle, else the last point; h_d(t)
+        # itself when it lies outside
+        dist = [float(np.hypot(xs[0], ys[0]))]
+        gx, gy = xs[-1], ys[-1]
+        if dist[0] >= radius:
+            gx, gy = xs[0], ys[0]
+        else:
+            for k in range(1, len(xs)):
+                dist.append(float(np.hypot(xs[k], ys[k])))
+                if dist[k - 1] < radius and dist[k] >= radius:
+                    x0, y0, dx, dy = xs[k - 1], ys[k - 1], xs[k] - xs[k - 1], ys[k] - ys[k - 1]
+                    qa = maximum(dx * dx + dy * dy, 1e-12)
+                    qb = x0 * dx + y0 * dy
+                    qc = x0 * x0 + y0 * y0 - radius * radius
+                    f = (-qb + math.sqrt(maximum(qb * qb - qa * qc, 0.0))) / qa
+                    f = min(maximum(f, 0.0), 1.0)
+                    gx, gy = x0 + f * dx, y0 + f * dy
+                    break
+        v = at["velocity"]
+        return self._command(speed, speed_dot, xs[0], gx, gy, row[v], row[v + 1], maximum,
+                             math.sqrt)
+
+
+def maximum(x: float, y: float) -> float:
+    """``np.maximum`` on two floats: NaN propagates, and of two equal numbers (+0 and -0)
+    the second is returned, as NumPy does."""
+    return x if x > y or x != x else y

@@ -12,8 +12,9 @@ Measures, in one process:
     (CartPole's only mode); and ours in ``SAME_STEP`` mode (the one SB3 needs) against
     the same CartPole run; the headline rows draw a different random theta per robot at every
     reset (``theta_spread=0.3``), beside a fixed-theta row;
-(c) each paper baseline's ``predict`` on a batch of 1024 observations (if the
-    ``rowbot_baselines`` package is importable);
+(c) each paper baseline's (and pure pursuit's) ``predict`` on a batch of 1024
+    observations and on one observation (if the ``rowbot_baselines`` package is
+    importable);
 (d) Stable-Baselines3 PPO training steps/s on our task (native vector env through
     :class:`rowbot_agents.sb3_vec.SB3VecEnv` and ``VecMonitor``, without and with the per-env
     info dicts PPO does not read) against the same PPO settings on ``Pendulum-v1``
@@ -60,7 +61,7 @@ from .outputs import writable_dir
 ENV_ID = rowbot_env.FIGURE_EIGHT_ID
 REFERENCE_ID = "CartPole-v1"
 PPO_REFERENCE_ID = "Pendulum-v1"
-BASELINE_NAMES = ("kinematic", "dynamic", "adaptive_dynamic", "mrac")
+BASELINE_NAMES = ("kinematic", "dynamic", "adaptive_dynamic", "mrac", "pure_pursuit")
 TARGETS = {
     "single": ("<= 2x CartPole's step time", lambda r: r <= 2.0),
     "vector_cartpole": (">= 0.3x CartPole vector", lambda r: r >= 0.3),
@@ -309,32 +310,34 @@ def best_step_rates(runners: Sequence[DrivenRunner], repeats: int) -> list[float
     return best
 
 
-def field_run_cpu_s(seed: int) -> tuple[float, int]:
+def field_run_cpu_s(seed: int) -> tuple[float, int, float]:
     """CPU seconds of one whole default-field run of the single row-crop env driven by
-    :data:`FIELD_CONTROLLER` (the controller included), after a warm-up run; and its
-    steps."""
+    :data:`FIELD_CONTROLLER` (the controller included), after a warm-up run; its steps;
+    and the CPU seconds of that run spent in the controller's ``predict``."""
     from rowbot_baselines import make
 
     env = gym.make(ROW_CROP_ID)
     controller = make(FIELD_CONTROLLER, env)
 
-    def run() -> int:
+    def run() -> tuple[int, float]:
         obs, _ = env.reset(seed=seed)
         controller.reset()
-        steps, done = 0, False
+        steps, done, in_controller = 0, False, 0.0
         while not done:
+            before = time.process_time()
             action, _ = controller.predict(obs, episode_start=np.array([steps == 0]))
+            in_controller += time.process_time() - before
             obs, _, terminated, truncated, _ = env.step(action)
             steps += 1
             done = terminated or truncated
-        return steps
+        return steps, in_controller
 
     run()
     start = time.process_time()
-    steps = run()
+    steps, in_controller = run()
     spent = time.process_time() - start
     env.close()
-    return spent, steps
+    return spent, steps, in_controller
 
 
 def bench_row_crop(s: BenchSettings) -> list[Row]:
@@ -372,10 +375,12 @@ def bench_row_crop(s: BenchSettings) -> list[Row]:
                     notes={"us_per_step": 1e6 / rates[0],
                            "reference_us_per_step": 1e6 / rates[1]}))
     if not s.quick:
-        cpu, field_steps = field_run_cpu_s(s.seed)
+        cpu, field_steps, in_controller = field_run_cpu_s(s.seed)
         rows.append(Row("rowcrop", f"one default-field run, single env + {FIELD_CONTROLLER}"
                         f" ({field_steps} steps)", 1, cpu, unit="s CPU",
-                        target="rowcrop_field"))
+                        target="rowcrop_field",
+                        notes={"controller_s_cpu": in_controller,
+                               "controller_share": in_controller / cpu}))
     return rows
 
 
@@ -405,10 +410,21 @@ def bench_baselines(s: BenchSettings) -> tuple[list[Row], list[str]]:
                 controller.predict(obs, episode_start=not_start, deterministic=True)
             return float(s.predict_calls * len(obs))
 
-        rate = best_rates([run], s.repeats)[0]
+        alone = rowbot_baselines.make(name, venv)  # one observation: the float path
+        alone.predict(obs[0], episode_start=True)
+        calls = 20 * s.predict_calls
+
+        def run_one(controller: Any = alone) -> float:
+            for _ in range(calls):
+                controller.predict(obs[0], episode_start=False, deterministic=True)
+            return float(calls)
+
+        rate, rate_one = best_rates([run, run_one], s.repeats)
         rows.append(Row("baselines", f"{name}.predict", s.predict_batch, rate,
                         unit="observations/s",
                         notes={"us_per_call": 1e6 * len(obs) / rate}))
+        rows.append(Row("baselines", f"{name}.predict, one observation", 1, rate_one,
+                        unit="calls/s", notes={"us_per_call": 1e6 / rate_one}))
     venv.close()
     return rows, missing
 
@@ -542,6 +558,12 @@ def markdown(rows: Sequence[Row], missing: Sequence[str], info: dict[str, Any],
     if single:
         lines.append(f"Single env: {single.notes['us_per_step']:.1f} us per step, CartPole "
                      f"{single.notes['reference_us_per_step']:.1f} us.")
+    field_run = next((r for r in rows if r.target == "rowcrop_field"), None)
+    if field_run:
+        lines.append(f"Default-field run: {field_run.ours:.3f} s CPU, of which "
+                     f"{field_run.notes['controller_s_cpu']:.3f} s "
+                     f"({100 * field_run.notes['controller_share']:.0f} %) in the "
+                     f"controller's predict.")
     imp = next((r for r in rows if r.section == "import"), None)
     if imp:
         n = imp.notes

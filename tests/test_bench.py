@@ -34,6 +34,9 @@ def test_quick_bench_writes_table_and_json(tmp_path, capsys):
     # the baselines are measured when they exist, and said missing otherwise
     names = {r["name"] for r in payload["rows"] if r["section"] == "baselines"}
     assert len(names) + len(payload["missing"]) >= 1
+    for name in ("kinematic", "dynamic", "adaptive_dynamic", "mrac", "pure_pursuit"):
+        one = f"{name}.predict, one observation"  # the float path, beside the batch
+        assert one in names and f"{name}.predict" in names, sorted(names)
     print(table)  # the numbers, for the log
 
 

@@ -77,7 +77,7 @@ def test_one_env_path_equals_the_batch_path_on_the_figure_eight(name):
              start_position_std=0.2, start_heading_std=0.5)
 
 
-@pytest.mark.parametrize("name", ["kinematic", "adaptive_dynamic", "mrac"])
+@pytest.mark.parametrize("name", ["kinematic", "adaptive_dynamic", "mrac", "pure_pursuit"])
 def test_one_env_path_equals_the_batch_path_on_the_row_crop(name):
     run_both(name, ROW_CROP_ID, [0, 3], steps=200, restart=90)
 
