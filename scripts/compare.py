@@ -207,13 +207,14 @@ class TaskPlan:
     env_kwargs: Mapping[str, Any] = field(default_factory=dict)
 
 
-ROWCROP_SEEDS = (0, 1)
-"""Seeds of the row-crop task in the default study. One run drives the whole default
-field (4 rows of 10 m, a 111.3 s route, 2226 steps), 1-2 s of CPU with the adaptive
-dynamic controller on this session's AMD EPYC (``rowbot-bench``; about half of it the
-controller's own code) against about 0.15 s for a figure-eight run: 2 seeds keep the
-default study near 2 minutes (README, "The comparison study"). The field stays the
-default one, since the bars are about it."""
+ROWCROP_SEEDS = DEFAULT_SEEDS
+"""Seeds of the row-crop task in the default study: the figure eight's ten. One run
+drives the whole default field (4 rows of 10 m, a 111.3 s route, 2226 steps); the
+baselines' one-env path on plain floats (``rowbot_baselines.base.BaselineController.act_one``)
+took the adaptive dynamic controller's share of it from about half to about a tenth
+(``rowbot-bench``, "one default-field run"), which let the study go from 2 seeds to 10
+(README, "The comparison study", gives its time). The field stays the default one,
+since the bars are about it."""
 QUICK_FIELD = {"n_rows": 2, "length": 2.0}
 """The row-crop field of ``--quick``: 2 rows of 2 m (a 22.8 s route), driven to its end."""
 STUDY_PLANS: dict[str, TaskPlan] = {
