@@ -636,20 +636,44 @@ def test_the_compiled_task_gives_the_numbers_of_the_numpy_task_it_replaced():
 
 
 @pytest.mark.parametrize("used", [0, 1, 17, 63, 64, 65, 130])
-def test_step_noise_in_blocks_is_the_step_by_step_stream_and_rewinds(used):
-    """StepNoise draws 64 steps at a time; the numbers are those of drawing step by step
-    (standard_normal(4), random(), standard_normal(3)), and after ``release`` the
-    generator is where the step-by-step draws would have left it."""
-    from rowbot_env.tasks.row_crop.realities import StepNoise
+def test_step_noise_is_the_step_by_step_stream_and_leaves_the_generator_there(used):
+    """The per-step random numbers are drawn, when the step runs, from the robot's own
+    generator in the order of a step-by-step draw (standard_normal(4), random(),
+    standard_normal(3)), after the episode's start, weeds and GNSS error; after ``used``
+    steps the generator is where those draws leave it."""
+    from rowbot_env.tasks.row_crop.row_crop_kernels import draw_noise
 
-    noise = StepNoise(2)
-    rngs = [np.random.default_rng(11), np.random.default_rng(12)]
+    venv = gym.make_vec(ROW_CROP_ID, num_envs=2, vectorization_mode="vector_entry_point",
+                        field=TINY, autoreset_mode=AutoresetMode.DISABLED, max_error=50.0)
+    u = venv.unwrapped
+    venv.reset(seed=[11, 12])
     reference = np.random.default_rng(12)
+    reference.standard_normal(3)  # the start
+    field = u.route.field
+    counts = reference.poisson(u.rowcrop._weed_mean, field.n_rows)  # the weeds
+    reference.uniform(0.0, field.length, counts.sum())
+    reference.uniform(-0.05, 0.05, counts.sum())
+    reference.standard_normal(3)  # the stationary GNSS error
+    assert u.rowcrop.nozzles.total[1] == counts.sum()
     for _ in range(used):
-        rows = noise.take(np.array([1]), rngs)
+        venv.step(np.zeros((2, 2)))
         want = [*reference.standard_normal(4), reference.random(),
                 *reference.standard_normal(3)]
-        np.testing.assert_array_equal(rows[0], want)
-    noise.release(np.array([1]), [rngs[1]])
-    assert rngs[1].random() == reference.random()
-    assert rngs[0].random() == np.random.default_rng(11).random()  # robot 0 untouched
+        np.testing.assert_array_equal(u.rowcrop.noise[1], want)
+    assert u.np_random[1].random() == reference.random()
+    # the compiled draw itself, on a generator of its own
+    import numba
+    from numba.typed import List
+
+    @numba.njit
+    def one_step(rngs, row):
+        draw_noise(rngs[0], row)
+
+    rng, again = np.random.default_rng(used), np.random.default_rng(used)
+    natives = List()
+    natives.append(rng)
+    row = np.empty(8)
+    one_step(natives, row)
+    np.testing.assert_array_equal(row, [*again.standard_normal(4), again.random(),
+                                        *again.standard_normal(3)])
+    assert rng.random() == again.random()

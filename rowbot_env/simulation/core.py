@@ -552,8 +552,9 @@ class BatchCore(TrackingCore):
         """``(state, command, steps, moving)`` a compiled step starts from: the robots of
         ``reset = (index, starts)`` at their starts at step 0, not moving; the others
         moving to step + 1 under ``command`` ``(2, N)``."""
-        block = np.ascontiguousarray(np.broadcast_to(command, (2, self.num_envs)),
-                                     dtype=np.float64)
+        # a new, writable C block (a read-only view would be a second compiled variant)
+        block = np.array(np.broadcast_to(command, (2, self.num_envs)), dtype=np.float64,
+                         order="C")
         steps: np.ndarray = self.steps + 1
         state, moving = self._state_block, self._moving_all
         if reset is not None:

@@ -231,129 +231,59 @@ INFO_KEYS = ("weeds_total", "weeds_passed", "weeds_treated", "weeds_missed",
              "crop_damage", "row", "lateral_error", "spraying", "mass_kg")
 
 
-class StepNoise:
-    """The per-step random numbers of N robots (:data:`rowbot_env.tasks.row_crop.row_crop_kernels.NOISE_WIDTH`
-    a step: drift, slip, bump, GNSS), drawn from each robot's own generator in blocks of
-    ``block_steps`` steps, for every robot that needs a block in one compiled call
-    (:func:`rowbot_env.tasks.row_crop.row_crop_kernels.fill_noise`) instead of three NumPy calls per robot
-    and step.
-
-    A block holds exactly the numbers a step-by-step draw would take, in its order. When
-    an episode ends before its block is used up, :meth:`release` rewinds the generator to
-    where the step-by-step draw would have left it (the state saved before the block,
-    then the used steps drawn again), so the next episode's start, plant and weeds are
-    the same numbers as without blocks. A generator replaced meanwhile
-    (``reset(seed=...)``) is simply dropped.
-
-    The compiled call reads the generators from a ``numba.typed.List`` (putting a
-    generator into it costs about 0.1 ms, once per seeding); it is rebuilt after
-    unpickling."""
-
-    def __init__(self, num_robots: int, block_steps: int = 64) -> None:
-        from rowbot_env.tasks.row_crop.row_crop_kernels import NOISE_WIDTH
-
-        self.block_steps = int(block_steps)
-        self.values = np.zeros((num_robots, self.block_steps, NOISE_WIDTH))
-        self.used = np.full(num_robots, self.block_steps, dtype=np.int64)
-        self.owners: list[np.random.Generator | None] = [None] * num_robots
-        self._saved: list[Any] = [None] * num_robots
-        self._natives: Any = None  # numba.typed.List of the generators, by robot
-        self._native_owners: list[np.random.Generator | None] = [None] * num_robots
-
-    def __getstate__(self) -> dict[str, Any]:
-        state = self.__dict__.copy()
-        state["_natives"] = None  # native handles do not pickle; rebuilt on first use
-        state["_native_owners"] = [None] * len(self.owners)
-        return state
-
-    def _native(self, index: np.ndarray, rngs: Sequence[np.random.Generator | None]) -> Any:
-        """The typed list holding the generators of robots ``index`` at their slots."""
-        if self._natives is None:
-            from numba.typed import List
-
-            self._natives = List()
-            placeholder = np.random.default_rng(0)  # for robots without one yet
-            for rng in rngs:
-                self._natives.append(placeholder if rng is None else rng)
-            self._natives[0] = self._natives[0]  # compiles the item assignment here, once
-            self._native_owners = list(rngs)
-        for i in index:
-            if self._native_owners[i] is not rngs[i]:
-                self._natives[i] = rngs[i]
-                self._native_owners[i] = rngs[i]
-        return self._natives
-
-    def take(self, index: np.ndarray, rngs: Sequence[np.random.Generator | None]) -> np.ndarray:
-        """One step's numbers ``(len(index), NOISE_WIDTH)`` of robots ``index`` (``rngs``:
-        every robot's generator, by robot)."""
-        from rowbot_env.tasks.row_crop.row_crop_kernels import fill_noise
-
-        used = self.used[index]
-        refill = index[used >= self.block_steps]
-        if len(refill):
-            for i in refill:
-                rng = rngs[i]
-                assert rng is not None, "a robot draws noise before its first reset"
-                self._saved[i] = rng.bit_generator.state
-                self.owners[i] = rng
-            fill_noise(self._native(refill, rngs), refill,
-                       np.full(len(refill), self.block_steps, dtype=np.int64), self.values)
-            used[used >= self.block_steps] = 0
-        rows = self.values.reshape(-1, self.values.shape[2])[index * self.block_steps + used]
-        self.used[index] = used + 1
-        return rows
-
-    def release(self, index: np.ndarray, rngs: Sequence[np.random.Generator]) -> None:
-        """Robots ``index`` end their episode before their next draw from ``rngs`` (the
-        generators of those robots, in order): each generator is put where a
-        step-by-step draw would have left it."""
-        from rowbot_env.tasks.row_crop.row_crop_kernels import fill_noise
-
-        rewind = [j for j, (i, rng) in enumerate(zip(index, rngs))
-                  if self.used[i] < self.block_steps and self.owners[i] is rng]
-        if rewind:
-            robots = np.asarray(index, dtype=np.intp)[rewind]
-            for i in robots:
-                self.owners[i].bit_generator.state = self._saved[i]
-            scratch = np.empty((len(self.used), 1, self.values.shape[2]))
-            fill_noise(self._native(robots, self.owners), robots, self.used[robots], scratch)
-        for i in index:
-            self.used[i] = self.block_steps
-            self.owners[i] = None
-            self._saved[i] = None
-
-
 class RowCropState:
-    """The task's state of N robots; see the module docstring. The per-step work runs
-    compiled (:mod:`rowbot_env.tasks.row_crop.row_crop_kernels`), for all robots in a few calls.
+    """The task's state of N robots; see the module docstring. Its work runs compiled
+    (:mod:`rowbot_env.tasks.row_crop.row_crop_kernels`): a step of every robot is one
+    call (:meth:`step`), the start of some robots' episodes two (:meth:`reset`).
+
+    The random numbers come from the robots' own generators, read by the compiled calls
+    from a ``numba.typed.List`` (:meth:`generators`; putting a generator into it costs
+    about 0.1 ms, once per seeding; rebuilt after unpickling): per robot, at the start
+    of an episode the weeds and the stationary GNSS error, then at every step the
+    :data:`rowbot_env.tasks.row_crop.row_crop_kernels.NOISE_WIDTH` numbers of the drift,
+    slip, bump and GNSS, drawn when the step runs (so an episode that ends leaves the
+    generator where the step-by-step draws leave it).
 
     Arguments:
         spec: the checked keywords, field and route.
         num_robots: N.
         dt: control period [s].
         a: wheel axle to h [m].
+        max_error: tracking error [m] past which an episode terminates.
+        obs_size: length of the observation (the tracking layout and the two row-crop
+            fields).
     """
 
-    def __init__(self, spec: RowCropSpec, num_robots: int, dt: float, a: float) -> None:
+    def __init__(self, spec: RowCropSpec, num_robots: int, dt: float, a: float,
+                 max_error: float, obs_size: int) -> None:
+        from rowbot_env.tasks.row_crop.row_crop_kernels import (
+            NOISE_WIDTH,
+            TASK_CONSTANTS,
+            TASK_INFO_ROWS,
+        )
+
         self.spec, self.n, self.dt = spec, int(num_robots), float(dt)
         n = self.n
         field = spec.field
+        self.obs_size = int(obs_size)
         self.nozzles = NozzleArray([_no_weeds()] * n, spec.nozzle_width, field)
-        mean = spec.weed_density * field.length * spec.weed_band_width * field.n_rows
+        self._weed_mean = spec.weed_density * field.length * spec.weed_band_width  # a row's
+        mean = self._weed_mean * field.n_rows
         self.nozzles.reserve(int(mean + 6.0 * math.sqrt(mean) + 8))  # rarely widened
         self.damage = CropDamage(field, n, spec.track_width, a, spec.crop_half_width)
         self.damage.reset_rows(np.arange(n), np.zeros((n, 2)), np.zeros(n))
-        self.noise = StepNoise(n)
+        self.noise = np.zeros((n, NOISE_WIDTH))  # the last step's random numbers
         self.base_theta = np.tile([1.0, 0.4, 0.2, 1.1, 0.2, 0.9], (n, 1))
         self.base_delta = np.zeros((n, 5))  # the episode's own delta (configured or drawn)
         self.drift = np.zeros((n, 3))  # OU states: delta_u, delta_omega, lateral slip
         self.gnss = np.zeros((n, 3))  # Gauss-Markov errors: x, y [m], psi [rad]
         self.prev_pose = np.zeros((n, 3))  # h, psi at the last step
-        self.info = {k: np.zeros(n) for k in INFO_KEYS}
-        self.info["is_success"] = np.zeros(n, dtype=bool)  # set by the environment's step
         self.duration_s = spec.route.duration_s
-        self._noise_rows = np.zeros((0, 8))  # this step's, for the GNSS after the step
-        self._noise_index = np.zeros(0, dtype=np.intp)
+        # the last step's outputs beside the core's (the observation, the task's info)
+        self.obs = np.zeros((n, self.obs_size), dtype=np.float32)
+        self.task_info = np.zeros((TASK_INFO_ROWS, n))
+        self.success = np.zeros(n, dtype=bool)
+        self._info_rows = np.zeros((4, n))
         # the compiled kernels' constant inputs
         self._geo = self.nozzles.geometry
         self._offsets = np.asarray(field.offsets, dtype=np.float64)
@@ -370,138 +300,151 @@ class RowCropState:
             spec.slip_std, 1.0 - math.exp(-spec.bump_rate_hz * dt), spec.bump_u_std,
             spec.bump_omega_std, 1.0 if spec.slope_rad else 0.0, down[0], down[1]])
         self._scale = _scale_line(float(spec.mass_full_kg))
-        decay = math.exp(-dt / spec.gnss_time_s)
-        self._gnss = (decay, math.sqrt(1.0 - decay * decay),
-                      np.array([spec.gnss_position_std, spec.gnss_position_std,
-                                spec.gnss_heading_std]))
+        gnss_decay = math.exp(-dt / spec.gnss_time_s)
+        self._gnss_std = np.array([spec.gnss_position_std, spec.gnss_position_std,
+                                   spec.gnss_heading_std])
         self._mass_params = np.array([spec.mass_full_kg, spec.tank_kg, self.duration_s])
-        self._step_treated = np.zeros(n, dtype=np.int64)
-        self._step_damage = np.zeros(n, dtype=np.int64)
-        self._outside = np.zeros(n, dtype=np.bool_)
-        self._info_rows = np.zeros((4, n))
+        constants = {
+            "length": field.length, "half_width": self.nozzles.width / 2.0,
+            "half_track": self.damage.track_width / 2.0,
+            "crop_half_width": self.damage.row_half_width, "headland": field.headland,
+            "side_margin": spec.field_margin, "gnss_decay": gnss_decay,
+            "gnss_spread": math.sqrt(1.0 - gnss_decay * gnss_decay),
+            "reward_weed_weight": spec.reward_weed_weight,
+            "reward_damage_weight": spec.reward_damage_weight, "max_error": max_error,
+            "duration_s": self.duration_s, "dt": self.dt}
+        self._constants = np.array([float(constants[k]) for k in TASK_CONSTANTS])
+        self._natives: Any = None  # numba.typed.List of the generators, by robot
+        self._native_owners: list[np.random.Generator | None] = [None] * n
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["_natives"] = None  # native handles do not pickle; rebuilt on first use
+        state["_native_owners"] = [None] * self.n
+        return state
+
+    # --------------------------------------------------------------- generators
+    def generators(self, rngs: Sequence[np.random.Generator | None],
+                   index: Any = None) -> Any:
+        """The typed list the compiled calls draw from: robot i's slot holds ``rngs[i]``
+        (every robot's generator, by robot). The slots of robots ``index`` are checked
+        against ``rngs`` (a robot's generator is replaced only when it starts an
+        episode, e.g. by ``reset(seed=...)``); all of them when the list is built."""
+        if self._natives is None:
+            from numba.typed import List
+
+            natives = List()
+            placeholder = np.random.default_rng(0)  # for robots without one yet
+            for rng in rngs:
+                natives.append(placeholder if rng is None else rng)
+            natives[0] = natives[0]  # compiles the item assignment here, once
+            self._natives = natives
+            self._native_owners = list(rngs)
+            return natives
+        if index is not None:
+            owners, natives = self._native_owners, self._natives
+            for i in index:
+                if owners[i] is not rngs[i]:
+                    natives[i] = rngs[i]
+                    owners[i] = rngs[i]
+        return self._natives
 
     # ------------------------------------------------------------------ episodes
-    def release(self, index: np.ndarray, rngs: list[np.random.Generator]) -> None:
-        """Robots ``index`` are about to start an episode with draws from ``rngs``
-        (:meth:`StepNoise.release`)."""
-        self.noise.release(np.asarray(index, dtype=np.intp), rngs)
+    def reset(self, index: np.ndarray, rngs: Sequence[np.random.Generator | None],
+              starts: np.ndarray, columns: np.ndarray) -> None:
+        """Start robots ``index`` (start states ``starts`` ``(k, 5)``; ``columns`` the
+        plant's ``(13, N)`` parameter block, holding the episode's theta and delta) with
+        new weeds and the stationary GNSS error from their generators (``rngs``: every
+        robot's, by robot), nothing treated or damaged, realities at rest
+        (:func:`rowbot_env.tasks.row_crop.row_crop_kernels.reset_robots`)."""
+        from rowbot_env.tasks.row_crop.row_crop_kernels import draw_weed_counts, reset_robots
 
-    def reset(self, index: np.ndarray, rngs: list[np.random.Generator], state: np.ndarray,
-              theta: np.ndarray, delta: np.ndarray) -> None:
-        """Start robots ``index`` (true states ``(k, 5)``, the episode's theta ``(k, 6)``
-        and delta ``(k, 5)``): new weeds from their generators, nothing treated or
-        damaged, realities at rest."""
-        spec, field = self.spec, self.spec.field
-        index = np.asarray(index, dtype=np.intp)
-        # per robot, from its generator in this order: the weeds as scatter_weeds draws
-        # them (a Poisson count per row, along, lateral), then the stationary GNSS error
-        mean = spec.weed_density * field.length * spec.weed_band_width
-        half_band = spec.weed_band_width / 2.0
-        counts = np.empty((len(index), field.n_rows), dtype=np.int64)
-        along, lateral = [], []
-        gnss = np.empty((len(index), 3))
-        for j, rng in enumerate(rngs):
-            counts[j] = rng.poisson(mean, field.n_rows)
-            m = int(counts[j].sum())
-            along.append(rng.uniform(0.0, field.length, m))
-            lateral.append(rng.uniform(-half_band, half_band, m))
-            rng.standard_normal(out=gnss[j])
-        self.nozzles.set_drawn_weeds(index, counts, np.concatenate([np.zeros(0), *along]),
-                                     np.concatenate([np.zeros(0), *lateral]))
-        self.gnss[index] = gnss * self._gnss[2]
-        self.base_theta[index] = theta
-        self.base_delta[index] = delta
-        self.drift[index] = 0.0
-        self.prev_pose[index] = state[:, :3]
-        self.damage.reset_rows(index, state[:, :2], state[:, 2])
+        index = np.asarray(index, dtype=np.intp).reshape(-1)
+        natives = self.generators(rngs, index)
+        spec, nozzles, damage = self.spec, self.nozzles, self.damage
+        counts = np.empty((len(index), spec.field.n_rows), dtype=np.int64)
+        draw_weed_counts(natives, index, self._weed_mean, counts)
+        if len(index):
+            nozzles.reserve(int(counts.sum(axis=1).max()))
+        assert damage._prev is not None and damage._inside is not None
+        reset_robots(natives, index, counts,
+                     np.ascontiguousarray(starts, dtype=np.float64).reshape(-1, 5),
+                     columns, spec.field.length, spec.weed_band_width / 2.0, self._geo,
+                     self._offsets, nozzles.xy, nozzles.row, nozzles.along, nozzles.valid,
+                     nozzles.passed, nozzles.treated, nozzles.row_start,
+                     nozzles.max_lateral, nozzles.tally, nozzles.total, self.gnss,
+                     self._gnss_std, self.base_theta, self.base_delta, self.drift,
+                     self.prev_pose, damage._prev, damage._inside, damage.events, damage.a,
+                     damage.track_width / 2.0, damage.row_half_width)
+
+    def observe(self, index: np.ndarray, state: np.ndarray, command: np.ndarray,
+                diverged: np.ndarray, table: np.ndarray, steps: np.ndarray,
+                safe: float) -> None:
+        """After :meth:`reset` outside a step: the observation, the info and
+        ``is_success`` (False) of robots ``index`` written into copies of the last
+        step's (which may have been handed out), from the true states ``(5, N)``,
+        commands ``(2, N)`` and the reference rows ``table[steps]``
+        (:func:`rowbot_env.tasks.row_crop.row_crop_kernels.reset_outputs`)."""
+        from rowbot_env.tasks.row_crop.row_crop_kernels import reset_outputs
+
+        self.obs, self.task_info, self.success = (
+            self.obs.copy(), self.task_info.copy(), self.success.copy())
+        reset_outputs(np.asarray(index, dtype=np.intp).reshape(-1), state, command, diverged,
+                      self.gnss, table, steps, safe, self._geo, self._offsets, self._edges,
+                      self.spec.field.length, self.dt, self._mass_params, self.obs,
+                      self._info_rows, self.nozzles.total, self.nozzles.tally,
+                      self.damage.events, self.task_info, self.success)
 
     # --------------------------------------------------------------------- steps
-    def take_noise(self, index: np.ndarray,
-                   rngs: Sequence[np.random.Generator | None]) -> np.ndarray:
-        """This step's random numbers of robots ``index`` (from their generators,
-        ``rngs`` by robot) as an ``(N, NOISE_WIDTH)`` array by robot (zeros for the
-        others); kept for :meth:`measure`."""
-        rows = self.noise.take(index, rngs)
-        self._noise_rows, self._noise_index = rows, index
-        noise = np.zeros((self.n, rows.shape[1]))
-        noise[index] = rows
-        return noise
+    def step(self, core: Any, command: np.ndarray, reset: tuple[np.ndarray, Any] | None,
+             episode_steps: int, rngs: Sequence[np.random.Generator | None]
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Every robot's period in one compiled call
+        (:func:`rowbot_env.tasks.row_crop.row_crop_kernels.step_task`) on the core
+        (:class:`rowbot_env.simulation.core.BatchCore`) under ``command`` ``(2, N)``;
+        the robots of ``reset = (index, starts)`` start an episode instead (their task
+        state already reset by :meth:`reset`). Returns ``(obs, reward, terminated,
+        truncated)`` (truncated at ``episode_steps``) and keeps the observation, the
+        task's info and ``is_success``; the core keeps the tracking outputs."""
+        from rowbot_env.tasks.row_crop.row_crop_kernels import step_task
+
+        n = self.n
+        natives = self._natives if self._natives is not None else self.generators(rngs)
+        state, block, steps, moving = core.step_inputs(command, reset)
+        rows, row_of = core.reference_rows(steps)
+        plant = core.plant
+        outputs = core.new_outputs(n)
+        limit, neg_error_scale, effort_u, effort_w, worst, safe = core.step_parameters
+        nozzles, damage = self.nozzles, self.damage
+        obs = np.empty((n, self.obs_size), dtype=np.float32)
+        reward = np.empty(n)
+        terminated = np.empty(n, dtype=np.bool_)
+        truncated = np.empty(n, dtype=np.bool_)
+        success = np.empty(n, dtype=np.bool_)
+        task_info = np.empty(self.task_info.shape)
+        step_task(natives, self.noise, core.steps, self.base_theta, self.base_delta,
+                  self.drift, self._plant_params, self._scale[0], self._scale[1],
+                  plant.columns, plant.substeps, state, core.heading, block, limit,
+                  plant.coefficients, plant.a, plant.substep_s, moving, row_of, rows,
+                  neg_error_scale, effort_u, effort_w, worst, safe, *outputs, steps,
+                  episode_steps, self._constants, self.prev_pose, self._geo, self._offsets,
+                  self._edges, nozzles.xy, nozzles.along, nozzles.row_start,
+                  nozzles.max_lateral, nozzles.passed, nozzles.treated, nozzles.tally,
+                  damage.events, nozzles.total, damage._prev, damage._inside, self.gnss,
+                  self._gnss_std, self._mass_params, obs, self._info_rows, reward,
+                  terminated, truncated, success, task_info)
+        core.store(outputs, steps)
+        self.obs, self.task_info, self.success = obs, task_info, success
+        return obs, reward, terminated, truncated
 
     @property
-    def plant_parameters(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(params, theta scale intercept, theta scale slope)`` of the compiled step:
-        dt, route duration, full mass, tank, drift decay and spread, the drift standard
-        deviations, bump probability and sizes, slope flag and downhill slip (x, y); the
-        tank's eq. 2 scaling of theta is ``intercept + slope * mass``."""
-        return self._plant_params, self._scale[0], self._scale[1]
-
-    def account(self, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Treated weeds and crop-damage events of the step just made (true states
-        ``(5, N)`` after the step): ``(treated (N,), damage (N,))``. The nozzles spray
-        while the robot is in a row (its h in the row's strip), off in the headland: the
-        row sprayed over the step is the one h is in at the step's start, else at its end
-        (neither row end is lost to a step straddling it)."""
-        from rowbot_env.tasks.row_crop.row_crop_kernels import account
-
-        nozzles, damage, spec = self.nozzles, self.damage, self.spec
-        assert damage._prev is not None and damage._inside is not None
-        counts = np.zeros((self.n, 3), dtype=np.int64)
-        counts[:, :2] = nozzles.tally[:, :2]
-        counts[:, 2] = damage.events
-        account(state, self.prev_pose, self._geo, self._offsets, self._edges,
-                spec.field.length, nozzles.xy, nozzles.along, nozzles.row_start,
-                nozzles.max_lateral, nozzles.passed, nozzles.treated, nozzles.width / 2.0,
-                damage.a, damage.track_width / 2.0, damage.row_half_width, damage._prev,
-                damage._inside, counts, self._step_treated, self._step_damage,
-                spec.field.headland, spec.field_margin, self._outside)
-        nozzles.tally[:, :2] = counts[:, :2]
-        damage.events[:] = counts[:, 2]
-        return self._step_treated.copy(), self._step_damage.copy()
-
-    def measure(self, stepped: np.ndarray) -> np.ndarray:
-        """Advance the GNSS errors one period for the robots that stepped (a boolean
-        ``(N,)``; the others were just reset), with the numbers drawn for this step by
-        :meth:`take_noise`, and return them ``(N, 3)``."""
-        from rowbot_env.tasks.row_crop.row_crop_kernels import advance_gnss
-
-        keep = stepped[self._noise_index]
-        advance_gnss(self.gnss, self._noise_rows[keep], self._noise_index[keep],
-                     *self._gnss)
-        return self.gnss
-
-    def observe(self, state: np.ndarray, command: np.ndarray, diverged: np.ndarray,
-                table: np.ndarray, steps: np.ndarray, safe: float, size: int,
-                index: np.ndarray | None = None) -> np.ndarray | None:
-        """The observation ``(N, size)`` from every robot's measured pose (true state
-        ``(5, N)`` plus the GNSS error), the reference rows ``table[steps]``, and the
-        task's numbers of ``info`` (of the true state, never the noisy measurement). With
-        ``index``, only those robots' info is updated (no observation: None)."""
-        from rowbot_env.tasks.row_crop.row_crop_kernels import observe
-
-        with_obs = index is None
-        obs = np.empty((self.n, size) if with_obs else (0, size), dtype=np.float32)
-        rows = self._info_rows
-        observe(np.arange(self.n) if index is None else np.asarray(index, dtype=np.intp),
-                state, command, diverged, self.gnss, table, steps, safe, self._geo,
-                self._offsets, self._edges, self.spec.field.length, self.dt,
-                self._mass_params, with_obs, obs, rows)
-        tally, total, events = self.nozzles.tally, self.nozzles.total, self.damage.events
-        info = self.info
-        info["weeds_total"] = total.astype(np.float64)
-        info["weeds_passed"] = tally[:, 0].astype(np.float64)
-        info["weeds_treated"] = tally[:, 1].astype(np.float64)
-        info["weeds_missed"] = info["weeds_passed"] - info["weeds_treated"]
-        info["crop_damage"] = events.astype(np.float64)
-        info["row"] = rows[0].copy()
-        info["lateral_error"] = rows[1].copy()
-        info["spraying"] = rows[2].copy()
-        info["mass_kg"] = rows[3].copy()
-        return obs if with_obs else None
-
-    def outside(self) -> np.ndarray:
-        """True where h has left the field (beyond ``field_margin`` of its headlands and
-        outer rows) after the step :meth:`account` accounted for."""
-        return self._outside.copy()
+    def info(self) -> dict[str, np.ndarray]:
+        """The task's numbers of ``info`` after the last step or reset, ``(N,)`` each
+        (:data:`INFO_KEYS` and ``is_success``): views of arrays no later step or reset
+        writes into."""
+        info = dict(zip(INFO_KEYS, self.task_info))
+        info["is_success"] = self.success
+        return info
 
 
 def _no_weeds() -> Any:

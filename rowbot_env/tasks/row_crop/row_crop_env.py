@@ -15,13 +15,13 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
 from rowbot_env.simulation.config import DYNAMICS_PRESETS, figure_eight_config, resolve_config
-from rowbot_env.simulation.core import SAFE_STATE, check_action, info_dict
+from rowbot_env.simulation.core import SAFE_STATE, check_scalar_action, info_dict
 from rowbot_env.envs.tracking_env import TaskAttributes, check_render_mode, check_reset_options
 from rowbot_env.envs.vector_env import TrackingVectorEnv
 from rowbot_env.simulation.observation import Field, ObservationLayout
 from rowbot_env.rendering.frames import draw_field_scene
 from rowbot_env.tasks.row_crop.route import DriveLimits
-from rowbot_env.tasks.row_crop.realities import RowCropState, build_spec, rowcrop_config
+from rowbot_env.tasks.row_crop.realities import INFO_KEYS, RowCropState, build_spec, rowcrop_config
 from rowbot_env.validation import float_vector
 
 ROWCROP_FIELDS = (
@@ -59,10 +59,10 @@ class RowCropVectorEnv(TrackingVectorEnv):
         self.observation_layout = ObservationLayout(self.task.preview_steps, ROWCROP_FIELDS)
         self.single_observation_space = self.observation_layout.space()
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
-        self.rowcrop = RowCropState(self.field_spec, self.num_envs, self.task.dt, self.task.a)
+        self.rowcrop = RowCropState(self.field_spec, self.num_envs, self.task.dt, self.task.a,
+                                    self.task.max_error, self.observation_layout.size)
         self.core.report_plant = True  # theta changes within the episode (the tank)
         self._nominal_plant = self.task.model.plant(1, self.task.dt).columns
-        self._all_robots = np.arange(self.num_envs)
 
     def _resolve(self, config: dict[str, Any]) -> Any:
         defaults = rowcrop_defaults()
@@ -98,84 +98,54 @@ class RowCropVectorEnv(TrackingVectorEnv):
         return self.field_spec.route
 
     # ------------------------------------------------------------ task extensions
-    def _task_release(self, index: np.ndarray, rngs: list[np.random.Generator]) -> None:
-        self.rowcrop.release(index, rngs)
-
-    def _task_reset(self, index: np.ndarray) -> None:
+    def _start_episodes(self, index: np.ndarray, starts: np.ndarray) -> None:
+        """Robots ``index`` start an episode at ``starts`` ``(k, 5)``, their plants
+        drawn if the task randomises them: the tank refilled (the configured plant
+        again, else the drawn one), then the weeds and the GNSS error from their
+        generators (:meth:`rowbot_env.tasks.row_crop.realities.RowCropState.reset`)."""
         core = self.core
         if not self.task.plants.enabled:  # the tank refilled: the configured plant again
             core.write_plant(np.repeat(self._nominal_plant, len(index), axis=1), index)
-        self.rowcrop.reset(index, [self._rng(i) for i in index], core.state_block[:, index].T,
-                           core.plant.theta[index], core.plant.disturbance[index])
-        self.rowcrop.info["is_success"] = self.rowcrop.info["is_success"].copy()
-        self.rowcrop.info["is_success"][index] = False
-        self._observe(index)  # the info of the new episodes' starts
+        self.rowcrop.reset(index, self._rngs, starts, core.plant.columns)
 
-    def _step_robots(self, command: np.ndarray, pending: np.ndarray | None) -> np.ndarray | None:
-        """The period of every robot in one compiled call
-        (:func:`rowbot_env.tasks.row_crop.row_crop_kernels.step`): the plant of the period
-        (the tank, the drift, slip and bumps from the robot's noise), RK4 of eq. 1 and
-        the tracking outputs; the robots of ``pending`` start an episode instead."""
-        from rowbot_env.tasks.row_crop.row_crop_kernels import step as step_kernel
+    def _task_reset(self, index: np.ndarray) -> None:
+        """After a reset of robots ``index`` outside a step (``reset()``, a ``SAME_STEP``
+        autoreset): their task state, observation and info."""
+        core = self.core
+        self._start_episodes(index, core.state_block[:, index].T)
+        rows, row_of = core.reference_rows(core.steps)
+        self.rowcrop.observe(index, core.state_block, np.vstack(core.command),
+                             core.diverged.astype(np.float64), rows, row_of, SAFE_STATE)
 
-        core, task = self.core, self.rowcrop
-        active = self._all_robots if pending is None else np.flatnonzero(~pending)
-        noise = task.take_noise(active, self._rngs)
-        resets = None if pending is None else np.flatnonzero(pending)
-        reset = None if resets is None else (
-            resets, core.initial_states(self._starting_rngs(resets)))
-        state, block, steps, moving = core.step_inputs(command, reset)
-        rows, row_of = core.reference_rows(steps)
-        plant = core.plant
-        outputs = core.new_outputs(self.num_envs)
-        step_kernel(noise, core.steps, task.base_theta, task.base_delta, task.drift,
-                    *task.plant_parameters, plant.columns, plant.substeps, state,
-                    core.heading, block, core.step_parameters[0], plant.coefficients,
-                    plant.a, plant.substep_s, moving, row_of, rows,
-                    *core.step_parameters[1:], *outputs)
-        core.store(outputs, steps)
-        return resets
-
-    def _task_account(self, resets: np.ndarray | None) -> tuple[Any, Any]:
-        core, task = self.core, self.rowcrop
-        stepped = np.ones(self.num_envs, dtype=bool)
-        if resets is not None:
-            stepped[resets] = False
-        state = core.state_block
-        time = core.time
-        treated, damage = task.account(state)
-        task.measure(stepped)
-        spec = self.field_spec
-        reward = spec.reward_weed_weight * treated - spec.reward_damage_weight * damage
-        outside = task.outside()
-        done = (time >= task.duration_s) | outside
-        # the field done: the route's end reached on the field, not ended by the core
-        success = (time >= task.duration_s) & ~outside & ~core.terminated() & stepped
-        task.info["is_success"] = success
-        return reward, done
+    def _advance(self, commands: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                      np.ndarray, np.ndarray | None]:
+        """The step of every robot in one compiled call
+        (:meth:`rowbot_env.tasks.row_crop.realities.RowCropState.step`: the plant of the
+        period, RK4 of eq. 1, the accounting, the measurement, the observation, reward
+        and ends); the robots that finished last step (``NEXT_STEP``) start an episode
+        instead, their starts, plants, weeds and GNSS errors drawn first (in that order,
+        from each robot's generator). ``(obs, rewards, terminated, truncated, resets)``
+        as :meth:`rowbot_env.envs.vector_env.TrackingVectorEnv._advance`."""
+        core = self.core
+        reset = resets = None
+        if self.autoreset_mode is AutoresetMode.NEXT_STEP and self._autoreset.any():
+            resets = np.flatnonzero(self._autoreset)
+            starts = core.initial_states(self._starting_rngs(resets))
+            self._draw_plants(resets)
+            self._start_episodes(resets, starts)
+            reset = (resets, starts)
+        obs, rewards, terminated, truncated = self.rowcrop.step(
+            core, commands.T, reset, self._episode_steps, self._rngs)
+        return obs, rewards, terminated, truncated, resets
 
     def _task_observation(self, obs: np.ndarray) -> np.ndarray:
         """The observation from the measured pose (the RTK-GNSS errors on h and psi:
-        position error, heading, preview points) with the row-crop fields appended
-        (:meth:`rowbot_env.tasks.row_crop.realities.RowCropState.observe`)."""
-        out = self._observe(None)
-        assert out is not None
-        return out
-
-    def _observe(self, index: np.ndarray | None) -> np.ndarray | None:
-        core = self.core
-        steps = core.steps
-        table = core.reference_table
-        if table.covers(int(steps.max())):
-            rows = table.table
-        else:  # past the tabulated reference: this step's rows
-            rows, steps = np.ascontiguousarray(table.rows(steps).T), np.arange(self.num_envs)
-        return self.rowcrop.observe(core.state_block, np.vstack(core.command), core.diverged,
-                                    rows, steps, SAFE_STATE, self.observation_layout.size,
-                                    index)
+        position error, heading, preview points) with the row-crop fields appended,
+        as the last step or reset computed it."""
+        return self.rowcrop.obs
 
     def _task_info(self, info: dict[str, Any]) -> dict[str, Any]:
-        return {**info, **{k: v.copy() for k, v in self.rowcrop.info.items()}}
+        return {**info, **self.rowcrop.info}
 
     # ------------------------------------------------------------------- rendering
     def render(self) -> tuple[np.ndarray, ...] | None:
@@ -287,6 +257,7 @@ class RowCropEnv(TaskAttributes, gym.Env[np.ndarray, np.ndarray]):
         self.action_space = self._vector.single_action_space
         self.observation_layout = self._vector.observation_layout
         self.observation_space = self._vector.single_observation_space
+        self._command = np.zeros((2, 1))  # the step's command, written in place
 
     @property
     def np_random(self) -> np.random.Generator:
@@ -325,13 +296,17 @@ class RowCropEnv(TaskAttributes, gym.Env[np.ndarray, np.ndarray]):
         if vector._needs_reset:
             raise RuntimeError("call reset() before step()")
         # checked as the figure eight does (shape (2,)), not as the inner (1, 2) batch;
-        # the one robot's info built directly (no batched masks to take apart)
-        obs, reward, terminated, truncated, _ = vector._advance(check_action(action, (2,))[None])
+        # the one robot's step and info built directly (no batched masks to take apart)
+        command = self._command
+        command[0, 0], command[1, 0] = check_scalar_action(action)
+        task = vector.rowcrop
+        obs, reward, terminated, truncated = task.step(vector.core, command, None,
+                                                       vector._episode_steps, vector._rngs)
         vector._record_paths(None)
         time, error, columns, diverged = vector.core.info_columns()
         info = info_dict(float(time[0]), float(error[0]), columns[:, 0], bool(diverged[0]))
-        for key, value in vector.rowcrop.info.items():
-            info[key] = value[0].item()
+        info.update(zip(INFO_KEYS, task.task_info[:, 0].tolist()))
+        info["is_success"] = bool(task.success[0])
         return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), info
 
     def render(self) -> np.ndarray | None:

@@ -49,27 +49,18 @@ weed's stored along-row position and its world position)."""
 # geometry rows of the ``geo`` array: origin x, y; direction x, y; normal x, y
 GEO_SIZE = 6
 
-@numba.njit(cache=False)
-def fill_noise(rngs: list, index: np.ndarray, steps: np.ndarray,
-               out: np.ndarray) -> None:  # pragma: no cover
-    """For each robot ``index[j]``, draw ``steps[j]`` steps of :data:`NOISE_WIDTH`
-    numbers from its generator ``rngs[index[j]]`` (a ``numba.typed.List``) into
-    ``out[index[j], :steps[j]]`` (``out`` ``(N, block, NOISE_WIDTH)``; ``steps[j]`` may
-    exceed the block: the numbers past it are drawn and dropped), in the order a
-    step-by-step draw takes them (``standard_normal(4)``, ``random()``,
-    ``standard_normal(3)``). Numba's generator methods give NumPy's numbers and advance
-    the same bit generator."""
-    block = out.shape[1]
-    for j in range(index.shape[0]):
-        i = index[j]
-        rng = rngs[i]
-        for t in range(steps[j]):
-            row = out[i, t if t < block else block - 1]
-            for k in range(4):
-                row[k] = rng.standard_normal()
-            row[4] = rng.random()
-            for k in range(5, 8):
-                row[k] = rng.standard_normal()
+@register_jitable
+def draw_noise(rng, row: np.ndarray) -> None:  # pragma: no cover (compiled)
+    """One step's :data:`NOISE_WIDTH` numbers from the robot's generator ``rng`` into
+    ``row``, in the order a NumPy step-by-step draw takes them (``standard_normal(4)``,
+    ``random()``, ``standard_normal(3)``): Numba's generator methods give NumPy's numbers
+    and advance the same bit generator, so the generator is left where that draw leaves
+    it."""
+    for k in range(4):
+        row[k] = rng.standard_normal()
+    row[4] = rng.random()
+    for k in range(5, 8):
+        row[k] = rng.standard_normal()
 
 
 # --------------------------------------------------------------------- geometry
@@ -222,13 +213,14 @@ def account(state: np.ndarray, prev_pose: np.ndarray, geo: np.ndarray, offsets: 
             row_start: np.ndarray, max_lateral: np.ndarray, passed: np.ndarray,
             treated: np.ndarray, half_width: float, a: float, half_track: float,
             crop_half_width: float, damage_prev: np.ndarray, damage_inside: np.ndarray,
-            counts: np.ndarray, step_treated: np.ndarray, step_damage: np.ndarray,
-            headland: float, side_margin: float,
+            counts: np.ndarray, events_so_far: np.ndarray, step_treated: np.ndarray,
+            step_damage: np.ndarray, headland: float, side_margin: float,
             outside: np.ndarray) -> None:  # pragma: no cover
-    """Account for the step every robot just made (true states ``(5, N)``): the nozzles
-    spray the row h is in at the step's start, else at its end (neither row end is lost
-    to a step straddling it), off in the headland; the wheels' crop damage. ``counts``
-    ``(N, 3)``: passed, treated, damage events so far (updated); ``step_treated``,
+    """Account for the step every robot just made (true states: rows 0-2 of ``state``
+    ``(k, N)``): the nozzles spray the row h is in at the step's start, else at its end
+    (neither row end is lost to a step straddling it), off in the headland; the wheels'
+    crop damage. ``counts`` ``(N, 2+)``: passed, treated weeds so far, and
+    ``events_so_far`` ``(N,)`` the damage events (updated); ``step_treated``,
     ``step_damage`` ``(N,)``: this step's; ``prev_pose`` ``(N, 3)`` becomes the pose;
     ``outside`` ``(N,)``: whether h has left the field (beyond ``headland`` of the row
     ends, ``side_margin`` of the outer rows)."""
@@ -251,7 +243,7 @@ def account(state: np.ndarray, prev_pose: np.ndarray, geo: np.ndarray, offsets: 
             counts[i, 1] += new_treated
         events = damage_step(x1, y1, c1, s1, a, half_track, crop_half_width, geo, offsets,
                              length, damage_prev[i], damage_inside[i], True)
-        counts[i, 2] += events
+        events_so_far[i] += events
         step_treated[i] = new_treated
         step_damage[i] = events
         along1, lat1 = to_field(x1, y1, geo)
@@ -295,17 +287,6 @@ def damage(h: np.ndarray, psi: np.ndarray, geo: np.ndarray, offsets: np.ndarray,
         events[i] = damage_step(h[i, 0], h[i, 1], math.cos(psi[i]), math.sin(psi[i]), a,
                                 half_track, crop_half_width, geo, offsets, length,
                                 damage_prev[i], damage_inside[i], count)
-
-
-@numba.njit(cache=False)
-def advance_gnss(gnss: np.ndarray, noise: np.ndarray, index: np.ndarray, decay: float,
-                 spread: float, std: np.ndarray) -> None:  # pragma: no cover
-    """The Gauss-Markov GNSS errors ``(N, 3)`` of robots ``index`` one period on, with
-    their noise rows ``(k, NOISE_WIDTH)`` (columns 5-7)."""
-    for j in range(index.shape[0]):
-        i = index[j]
-        for k in range(3):
-            gnss[i, k] = decay * gnss[i, k] + spread * (noise[j, 5 + k] * std[k])
 
 
 @numba.njit(cache=False)
@@ -384,29 +365,215 @@ def next_plant(i: int, noise: np.ndarray, old_steps: np.ndarray, heading: np.nda
                                                         else 0.0))
 
 
+TASK_CONSTANTS = ("length", "half_width", "half_track", "crop_half_width", "headland",
+                  "side_margin", "gnss_decay", "gnss_spread", "reward_weed_weight",
+                  "reward_damage_weight", "max_error", "duration_s", "dt")
+"""The entries of the ``constants`` array of :func:`step_task`, in order."""
+TASK_INFO_ROWS = 9
+"""Rows of :func:`step_task`'s ``task_info``: weeds total, passed, treated, missed, crop
+damage events, row, lateral error, spraying, mass [kg]
+(:data:`rowbot_env.tasks.row_crop.realities.INFO_KEYS`)."""
+
+
+@register_jitable
+def fill_task_info(i: int, total: np.ndarray, counts: np.ndarray, events: np.ndarray,
+                   info_rows: np.ndarray, task_info: np.ndarray) -> None:  # pragma: no cover
+    """Robot ``i``'s column of ``task_info`` (:data:`TASK_INFO_ROWS`) from its weed
+    counts, damage events and the true pose's ``info_rows`` of :func:`observe`."""
+    task_info[0, i] = total[i]
+    passed = float(counts[i, 0])
+    treated = float(counts[i, 1])
+    task_info[1, i] = passed
+    task_info[2, i] = treated
+    task_info[3, i] = passed - treated
+    task_info[4, i] = events[i]
+    for k in range(4):
+        task_info[5 + k, i] = info_rows[k, i]
+
+
 @numba.njit(cache=False)
-def step(noise, old_steps, base_theta, base_delta, drift, params, scale_intercept,
-         scale_slope, columns, substeps, state, heading, command, limit, coef, a, h,
-         moving, steps, table, neg_error_scale, effort_u, effort_w, worst_reward, safe,
-         out_state, out_command, obs, reference, error, rewards):  # pragma: no cover
-    """The row crop's period of every robot: for each moving robot, its plant of the
-    period (:func:`next_plant`, then its coefficients,
-    :func:`rowbot_env.simulation.compiled_batch.robot_coefficients`); then every robot's
-    step and tracking outputs as the core's loop computes them
-    (:func:`rowbot_env.simulation.compiled_batch.step_robots`: the arguments from
-    ``state`` on are that loop's; a robot's step reads only its own plant column)."""
+def step_task(rngs, noise, old_steps, base_theta, base_delta, drift, params,
+              scale_intercept, scale_slope, columns, substeps, state, heading, command,
+              limit, coef, a, h, moving, row_of, table, neg_error_scale, effort_u, effort_w,
+              worst_reward, safe, out_state, out_command, core_obs, reference, error,
+              rewards, new_steps, episode_steps, constants, prev_pose, geo, offsets, edges,
+              weeds_xy, weeds_along, row_start, max_lateral, passed, treated, counts, events,
+              total, damage_prev, damage_inside, gnss, gnss_std, mass_params, obs, info_rows,
+              out_reward, out_terminated, out_truncated, out_success,
+              task_info):  # pragma: no cover (compiled)
+    """The row crop's whole period of every robot, in one call:
+
+    1. for each ``moving`` robot, its step's random numbers from its own generator
+       ``rngs[i]`` (:func:`draw_noise` into ``noise[i]``), its plant of the period
+       (:func:`next_plant`) and its coefficients
+       (:func:`rowbot_env.simulation.compiled_batch.robot_coefficients`);
+    2. every robot's step and tracking outputs as the core's loop computes them
+       (:func:`rowbot_env.simulation.compiled_batch.step_robots`; its arguments are
+       ``state`` to ``rewards``, a robot that is not moving stays at its start);
+    3. the accounting of the step (:func:`account`: nozzles, crop damage, leaving the
+       field), the GNSS errors one period on (moving robots, Gauss-Markov with the
+       noise's columns 5-7), the observation from the measured pose and the true pose's
+       info rows (:func:`observe`);
+    4. the task's reward (tracking reward plus ``reward_weed_weight`` per treated weed
+       minus ``reward_damage_weight`` per damage event), ``terminated`` (tracking error
+       past ``max_error``, diverged, left the field or the route's end reached),
+       ``truncated`` (``new_steps >= episode_steps``), ``is_success`` (the route's end
+       reached on the field, not ended by the tracking) and ``task_info``
+       (:func:`fill_task_info`); a robot that is not moving (it starts an episode at
+       this step) gets reward 0 and neither end.
+
+    ``constants``: :data:`TASK_CONSTANTS`. The numbers are those of the separate calls
+    this replaced, in the same order per robot."""
+    n = state.shape[1]
     dt = params[0]
-    for i in range(state.shape[1]):
+    for i in range(n):
         if moving[i]:
+            draw_noise(rngs[i], noise[i])
             next_plant(i, noise, old_steps, heading, columns, base_theta, base_delta,
                        drift, params, scale_intercept, scale_slope)
             robot_coefficients(columns, coef, substeps, h, i, dt)
-    step_robots(state, heading, command, limit, coef, a, h, substeps, moving, steps, table,
-                neg_error_scale, effort_u, effort_w, worst_reward, safe, out_state,
-                out_command, obs, reference, error, rewards)
+    step_robots(state, heading, command, limit, coef, a, h, substeps, moving, row_of,
+                table, neg_error_scale, effort_u, effort_w, worst_reward, safe, out_state,
+                out_command, core_obs, reference, error, rewards)
+    step_treated = np.empty(n, dtype=np.int64)
+    step_damage = np.empty(n, dtype=np.int64)
+    outside = np.empty(n, dtype=np.bool_)
+    length = constants[0]
+    account(out_state, prev_pose, geo, offsets, edges, length, weeds_xy, weeds_along,
+            row_start, max_lateral, passed, treated, constants[1], a, constants[2],
+            constants[3], damage_prev, damage_inside, counts, events, step_treated,
+            step_damage, constants[4], constants[5], outside)
+    decay, spread = constants[6], constants[7]
+    for i in range(n):
+        if moving[i]:
+            for k in range(3):
+                gnss[i, k] = decay * gnss[i, k] + spread * (noise[i, 5 + k] * gnss_std[k])
+    observe(np.arange(n), out_state, out_command, out_state[7], gnss, table, row_of, safe,
+            geo, offsets, edges, length, constants[12], mass_params, True, obs, info_rows)
+    weed_weight, damage_weight = constants[8], constants[9]
+    max_error, duration, step_s = constants[10], constants[11], constants[12]
+    for i in range(n):
+        if moving[i]:
+            time = new_steps[i] * step_s
+            tracking_end = not (error[i] <= max_error) or out_state[7, i] > 0.0
+            route_end = time >= duration
+            out_reward[i] = rewards[i] + (weed_weight * step_treated[i]
+                                          - damage_weight * step_damage[i])
+            out_terminated[i] = tracking_end or route_end or outside[i]
+            out_truncated[i] = new_steps[i] >= episode_steps
+            out_success[i] = route_end and not outside[i] and not tracking_end
+        else:
+            out_reward[i] = 0.0
+            out_terminated[i] = False
+            out_truncated[i] = False
+            out_success[i] = False
+        fill_task_info(i, total, counts, events, info_rows, task_info)
 
 
 # ----------------------------------------------------------------------- weeds
+@numba.njit(cache=False)
+def draw_weed_counts(rngs, index: np.ndarray, mean: float,
+                     counts: np.ndarray) -> None:  # pragma: no cover (compiled)
+    """The first draws of robots ``index`` starting an episode: their weeds' Poisson
+    count per row (mean ``mean``) into ``counts[j]`` ``(k, n_rows)``, from
+    ``rngs[index[j]]`` (the numbers of NumPy's ``rng.poisson(mean, n_rows)``)."""
+    for j in range(index.shape[0]):
+        rng = rngs[index[j]]
+        for r in range(counts.shape[1]):
+            counts[j, r] = rng.poisson(mean)
+
+
+@numba.njit(cache=False)
+def reset_robots(rngs, index, counts, starts, columns, length, half_band, geo, offsets,
+                 weeds_xy, weeds_row, weeds_along, valid, passed, treated, row_start,
+                 max_lateral, tally, total, gnss, gnss_std, base_theta, base_delta, drift,
+                 prev_pose, damage_prev, damage_inside, events, a, half_track,
+                 crop_half_width) -> None:  # pragma: no cover (compiled)
+    """Start robots ``index`` (their start states ``starts`` ``(k, 5)``, their weeds'
+    counts per row ``counts`` ``(k, n_rows)`` from :func:`draw_weed_counts`, their
+    episode's plant in ``columns``): from each robot's generator, after the counts, the
+    weeds' along-row positions (uniform over the row) and lateral offsets (uniform
+    across the band of half-width ``half_band``), then the stationary GNSS error (three
+    normals times ``gnss_std``), the draws of NumPy's ``scatter_weeds`` and
+    ``standard_normal(3)``. Each robot's weeds are stored sorted by row and, within a
+    row, by along-row position (a stable sort: equal positions keep the draw order),
+    with their world positions, each row's first weed and largest |lateral|; nothing
+    passed, treated or damaged; the drift at rest; the episode's theta and delta the
+    plant's; the crop-damage state at the start (:func:`damage_step` without counting).
+    The padded weed arrays must hold the robots' weeds."""
+    n_rows = counts.shape[1]
+    for j in range(index.shape[0]):
+        i = index[j]
+        rng = rngs[i]
+        m = 0
+        for r in range(n_rows):
+            m += counts[j, r]
+        along = np.empty(m)
+        lateral = np.empty(m)
+        for k in range(m):
+            along[k] = rng.uniform(0.0, length)
+        for k in range(m):
+            lateral[k] = rng.uniform(-half_band, half_band)
+        for k in range(3):
+            gnss[i, k] = rng.standard_normal() * gnss_std[k]
+        weeds_xy[i] = 0.0
+        weeds_row[i] = -1
+        weeds_along[i] = np.inf
+        valid[i] = False
+        passed[i] = False
+        treated[i] = False
+        first = 0
+        for r in range(n_rows):
+            c = counts[j, r]
+            order = np.argsort(along[first:first + c], kind="mergesort")
+            largest = 0.0
+            for q in range(c):
+                src = first + order[q]
+                s_along, s_lateral = along[src], lateral[src]
+                offset = offsets[r] + s_lateral
+                dst = first + q
+                weeds_xy[i, dst, 0] = geo[0] + s_along * geo[2] + offset * geo[4]
+                weeds_xy[i, dst, 1] = geo[1] + s_along * geo[3] + offset * geo[5]
+                weeds_row[i, dst] = r
+                weeds_along[i, dst] = s_along
+                valid[i, dst] = True
+                largest = max(largest, abs(s_lateral))
+            row_start[i, r] = first
+            max_lateral[i, r] = largest
+            first += c
+        row_start[i, n_rows] = first
+        for k in range(tally.shape[1]):
+            tally[i, k] = 0
+        total[i] = m
+        for k in range(6):
+            base_theta[i, k] = columns[k, i]
+        for k in range(5):
+            base_delta[i, k] = columns[8 + k, i]
+        for k in range(3):
+            drift[i, k] = 0.0
+            prev_pose[i, k] = starts[j, k]
+        events[i] = 0
+        psi = starts[j, 2]
+        damage_step(starts[j, 0], starts[j, 1], math.cos(psi), math.sin(psi), a, half_track,
+                    crop_half_width, geo, offsets, length, damage_prev[i], damage_inside[i],
+                    False)
+
+
+@numba.njit(cache=False)
+def reset_outputs(index, state, command, diverged, gnss, table, steps, safe, geo, offsets,
+                  edges, length, dt, mass_params, obs, info_rows, total, counts, events,
+                  task_info, success) -> None:  # pragma: no cover (compiled)
+    """After :func:`reset_robots` outside a step: the observation, the info rows and the
+    ``task_info`` column of robots ``index`` (:func:`observe`, :func:`fill_task_info`),
+    ``is_success`` False."""
+    observe(index, state, command, diverged, gnss, table, steps, safe, geo, offsets, edges,
+            length, dt, mass_params, True, obs, info_rows)
+    for j in range(index.shape[0]):
+        i = index[j]
+        fill_task_info(i, total, counts, events, info_rows, task_info)
+        success[i] = False
+
+
 def pack_weeds(row: np.ndarray, along: np.ndarray, lateral: np.ndarray, xy: np.ndarray,
                n_rows: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
                                      np.ndarray, np.ndarray]:
