@@ -496,13 +496,21 @@ class BatchCore(TrackingCore):
         """The true states as one ``(5, N)`` block (rows x, y, psi, u, omega)."""
         return self._state_block
 
-    def _set_state(self, block: np.ndarray) -> None:
-        self._state_block = block
-        self.state = tuple(block)
+    @property  # type: ignore[override]
+    def state(self) -> tuple[np.ndarray, ...]:
+        """The robots' states as the 5 rows (x, y, psi, u, omega) of :attr:`state_block`,
+        ``(N,)`` views each."""
+        return tuple(self._state_block)
+
+    @property  # type: ignore[override]
+    def command(self) -> tuple[np.ndarray, ...]:
+        """The saturated commands applied last as 2 rows (u_ref, omega_ref), ``(N,)``
+        views of one ``(2, N)`` block."""
+        return tuple(self._command_block)
 
     def state_array(self) -> np.ndarray:
         """True states ``[x, y, psi, u, omega]``, shape ``(N, 5)``."""
-        return np.stack(self.state, axis=-1)
+        return self._state_block.T.copy()
 
     def _reset_outside_a_step(self, index: Any) -> None:
         if index is not None:
@@ -552,9 +560,13 @@ class BatchCore(TrackingCore):
         """``(state, command, steps, moving)`` a compiled step starts from: the robots of
         ``reset = (index, starts)`` at their starts at step 0, not moving; the others
         moving to step + 1 under ``command`` ``(2, N)``."""
-        # a new, writable C block (a read-only view would be a second compiled variant)
-        block = np.array(np.broadcast_to(command, (2, self.num_envs)), dtype=np.float64,
-                         order="C")
+        n = self.num_envs
+        if (type(command) is np.ndarray and command.shape == (2, n)
+                and command.dtype == np.float64 and command.flags.c_contiguous
+                and command.flags.writeable):
+            block = command  # read by the compiled step, never written
+        else:  # a new, writable C block (a read-only view: a second compiled variant)
+            block = np.array(np.broadcast_to(command, (2, n)), dtype=np.float64, order="C")
         steps: np.ndarray = self.steps + 1
         state, moving = self._state_block, self._moving_all
         if reset is not None:
@@ -582,8 +594,8 @@ class BatchCore(TrackingCore):
         """Keep the outputs of a compiled step of all robots (:meth:`new_outputs`, filled)
         as this step's."""
         out_state, out_command, obs, reference, error, reward = outputs
-        self._set_state(out_state[:5])
-        self.command = tuple(out_command)
+        self._state_block = out_state[:5]
+        self._command_block = out_command
         self.steps = steps
         self._heading = out_state[5:7]
         self._rows, self._obs = reference, obs
@@ -604,10 +616,8 @@ class BatchCore(TrackingCore):
             return
         out_state, _, obs, reference, error, reward = outputs
         idx = np.asarray(index, dtype=np.intp)
-        for k in range(5):
-            self.state[k][idx] = values[k]
-        for k in range(2):
-            self.command[k][idx] = 0.0
+        self._state_block[:, idx] = values
+        self._command_block[:, idx] = 0.0
         self.steps[idx] = 0
         # write the reset robots into this step's outputs (callers may hold the old ones)
         self._heading = self._heading.copy()
@@ -639,10 +649,9 @@ class BatchCore(TrackingCore):
         fresh arrays: a vector environment edits them for its autoresets)."""
         index = slice(None) if index is None else index
         columns = np.empty((INFO_ROWS if self.report_plant else 13, len(self.steps[index])))
-        for k in range(5):
-            columns[k] = self.state[k][index]
+        columns[0:5] = self._state_block[:, index]
         columns[5:11] = self._rows[:6, index]
-        columns[11], columns[12] = self.command[0][index], self.command[1][index]
+        columns[11:13] = self._command_block[:, index]
         if self.report_plant:
             columns[13:26] = self.plant.columns[:, index]
         return (self.steps[index] * self.dt, np.array(self.tracking_error[index]), columns,

@@ -316,11 +316,13 @@ class RowCropState:
         self._constants = np.array([float(constants[k]) for k in TASK_CONSTANTS])
         self._natives: Any = None  # numba.typed.List of the generators, by robot
         self._native_owners: list[np.random.Generator | None] = [None] * n
+        self._persistent: tuple[Any, ...] | None = None  # of the compiled step
 
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
         state["_natives"] = None  # native handles do not pickle; rebuilt on first use
         state["_native_owners"] = [None] * self.n
+        state["_persistent"] = None
         return state
 
     # --------------------------------------------------------------- generators
@@ -361,6 +363,7 @@ class RowCropState:
 
         index = np.asarray(index, dtype=np.intp).reshape(-1)
         natives = self.generators(rngs, index)
+        self._persistent = None  # the weeds' arrays may grow
         spec, nozzles, damage = self.spec, self.nozzles, self.damage
         counts = np.empty((len(index), spec.field.n_rows), dtype=np.int64)
         draw_weed_counts(natives, index, self._weed_mean, counts)
@@ -409,33 +412,39 @@ class RowCropState:
         from rowbot_env.tasks.row_crop.row_crop_kernels import step_task
 
         n = self.n
-        natives = self._natives if self._natives is not None else self.generators(rngs)
+        persistent = self._persistent
+        if persistent is None:
+            persistent = self._persistent = self._persistent_arguments(core, rngs)
         state, block, steps, moving = core.step_inputs(command, reset)
         rows, row_of = core.reference_rows(steps)
-        plant = core.plant
         outputs = core.new_outputs(n)
-        limit, neg_error_scale, effort_u, effort_w, worst, safe = core.step_parameters
-        nozzles, damage = self.nozzles, self.damage
         obs = np.empty((n, self.obs_size), dtype=np.float32)
         reward = np.empty(n)
-        terminated = np.empty(n, dtype=np.bool_)
-        truncated = np.empty(n, dtype=np.bool_)
-        success = np.empty(n, dtype=np.bool_)
+        ends = np.empty((3, n), dtype=np.bool_)  # terminated, truncated, is_success
         task_info = np.empty(self.task_info.shape)
-        step_task(natives, self.noise, core.steps, self.base_theta, self.base_delta,
-                  self.drift, self._plant_params, self._scale[0], self._scale[1],
-                  plant.columns, plant.substeps, state, core.heading, block, limit,
-                  plant.coefficients, plant.a, plant.substep_s, moving, row_of, rows,
-                  neg_error_scale, effort_u, effort_w, worst, safe, *outputs, steps,
-                  episode_steps, self._constants, self.prev_pose, self._geo, self._offsets,
-                  self._edges, nozzles.xy, nozzles.along, nozzles.row_start,
-                  nozzles.max_lateral, nozzles.passed, nozzles.treated, nozzles.tally,
-                  damage.events, nozzles.total, damage._prev, damage._inside, self.gnss,
-                  self._gnss_std, self._mass_params, obs, self._info_rows, reward,
-                  terminated, truncated, success, task_info)
+        step_task(state, core.heading, block, moving, core.steps, steps, row_of, rows,
+                  episode_steps, *outputs, obs, reward, ends[0], ends[1], ends[2], task_info,
+                  *persistent)
         core.store(outputs, steps)
-        self.obs, self.task_info, self.success = obs, task_info, success
-        return obs, reward, terminated, truncated
+        self.obs, self.task_info, self.success = obs, task_info, ends[2]
+        return obs, reward, ends[0], ends[1]
+
+    def _persistent_arguments(self, core: Any, rngs: Sequence[np.random.Generator | None]
+                              ) -> tuple[Any, ...]:
+        """The arguments of the compiled step after its per-step ones: arrays updated in
+        place (the robots' task state, the core's plant) and constants. Rebuilt after a
+        reset (the weeds' arrays may have grown) and after unpickling."""
+        plant, nozzles, damage = core.plant, self.nozzles, self.damage
+        limit, neg_error_scale, effort_u, effort_w, worst, safe = core.step_parameters
+        return (self.generators(rngs), self.noise, self.base_theta, self.base_delta,
+                self.drift, self._plant_params, self._scale[0], self._scale[1],
+                plant.columns, plant.substeps, limit, plant.coefficients, plant.a,
+                plant.substep_s, neg_error_scale, effort_u, effort_w, worst, safe,
+                self._constants, self.prev_pose, self._geo, self._offsets, self._edges,
+                nozzles.xy, nozzles.along, nozzles.row_start, nozzles.max_lateral,
+                nozzles.passed, nozzles.treated, nozzles.tally, damage.events,
+                nozzles.total, damage._prev, damage._inside, self.gnss, self._gnss_std,
+                self._mass_params, self._info_rows)
 
     @property
     def info(self) -> dict[str, np.ndarray]:

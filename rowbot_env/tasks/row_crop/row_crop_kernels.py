@@ -30,8 +30,8 @@ from numba.extending import register_jitable
 
 # Importing the compiled batch loops registers the core's scalar formulas (rk4,
 # tracking_outputs and the rest) with register_jitable, once, in one place.
-from rowbot_env.simulation.compiled_batch import robot_coefficients, step_robots
-from rowbot_env.simulation.dynamics import bounded
+from rowbot_env.simulation.compiled_batch import step_robots
+from rowbot_env.simulation.dynamics import bounded, plant_coefficients
 from rowbot_env.simulation.tracking_outputs import tracking_outputs
 
 NOISE_WIDTH = 8
@@ -49,7 +49,7 @@ weed's stored along-row position and its world position)."""
 # geometry rows of the ``geo`` array: origin x, y; direction x, y; normal x, y
 GEO_SIZE = 6
 
-@register_jitable
+@register_jitable(inline="always")
 def draw_noise(rng, row: np.ndarray) -> None:  # pragma: no cover (compiled)
     """One step's :data:`NOISE_WIDTH` numbers from the robot's generator ``rng`` into
     ``row``, in the order a NumPy step-by-step draw takes them (``standard_normal(4)``,
@@ -327,44 +327,6 @@ def observe(index: np.ndarray, state: np.ndarray, command: np.ndarray, diverged:
         info[3, i] = mass_params[0] - mass_params[1] * used
 
 
-@register_jitable
-def next_plant(i: int, noise: np.ndarray, old_steps: np.ndarray, heading: np.ndarray,
-               columns: np.ndarray, base_theta: np.ndarray, base_delta: np.ndarray,
-               drift: np.ndarray, params: np.ndarray, scale_intercept: np.ndarray,
-               scale_slope: np.ndarray) -> None:
-    """Robot ``i``'s plant of the period into its column ``columns[:, i]``: theta at the
-    mass at the period's end (eq. 2 through the tank), delta of eq. 3 (the episode's own
-    plus the drift, the lateral slip, the slope and a bump, from the robot's noise row
-    ``noise[i]``; the drift ``(N, 3)`` advances). ``params``: dt, route duration, full
-    mass, tank, drift decay, drift spread, the 3 drift standard deviations, bump
-    probability, bump u and omega standard deviations, slope flag, downhill slip x, y."""
-    dt, duration, mass_full, tank = params[0], params[1], params[2], params[3]
-    decay, spread = params[4], params[5]
-    bump_p, bump_u, bump_w = params[9], params[10], params[11]
-    used = (old_steps[i] * dt + dt) / duration
-    used = 0.0 if used < 0.0 else (1.0 if used > 1.0 else used)
-    mass = mass_full - tank * used
-    for k in range(6):
-        columns[k, i] = base_theta[i, k] * (scale_intercept[k] + scale_slope[k] * mass)
-    for k in range(3):
-        drift[i, k] = decay * drift[i, k] + spread * noise[i, k] * params[6 + k]
-    c, s = heading[0, i], heading[1, i]
-    slip = drift[i, 2]
-    d_x = base_delta[i, 0] + -s * slip
-    d_y = base_delta[i, 1] + c * slip
-    if params[12] != 0.0:
-        d_x += params[13]
-        d_y += params[14]
-    bumped = noise[i, 4] < bump_p
-    columns[8, i] = d_x
-    columns[9, i] = d_y
-    columns[10, i] = base_delta[i, 2]
-    columns[11, i] = base_delta[i, 3] + (drift[i, 0] + (bump_u * noise[i, 3] if bumped
-                                                        else 0.0))
-    columns[12, i] = base_delta[i, 4] + (drift[i, 1] + (bump_w * noise[i, 3] if bumped
-                                                        else 0.0))
-
-
 TASK_CONSTANTS = ("length", "half_width", "half_track", "crop_half_width", "headland",
                   "side_margin", "gnss_decay", "gnss_spread", "reward_weed_weight",
                   "reward_damage_weight", "max_error", "duration_s", "dt")
@@ -392,21 +354,24 @@ def fill_task_info(i: int, total: np.ndarray, counts: np.ndarray, events: np.nda
 
 
 @numba.njit(cache=False)
-def step_task(rngs, noise, old_steps, base_theta, base_delta, drift, params,
-              scale_intercept, scale_slope, columns, substeps, state, heading, command,
-              limit, coef, a, h, moving, row_of, table, neg_error_scale, effort_u, effort_w,
-              worst_reward, safe, out_state, out_command, core_obs, reference, error,
-              rewards, new_steps, episode_steps, constants, prev_pose, geo, offsets, edges,
+def step_task(state, heading, command, moving, old_steps, new_steps, row_of, table,
+              episode_steps, out_state, out_command, core_obs, reference, error, rewards, obs,
+              out_reward, out_terminated, out_truncated, out_success, task_info,
+              rngs, noise, base_theta, base_delta, drift, params, scale_intercept,
+              scale_slope, columns, substeps, limit, coef, a, h, neg_error_scale, effort_u,
+              effort_w, worst_reward, safe, constants, prev_pose, geo, offsets, edges,
               weeds_xy, weeds_along, row_start, max_lateral, passed, treated, counts, events,
-              total, damage_prev, damage_inside, gnss, gnss_std, mass_params, obs, info_rows,
-              out_reward, out_terminated, out_truncated, out_success,
-              task_info):  # pragma: no cover (compiled)
+              total, damage_prev, damage_inside, gnss, gnss_std, mass_params,
+              info_rows):  # pragma: no cover (compiled)
     """The row crop's whole period of every robot, in one call:
 
     1. for each ``moving`` robot, its step's random numbers from its own generator
-       ``rngs[i]`` (:func:`draw_noise` into ``noise[i]``), its plant of the period
-       (:func:`next_plant`) and its coefficients
-       (:func:`rowbot_env.simulation.compiled_batch.robot_coefficients`);
+       ``rngs[i]`` (:func:`draw_noise` into ``noise[i]``), its plant of the period into
+       its column of ``columns`` (``params``: dt, route duration, full mass, tank, drift
+       decay and spread, the 3 drift standard deviations, bump probability, bump u and
+       omega standard deviations, slope flag, downhill slip x, y; the tank's eq. 2
+       scaling of theta is ``scale_intercept + scale_slope * mass``) and its
+       coefficients (:func:`rowbot_env.simulation.dynamics.plant_coefficients`);
     2. every robot's step and tracking outputs as the core's loop computes them
        (:func:`rowbot_env.simulation.compiled_batch.step_robots`; its arguments are
        ``state`` to ``rewards``, a robot that is not moving stays at its start);
@@ -422,16 +387,58 @@ def step_task(rngs, noise, old_steps, base_theta, base_delta, drift, params,
        (:func:`fill_task_info`); a robot that is not moving (it starts an episode at
        this step) gets reward 0 and neither end.
 
-    ``constants``: :data:`TASK_CONSTANTS`. The numbers are those of the separate calls
+    The arguments up to ``task_info`` change at every step (the step's inputs and new
+    outputs), the others are the robots' persistent state and the task's constants
+    (``constants``: :data:`TASK_CONSTANTS`). The numbers are those of the separate calls
     this replaced, in the same order per robot."""
     n = state.shape[1]
-    dt = params[0]
+    # the plant of the period, written out here (a registered function of these arrays
+    # called per robot costs about four times the arithmetic): theta at the mass at the
+    # period's end (eq. 2 through the tank), delta of eq. 3 (the episode's own plus the
+    # drift, the lateral slip, the slope and a bump), then the coefficient rows as
+    # rowbot_env.simulation.compiled_batch.robot_coefficients writes them
+    dt, duration, mass_full, tank = params[0], params[1], params[2], params[3]
+    decay, spread = params[4], params[5]
+    bump_p, bump_u, bump_w = params[9], params[10], params[11]
+    sloped = params[12] != 0.0
     for i in range(n):
-        if moving[i]:
-            draw_noise(rngs[i], noise[i])
-            next_plant(i, noise, old_steps, heading, columns, base_theta, base_delta,
-                       drift, params, scale_intercept, scale_slope)
-            robot_coefficients(columns, coef, substeps, h, i, dt)
+        if not moving[i]:
+            continue
+        draw_noise(rngs[i], noise[i])
+        used = (old_steps[i] * dt + dt) / duration
+        used = 0.0 if used < 0.0 else (1.0 if used > 1.0 else used)
+        mass = mass_full - tank * used
+        t1 = base_theta[i, 0] * (scale_intercept[0] + scale_slope[0] * mass)
+        t2 = base_theta[i, 1] * (scale_intercept[1] + scale_slope[1] * mass)
+        t3 = base_theta[i, 2] * (scale_intercept[2] + scale_slope[2] * mass)
+        t4 = base_theta[i, 3] * (scale_intercept[3] + scale_slope[3] * mass)
+        t5 = base_theta[i, 4] * (scale_intercept[4] + scale_slope[4] * mass)
+        t6 = base_theta[i, 5] * (scale_intercept[5] + scale_slope[5] * mass)
+        drift_u = decay * drift[i, 0] + spread * noise[i, 0] * params[6]
+        drift_w = decay * drift[i, 1] + spread * noise[i, 1] * params[7]
+        slip = decay * drift[i, 2] + spread * noise[i, 2] * params[8]
+        drift[i, 0], drift[i, 1], drift[i, 2] = drift_u, drift_w, slip
+        c, s = heading[0, i], heading[1, i]
+        d_x = base_delta[i, 0] + -s * slip
+        d_y = base_delta[i, 1] + c * slip
+        if sloped:
+            d_x += params[13]
+            d_y += params[14]
+        bumped = noise[i, 4] < bump_p
+        d_u = base_delta[i, 3] + (drift_u + (bump_u * noise[i, 3] if bumped else 0.0))
+        d_w = base_delta[i, 4] + (drift_w + (bump_w * noise[i, 3] if bumped else 0.0))
+        columns[0, i], columns[1, i], columns[2, i] = t1, t2, t3
+        columns[3, i], columns[4, i], columns[5, i] = t4, t5, t6
+        columns[8, i], columns[9, i], columns[10, i] = d_x, d_y, base_delta[i, 2]
+        columns[11, i], columns[12, i] = d_u, d_w
+        k_uw, k_uu, k_wu, k_ww, i1, i2, count, step = plant_coefficients(t1, t2, t3, t4, t5,
+                                                                         t6, dt)
+        coef[0, i], coef[1, i], coef[2, i], coef[3, i] = k_uw, k_uu, k_wu, k_ww
+        coef[4, i], coef[5, i] = i1, i2
+        coef[6, i], coef[7, i] = columns[6, i], columns[7, i]  # the acceleration limits
+        coef[8, i], coef[9, i], coef[10, i], coef[11, i] = d_x, d_y, d_u, d_w
+        substeps[i] = int(count)
+        h[i] = step
     step_robots(state, heading, command, limit, coef, a, h, substeps, moving, row_of,
                 table, neg_error_scale, effort_u, effort_w, worst_reward, safe, out_state,
                 out_command, core_obs, reference, error, rewards)
