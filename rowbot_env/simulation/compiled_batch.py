@@ -35,8 +35,10 @@ from rowbot_env.simulation.dynamics import (
 )
 from rowbot_env.simulation.tracking_outputs import OUTPUT_FORMULAS, reward, tracking_outputs
 
-for _formula in (*SCALAR_FORMULAS, *OUTPUT_FORMULAS):
+for _formula in SCALAR_FORMULAS:
     register_jitable(_formula)
+for _formula in OUTPUT_FORMULAS:  # they take arrays: inlined, no call per robot
+    register_jitable(inline="always")(_formula)
 
 _jit = numba.njit(cache=False, fastmath=False, error_model="numpy")
 

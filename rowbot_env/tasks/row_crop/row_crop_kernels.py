@@ -113,7 +113,7 @@ def first_at_least(values: np.ndarray, start: int, stop: int, bound: float) -> i
     return lo
 
 
-@register_jitable
+@register_jitable(inline="always")
 def sweep_row(x0: float, y0: float, c0: float, s0: float, x1: float, y1: float, c1: float,
               s1: float, row: int, geo: np.ndarray, offsets: np.ndarray, xy: np.ndarray,
               along: np.ndarray, start: int, stop: int, max_lateral: float,
@@ -180,7 +180,7 @@ def wheel_lateral(x: float, y: float, c: float, s: float, a: float, half_track: 
     return to_field(ax - lx, ay - ly, geo)
 
 
-@register_jitable
+@register_jitable(inline="always")
 def damage_step(x: float, y: float, c: float, s: float, a: float, half_track: float,
                 crop_half_width: float, geo: np.ndarray, offsets: np.ndarray,
                 length: float, prev: np.ndarray, inside: np.ndarray, count: bool) -> int:
