@@ -227,48 +227,6 @@ class NozzleArray:
             self.passed = np.pad(self.passed, ((0, 0), (0, pad)))
             self.treated = np.pad(self.treated, ((0, 0), (0, pad)))
 
-    def set_drawn_weeds(self, index: np.ndarray, counts: np.ndarray, along: np.ndarray,
-                        lateral: np.ndarray) -> None:
-        """Give robots ``index`` the weeds drawn for them on :attr:`field` (needed):
-        ``counts`` ``(k, n_rows)`` per row, ``along`` and ``lateral`` [m] of all of them,
-        robot after robot and row by row (the draws of :func:`scatter_weeds`); nothing
-        passed or treated. The same weeds as :meth:`set_weeds` of
-        ``Weeds.at(field, rows, along, lateral)``, in one compiled call."""
-        if self.field is None:
-            raise ValueError("set_drawn_weeds needs a NozzleArray with a field")
-        index = np.asarray(index, dtype=np.intp).reshape(-1)
-        per_robot = counts.sum(axis=1)
-        self._widen(int(per_robot.max()) if len(per_robot) else 0)
-        k, n_rows = counts.shape
-        # every weed's robot (slot j) and row, in the order drawn; then sorted by robot,
-        # row and along (a stable sort: the draws' order among equal positions)
-        slot = np.repeat(np.arange(k), per_robot)
-        row = np.repeat(np.tile(np.arange(n_rows), k), counts.reshape(-1))
-        order = np.lexsort((along, row, slot))
-        slot, row, along, lateral = slot[order], row[order], along[order], lateral[order]
-        first = np.concatenate([[0], np.cumsum(per_robot)[:-1]])
-        position = np.arange(len(slot)) - first[slot]  # the weed's place in its robot's list
-        robot = index[slot]
-        offset = np.asarray(self.field.offsets)[row] + lateral
-        xy = self.field.to_world(np.stack([along, offset], -1)).reshape(-1, 2)
-        self.xy[index] = 0.0
-        self.row[index] = -1
-        self.along[index] = np.inf
-        self.valid[index] = False
-        self.passed[index] = False
-        self.treated[index] = False
-        self.xy[robot, position] = xy
-        self.row[robot, position] = row
-        self.along[robot, position] = along
-        self.valid[robot, position] = True
-        self.row_start[index] = np.concatenate(
-            [np.zeros((k, 1), dtype=np.int64), np.cumsum(counts, axis=1)], axis=1)
-        largest = np.zeros((k, n_rows))
-        np.maximum.at(largest, (slot, row), np.abs(lateral))
-        self.max_lateral[index] = largest
-        self.tally[index] = 0
-        self.total[index] = per_robot
-
     def update(self, h_prev: np.ndarray, psi_prev: np.ndarray, h: np.ndarray,
                psi: np.ndarray, row: np.ndarray) -> np.ndarray:
         """Account for one step; ``h_*`` ``(N, 2)`` [m], ``psi_*`` ``(N,)`` [rad], ``row``
