@@ -37,8 +37,8 @@ from rowbot_env.simulation.tracking_outputs import OUTPUT_FORMULAS, reward, trac
 
 for _formula in SCALAR_FORMULAS:
     register_jitable(_formula)
-for _formula in OUTPUT_FORMULAS:  # they take arrays: inlined, no call per robot
-    register_jitable(inline="always")(_formula)
+for _output in OUTPUT_FORMULAS:  # they take arrays: inlined, no call per robot
+    register_jitable(inline="always")(_output)
 
 _jit = numba.njit(cache=False, fastmath=False, error_model="numpy")
 

@@ -496,13 +496,13 @@ class BatchCore(TrackingCore):
         """The true states as one ``(5, N)`` block (rows x, y, psi, u, omega)."""
         return self._state_block
 
-    @property  # type: ignore[override]
+    @property
     def state(self) -> tuple[np.ndarray, ...]:
         """The robots' states as the 5 rows (x, y, psi, u, omega) of :attr:`state_block`,
         ``(N,)`` views each."""
         return tuple(self._state_block)
 
-    @property  # type: ignore[override]
+    @property
     def command(self) -> tuple[np.ndarray, ...]:
         """The saturated commands applied last as 2 rows (u_ref, omega_ref), ``(N,)``
         views of one ``(2, N)`` block."""

@@ -409,8 +409,9 @@ class RowCropState:
         state already reset by :meth:`reset`). Returns ``(obs, reward, terminated,
         truncated)`` (truncated at ``episode_steps``) and keeps the observation, the
         task's info and ``is_success``; the core keeps the tracking outputs."""
-        from rowbot_env.tasks.row_crop.row_crop_kernels import step_task
+        from rowbot_env.tasks.row_crop import row_crop_kernels
 
+        step_task: Any = row_crop_kernels.step_task  # a Numba dispatcher of 60 arguments
         n = self.n
         persistent = self._persistent
         if persistent is None:

@@ -23,6 +23,7 @@ the one place of registration, which this module imports.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numba
 import numpy as np
@@ -50,7 +51,7 @@ weed's stored along-row position and its world position)."""
 GEO_SIZE = 6
 
 @register_jitable(inline="always")
-def draw_noise(rng, row: np.ndarray) -> None:  # pragma: no cover (compiled)
+def draw_noise(rng: Any, row: np.ndarray) -> None:  # pragma: no cover (compiled)
     """One step's :data:`NOISE_WIDTH` numbers from the robot's generator ``rng`` into
     ``row``, in the order a NumPy step-by-step draw takes them (``standard_normal(4)``,
     ``random()``, ``standard_normal(3)``): Numba's generator methods give NumPy's numbers
@@ -479,7 +480,7 @@ def step_task(state, heading, command, moving, old_steps, new_steps, row_of, tab
 
 # ----------------------------------------------------------------------- weeds
 @numba.njit(cache=False)
-def draw_weed_counts(rngs, index: np.ndarray, mean: float,
+def draw_weed_counts(rngs: Any, index: np.ndarray, mean: float,
                      counts: np.ndarray) -> None:  # pragma: no cover (compiled)
     """The first draws of robots ``index`` starting an episode: their weeds' Poisson
     count per row (mean ``mean``) into ``counts[j]`` ``(k, n_rows)``, from
@@ -495,7 +496,7 @@ def reset_robots(rngs, index, counts, starts, columns, length, half_band, geo, o
                  weeds_xy, weeds_row, weeds_along, valid, passed, treated, row_start,
                  max_lateral, tally, total, gnss, gnss_std, base_theta, base_delta, drift,
                  prev_pose, damage_prev, damage_inside, events, a, half_track,
-                 crop_half_width) -> None:  # pragma: no cover (compiled)
+                 crop_half_width):  # pragma: no cover (compiled)
     """Start robots ``index`` (their start states ``starts`` ``(k, 5)``, their weeds'
     counts per row ``counts`` ``(k, n_rows)`` from :func:`draw_weed_counts`, their
     episode's plant in ``columns``): from each robot's generator, after the counts, the
@@ -569,7 +570,7 @@ def reset_robots(rngs, index, counts, starts, columns, length, half_band, geo, o
 @numba.njit(cache=False)
 def reset_outputs(index, state, command, diverged, gnss, table, steps, safe, geo, offsets,
                   edges, length, dt, mass_params, obs, info_rows, total, counts, events,
-                  task_info, success) -> None:  # pragma: no cover (compiled)
+                  task_info, success):  # pragma: no cover (compiled)
     """After :func:`reset_robots` outside a step: the observation, the info rows and the
     ``task_info`` column of robots ``index`` (:func:`observe`, :func:`fill_task_info`),
     ``is_success`` False."""
