@@ -42,20 +42,31 @@ Recorder = Callable[[Any], Any]
 
 # ------------------------------------------------------------------------------ tasks
 def _task_name(env_id: str) -> str:
-    """``"RowBot/FigureEight-v0"`` -> ``"figure_eight"``."""
+    """``"RowBot/FigureEight-v0"`` -> ``"figure_eight"``, ``"RowBot/RowCrop-v1"`` ->
+    ``"row_crop_v1"`` (a later version keeps its number)."""
+    version = re.search(r"-v(\d+)$", env_id)
     base = re.sub(r"-v\d+$", "", env_id.split("/")[-1])
-    return re.sub(r"(?<=[a-z0-9])(?=[A-Z])", "_", base).lower()
+    name = re.sub(r"(?<=[a-z0-9])(?=[A-Z])", "_", base).lower()
+    return name if version is None or version.group(1) == "0" else f"{name}_v{version.group(1)}"
 
 
 def available_tasks() -> dict[str, str]:
-    """Task name -> environment id, for every id of :data:`rowbot_env.ENV_SPECS`."""
+    """Task name -> environment id of the study's tasks: every id of
+    :data:`rowbot_env.ENV_SPECS` at version 0 (the ids the shipped agents and the
+    study's tables are on; the -v1 ids are :func:`all_tasks`)."""
+    return {_task_name(env_id): env_id for env_id in ENV_SPECS if env_id.endswith("-v0")}
+
+
+def all_tasks() -> dict[str, str]:
+    """Task name -> environment id for every id of :data:`rowbot_env.ENV_SPECS`, every
+    version (``row_crop_v1`` for ``RowBot/RowCrop-v1``)."""
     return {_task_name(env_id): env_id for env_id in ENV_SPECS}
 
 
 def resolve_task(task: str) -> tuple[str, str]:
-    """``(name, env_id)`` of a task given by name or by environment id; ``ValueError``
-    listing the valid names for anything else."""
-    tasks = available_tasks()
+    """``(name, env_id)`` of a task given by name or by environment id, of any version
+    (:func:`all_tasks`); ``ValueError`` listing the valid names for anything else."""
+    tasks = all_tasks()
     if task in tasks:
         return task, tasks[task]
     for name, env_id in tasks.items():

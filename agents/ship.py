@@ -43,6 +43,12 @@ ROW_CROP_KEEP = ("dynamics", "n", "weeds_treated", "weeds_treated_std", "lateral
 """The row-crop card's columns (of :func:`rowbot_agents.evaluation.aggregate`)."""
 
 
+def is_row_crop(task: str) -> bool:
+    """Whether the task name is the row crop's, of any version (``row_crop``,
+    ``row_crop_v1``)."""
+    return task == ROW_CROP_TASK or task.startswith(f"{ROW_CROP_TASK}_v")
+
+
 def task_of(name: str, directory: Path = DIRECTORY) -> str:
     """The task name (``figure_eight``, ``row_crop``) of the shipped agent ``name``, from
     the environment id in its card's pipeline."""
@@ -67,10 +73,11 @@ def evaluation(name: str, quick: bool = False, directory: Path = DIRECTORY) -> d
 
     seeds = QUICK["seeds"] if quick else NOMINAL_SEEDS
     duration = QUICK["duration"] if quick else None
-    if task_of(name, directory) == ROW_CROP_TASK:
-        rows = aggregate(evaluate({name: factory}, tasks=(ROW_CROP_TASK,), dynamics=("slow",),
+    task = task_of(name, directory)
+    if is_row_crop(task):
+        rows = aggregate(evaluate({name: factory}, tasks=(task,), dynamics=("slow",),
                                   seeds=seeds, duration=duration))
-        return {"task": ROW_CROP_TASK,
+        return {"task": task,
                 "row_crop": [{k: r[k] for k in ROW_CROP_KEEP} for r in rows],
                 "setting": {"seeds": list(seeds), "duration_s": duration,
                             "field": "the default field (rowbot_env.rowcrop_config())"}}
@@ -104,7 +111,7 @@ def card_markdown(name: str, card: Mapping[str, Any]) -> str:
              "Config (RL Baselines3 Zoo format):", "", "```json",
              json.dumps(t["hyperparams"], indent=1), "```", "",
              "## Evaluation", ""]
-    if e.get("task") == ROW_CROP_TASK:
+    if is_row_crop(e.get("task", "")):
         return "\n".join(lines + _rowcrop_lines(e))
     lines += ["Nominal plant (paper θ), seeds "
              f"{e['setting']['nominal_seeds']}:", "",

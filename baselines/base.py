@@ -19,11 +19,19 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import ArrayLike
 
-from rowbot_env.simulation.observation import BASE_FIELDS, ObservationLayout
+from rowbot_env.simulation.observation import ObservationLayout
 from rowbot_env.validation import float_vector, positive_float
 
 Fields = Mapping[str, np.ndarray]
-"""The observation of a batch by field name, each of shape ``(n_envs, size)``, float64."""
+"""The observation of a batch by field name, each of shape ``(n_envs, size)``, float64,
+with the frame-neutral entries of
+:meth:`rowbot_env.simulation.observation.ObservationLayout.frame_fields`:
+``position_error``, ``reference_velocity``, ``reference_acceleration`` and ``heading`` in
+the frame the observation gives (the world frame on the -v0 ids, the robot's body frame
+on the -v1 ids, where the heading is (1, 0)). A controller computes with these, so it
+runs on both; one that is equivariant to rotations gives the same commands on both (to
+float32 round-off of the observation), one that is not (eq. 8 saturates each axis
+separately) is evaluated in the observation's frame."""
 
 CONTEXT_ATTRIBUTES = ("dt", "a", "command_limit", "observation_layout")
 _T = TypeVar("_T")
@@ -70,7 +78,8 @@ class ControllerContext:
         object.__setattr__(self, "command_limit", limits)
         if not isinstance(self.layout, ObservationLayout):
             raise TypeError(f"layout must be an rowbot_env ObservationLayout, got {self.layout!r}")
-        missing = [f.name for f in BASE_FIELDS if f.name not in self.layout.slices]
+        missing = [f.name for f in self.layout.tracking_fields
+                   if f.name not in self.layout.slices]
         if missing:
             raise ValueError(f"the observation layout lacks the fields {missing}")
 
@@ -322,7 +331,8 @@ class BaselineController(Component):
         for memory in self.memories():
             fresh |= memory.sync(starts)
         with np.errstate(all="ignore"):
-            action = self.act(self.context.layout.split(obs), fresh)
+            layout = self.context.layout
+            action = self.act(layout.frame_fields(layout.split(obs)), fresh)
         bad = ~np.all(np.isfinite(action), axis=-1)
         if np.any(bad):
             i = int(np.flatnonzero(bad)[0])

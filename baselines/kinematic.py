@@ -4,9 +4,21 @@ paper's sec. III-A)::
     nu_ref^c = [u_ref^c, omega_ref^c] = A^{-1}(psi) (hd_dot + L tanh(L^{-1} K h_tilde))
 
 with ``A^{-1}(psi) = [[cos psi, sin psi], [-sin psi / a, cos psi / a]]`` (eq. 7),
-``h_tilde = h_d - h`` (obs ``position_error_world``), ``K = diag(k_x, k_y)`` and
+``h_tilde = h_d - h`` (obs ``position_error_world``, or ``position_error_body``), ``K = diag(k_x, k_y)`` and
 ``L = diag(l_x, l_y)``. Used alone it assumes ``u = u_ref^c, omega = omega_ref^c``
 (eq. 4); the dynamic controller and the MRAC take its output as their reference.
+
+The frame (a deviation on the -v1 ids): the saturation ``L tanh(L^{-1} K h_tilde)`` acts
+on each axis of the frame ``h_tilde`` and ``hd_dot`` are given in, so eq. 8 is not
+invariant to rotations (on the default row-crop field turned to -2.04 rad, -v0 treats
+far fewer weeds than at 0 rad: ``tests/test_invariance.py``). On -v0 that frame is the
+world's, as in the paper. The -v1 observation gives no world frame (it is invariant to
+the world's orientation by design), so there the controller reads the frame-neutral
+fields (:meth:`rowbot_env.ObservationLayout.frame_fields`) and is evaluated in the body
+frame at each instant (psi = 0, ``h_tilde`` = forward and lateral error): the same
+formula, saturating the forward and lateral errors instead of x and y, which makes it
+invariant to the field's orientation. With the errors inside the linear part of tanh
+the two coincide.
 """
 
 from __future__ import annotations
@@ -76,9 +88,9 @@ class KinematicController(BaselineController):
         differentiation noise, no filter lag, and nothing to reset between episodes.
         """
         a = self.context.a
-        cos, sin = fields["heading_cos_sin"].T
-        hd_dot = fields["reference_velocity_world"]
-        tanh = np.tanh(self.k / self.l * fields["position_error_world"])
+        cos, sin = fields["heading"].T
+        hd_dot = fields["reference_velocity"]
+        tanh = np.tanh(self.k / self.l * fields["position_error"])
         v = hd_dot + self.l * tanh
         u_c = cos * v[:, 0] + sin * v[:, 1]
         omega_c = (-sin * v[:, 0] + cos * v[:, 1]) / a
@@ -87,7 +99,7 @@ class KinematicController(BaselineController):
             return nu_c
         u, omega = fields["velocity"].T
         h_dot = np.stack([u * cos - a * omega * sin, u * sin + a * omega * cos], axis=-1)
-        v_dot = (fields["reference_acceleration_world"]
+        v_dot = (fields["reference_acceleration"]
                  + self.k * (1.0 - tanh * tanh) * (hd_dot - h_dot))
         u_c_dot = a * omega * omega_c + cos * v_dot[:, 0] + sin * v_dot[:, 1]
         omega_c_dot = (-omega * u_c - sin * v_dot[:, 0] + cos * v_dot[:, 1]) / a

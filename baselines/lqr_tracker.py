@@ -106,11 +106,11 @@ class LQRTrackerController(BaselineController):
 
     def act(self, fields: Fields, fresh: np.ndarray) -> np.ndarray:
         dt, a = self.context.dt, self.context.a
-        cos, sin = fields["heading_cos_sin"].T
-        vel = fields["reference_velocity_world"] + (
-            self.speed_lead * fields["reference_acceleration_world"])
-        acc = fields["reference_acceleration_world"]
-        ex, ey = fields["position_error_world"].T
+        cos, sin = fields["heading"].T
+        vel = fields["reference_velocity"] + (
+            self.speed_lead * fields["reference_acceleration"])
+        acc = fields["reference_acceleration"]
+        ex, ey = fields["position_error"].T
 
         def body(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             return cos * v[:, 0] + sin * v[:, 1], -sin * v[:, 0] + cos * v[:, 1]

@@ -5,7 +5,12 @@ can do with the model, and the strongest adaptive baseline. Needs CasADi
 
 At each control period, from the measured state ``x_0 = [h, psi, u, omega]`` (``h =
 h_d(t) - position_error_world``, psi from ``heading_cos_sin``, ``velocity``), the
-controller solves over ``N`` periods of ``dt``::
+controller solves over ``N`` periods of ``dt``. On a body-frame observation (the -v1
+ids) psi is the rotation from the observed body-frame reference velocity to the known
+trajectory's world-frame one (the acceleration, then the first preview point where the
+reference is at rest: :meth:`NMPCController.world_heading`), and h follows from the
+position error rotated back: the NMPC predicts the known world trajectory, so it needs
+the world pose, which it recovers from its own knowledge of h_d(t)::
 
     min   sum_k=1..N q |h_k - h_d(t + k dt)|^2 + r sum_k=0..N-1 |W (nu_k - nu_k-1)|^2
     s.t.  x_k+1 = F(x_k, nu_k; theta, a)            (the env's RK4 step, rowbot_env.symbolic)
@@ -51,6 +56,9 @@ from rowbot_env.simulation.model import resolve_theta
 from rowbot_env.simulation.trajectories import Trajectory
 
 SOLVERS = ("ipopt", "sqp")
+AT_REST = 1e-6
+"""[m/s, m/s^2, m] below this a vector's direction is round-off (:meth:`NMPCController.world_heading`
+looks at the next one)."""
 UNLIMITED = 1e9
 """The saturation level handed to the prediction model (never reached: the acceleration
 limits are constraints)."""
@@ -135,6 +143,9 @@ class NMPCController(BaselineController):
         max_iter: iterations per period (IPOPT or SQP), >= 1.
         tolerance: the solver's tolerance, > 0.
         jit: compile the NLP's functions with the system C compiler (CasADi's JIT).
+        preview_dt: spacing [s] of the observation's preview points (:meth:`from_env`
+            reads it); on a body-frame observation it recovers psi where the reference is
+            at rest (:meth:`world_heading`).
     """
 
     name = "nmpc"
@@ -153,8 +164,10 @@ class NMPCController(BaselineController):
         max_iter: int = 30,
         tolerance: float = 1e-8,
         jit: bool = False,
+        preview_dt: float | None = None,
     ) -> None:
         super().__init__(context)
+        self.preview_dt = None if preview_dt is None else positive_gain("preview_dt", preview_dt)
         if not isinstance(trajectory, Trajectory):
             raise TypeError("the NMPC needs the task's trajectory: build it with "
                             "rowbot_baselines.make('nmpc', env) or pass trajectory=")
@@ -194,11 +207,32 @@ class NMPCController(BaselineController):
         task = task_of(env)
         model = task.model
         known = {"trajectory": task.trajectory, "theta": model.theta,
-                 "accel_limit": model.accel_limit}
+                 "accel_limit": model.accel_limit, "preview_dt": task.preview_dt}
         return cls(context, **{**known, **gains})
 
     def memories(self) -> tuple[BatchMemory, ...]:
         return (self.memory,)
+
+    def world_heading(self, fields: Fields, i: int, t: float) -> float:
+        """psi [rad] of env ``i`` at time ``t`` from a body-frame observation: the angle
+        from a body-frame vector of the observation to the same vector of the known
+        trajectory in the world frame: dh_d/dt, else d2h_d/dt2, else the first preview
+        point's displacement ``h_d(t + k preview_dt) - h_d(t)`` (the observation holds
+        ``R(-psi) (h_d(t + k preview_dt) - h)``); 0 if the reference is at rest with no
+        preview."""
+        world = self.trajectory.evaluate_scalar(t)
+        pairs = [(world[2:4], fields["reference_velocity"][i]),
+                 (world[4:6], fields["reference_acceleration"][i])]
+        if self.preview_dt is not None and "preview_body" in fields:
+            preview = fields["preview_body"][i].reshape(-1, 2)
+            for k in range(len(preview)):
+                ahead = self.trajectory.evaluate_scalar(t + (k + 1) * self.preview_dt)
+                pairs.append(((ahead[0] - world[0], ahead[1] - world[1]),
+                              preview[k] - fields["position_error"][i]))
+        for w, b in pairs:
+            if math.hypot(w[0], w[1]) > AT_REST and math.hypot(b[0], b[1]) > AT_REST:
+                return math.atan2(w[1], w[0]) - math.atan2(b[1], b[0])
+        return 0.0
 
     def model_theta(self, fields: Fields, fresh: np.ndarray) -> np.ndarray:
         """theta of the prediction model per env ``(n_envs, 6)``."""
@@ -213,9 +247,16 @@ class NMPCController(BaselineController):
         for i in range(len(fresh)):
             times = t[i] + dt * np.arange(n + 1)
             px, py = (np.asarray(v, dtype=np.float64) for v in self.trajectory.evaluate(times)[:2])
-            h = np.array([px[0], py[0]]) - fields["position_error_world"][i]
-            cos, sin = fields["heading_cos_sin"][i]
-            x0 = np.array([h[0], h[1], math.atan2(sin, cos), *fields["velocity"][i]])
+            error = fields["position_error"][i]
+            if self.context.layout.frame == "body":  # the world pose from h_d(t)
+                psi = self.world_heading(fields, i, float(t[i]))
+                c, s = math.cos(psi), math.sin(psi)
+                error = np.array([c * error[0] - s * error[1], s * error[0] + c * error[1]])
+            else:
+                cos, sin = fields["heading"][i]
+                psi = math.atan2(sin, cos)
+            h = np.array([px[0], py[0]]) - error
+            x0 = np.array([h[0], h[1], psi, *fields["velocity"][i]])
             ref = np.stack([px[1:], py[1:]], 0)
             if fresh[i]:  # the robot held where it is, the last command repeated
                 mem["w"][i] = np.concatenate([np.tile(x0, n),
@@ -263,7 +304,8 @@ class AdaptiveNMPCController(NMPCController):
         """The adaptive NMPC of ``env``: its trajectory and acceleration limits, not its
         theta (estimated)."""
         task = task_of(env)
-        known = {"trajectory": task.trajectory, "accel_limit": task.model.accel_limit}
+        known = {"trajectory": task.trajectory, "accel_limit": task.model.accel_limit,
+                 "preview_dt": task.preview_dt}
         return cls(context, **{**known, **gains})
 
     @property

@@ -87,8 +87,8 @@ class PurePursuitController(BaselineController):
 
     def path(self, fields: Fields) -> np.ndarray:
         """Reference polyline ``(n_envs, K + 1, 2)`` relative to h, body frame."""
-        cos, sin = fields["heading_cos_sin"].T
-        ex, ey = fields["position_error_world"].T
+        cos, sin = fields["heading"].T
+        ex, ey = fields["position_error"].T
         now = np.stack([cos * ex + sin * ey, -sin * ex + cos * ey], -1)
         preview = fields["preview_body"].reshape(len(now), -1, 2)
         return np.concatenate([now[:, None], preview], axis=1)
@@ -114,7 +114,7 @@ class PurePursuitController(BaselineController):
 
     def act(self, fields: Fields, fresh: np.ndarray) -> np.ndarray:
         a = self.context.a
-        vel, acc = fields["reference_velocity_world"], fields["reference_acceleration_world"]
+        vel, acc = fields["reference_velocity"], fields["reference_acceleration"]
         speed = np.hypot(*vel.T)
         speed_dot = np.sum(vel * acc, -1) / np.maximum(speed, 1e-9)
         pts = self.path(fields)

@@ -69,9 +69,9 @@ class StanleyController(BaselineController):
         self.k_velocity = non_negative_gain("k_velocity", k_velocity)
 
     def act(self, fields: Fields, fresh: np.ndarray) -> np.ndarray:
-        vel, acc = fields["reference_velocity_world"], fields["reference_acceleration_world"]
-        cos, sin = fields["heading_cos_sin"].T
-        ex, ey = fields["position_error_world"].T
+        vel, acc = fields["reference_velocity"], fields["reference_acceleration"]
+        cos, sin = fields["heading"].T
+        ex, ey = fields["position_error"].T
         speed = np.hypot(*vel.T)
         moving = speed > 1e-6
         safe = np.maximum(speed, 1e-6)

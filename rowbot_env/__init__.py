@@ -24,7 +24,14 @@ from rowbot_env.simulation.observation import ObservationLayout
 from rowbot_env.tasks.row_crop.row_crop_env import RowCropEnv, RowCropVectorEnv
 from rowbot_env.tasks.row_crop.field import CropField
 from rowbot_env.identification import LogError, RobotLog, ThetaEstimate, identify, read_log
-from rowbot_env.registration import ENV_SPECS, FIGURE_EIGHT_ID, ROW_CROP_ID, register_envs
+from rowbot_env.registration import (
+    ENV_SPECS,
+    FIGURE_EIGHT_ID,
+    FIGURE_EIGHT_V1_ID,
+    ROW_CROP_ID,
+    ROW_CROP_V1_ID,
+    register_envs,
+)
 from rowbot_env.tasks.row_crop.route import RowRoute
 from rowbot_env.simulation.trajectories import (
     TRAJECTORIES,
@@ -45,6 +52,7 @@ __all__ = [
     "DYNAMICS_PRESETS",
     "ENV_SPECS",
     "FIGURE_EIGHT_ID",
+    "FIGURE_EIGHT_V1_ID",
     "STATE_NAMES",
     "THETA_PRESETS",
     "TRAJECTORIES",
@@ -56,6 +64,7 @@ __all__ = [
     "LogError",
     "ObservationLayout",
     "ROW_CROP_ID",
+    "ROW_CROP_V1_ID",
     "RowCropEnv",
     "RowCropVectorEnv",
     "RowRoute",

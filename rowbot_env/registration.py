@@ -11,6 +11,16 @@ import gymnasium as gym
 
 FIGURE_EIGHT_ID = "RowBot/FigureEight-v0"
 ROW_CROP_ID = "RowBot/RowCrop-v0"
+FIGURE_EIGHT_V1_ID = "RowBot/FigureEight-v1"
+ROW_CROP_V1_ID = "RowBot/RowCrop-v1"
+V1_KWARGS: dict[str, dict] = {
+    # the observation invariant to the world's orientation and origin (issue 17)
+    FIGURE_EIGHT_V1_ID: {"observation_frame": "body"},
+    # ... and no field whose rows a wheel would drive on (realities.check_wheel_rows)
+    ROW_CROP_V1_ID: {"observation_frame": "body", "wheel_row_clearance": 0.05},
+}
+"""What the -v1 ids change, as keyword defaults of the same environment classes. -v0
+stays registered and unchanged: the shipped agents were trained on its observation."""
 
 ENV_SPECS: dict[str, dict] = {
     FIGURE_EIGHT_ID: {
@@ -27,6 +37,16 @@ ENV_SPECS: dict[str, dict] = {
         "entry_point": "rowbot_env.tasks.row_crop.row_crop_env:RowCropEnv",
         "vector_entry_point": "rowbot_env.tasks.row_crop.row_crop_env:RowCropVectorEnv",
         # Truncation follows the route (its duration plus a margin), as above.
+    },
+    FIGURE_EIGHT_V1_ID: {
+        "entry_point": "rowbot_env.tasks.figure_eight.figure_eight_env:FigureEightEnv",
+        "vector_entry_point": "rowbot_env.tasks.figure_eight.figure_eight_env:FigureEightVectorEnv",
+        "kwargs": V1_KWARGS[FIGURE_EIGHT_V1_ID],
+    },
+    ROW_CROP_V1_ID: {
+        "entry_point": "rowbot_env.tasks.row_crop.row_crop_env:RowCropEnv",
+        "vector_entry_point": "rowbot_env.tasks.row_crop.row_crop_env:RowCropVectorEnv",
+        "kwargs": V1_KWARGS[ROW_CROP_V1_ID],
     },
 }
 

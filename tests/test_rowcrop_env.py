@@ -22,7 +22,7 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import rowbot_baselines
 import rowbot_env
-from rowbot_env import FIGURE_EIGHT_ID, ROW_CROP_ID
+from rowbot_env import FIGURE_EIGHT_ID, ROW_CROP_ID, ROW_CROP_V1_ID
 from rowbot_env.rendering.frames import (
     ROW_COLOR,
     SOIL_COLOR,
@@ -349,14 +349,15 @@ def test_configuration_round_trips_through_make_and_make_vec():
     assert venv.unwrapped.route.duration_s == u.route.duration_s
 
 
+@pytest.mark.parametrize("env_id", [ROW_CROP_ID, ROW_CROP_V1_ID])
 @pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP],
                          ids=lambda m: m.value)
-def test_vector_env_equals_single_envs_across_terminations(mode):
+def test_vector_env_equals_single_envs_across_terminations(mode, env_id):
     n = 3
     kwargs = {"field": TINY, "max_error": 0.3}
-    ours = gym.make_vec(ROW_CROP_ID, num_envs=n, vectorization_mode="vector_entry_point",
+    ours = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point",
                         autoreset_mode=mode, **kwargs)
-    theirs = gym.make_vec(ROW_CROP_ID, num_envs=n, vectorization_mode="sync",
+    theirs = gym.make_vec(env_id, num_envs=n, vectorization_mode="sync",
                           vector_kwargs={"autoreset_mode": mode}, **kwargs)
     assert ours.unwrapped.autoreset_mode is mode
     obs, info = ours.reset(seed=20)

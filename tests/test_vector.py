@@ -11,7 +11,7 @@ import pytest
 from gymnasium.vector import AutoresetMode, VectorEnv
 
 import rowbot_env
-from rowbot_env import ENV_SPECS, FIGURE_EIGHT_ID
+from rowbot_env import ENV_SPECS, FIGURE_EIGHT_ID, FIGURE_EIGHT_V1_ID
 from rowbot_env.envs.vector_env import TrackingVectorEnv
 from rowbot_env.tasks.figure_eight.figure_eight_env import FigureEightEnv, FigureEightVectorEnv
 
@@ -19,13 +19,13 @@ SAME_STEP = {"autoreset_mode": AutoresetMode.SAME_STEP}
 MODES = [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP, AutoresetMode.DISABLED]
 
 
-def native(n, **kwargs):
-    return gym.make_vec(FIGURE_EIGHT_ID, num_envs=n, vectorization_mode="vector_entry_point",
+def native(n, env_id=FIGURE_EIGHT_ID, **kwargs):
+    return gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point",
                         **kwargs)
 
 
-def sync(n, mode=AutoresetMode.SAME_STEP, **kwargs):
-    return gym.make_vec(FIGURE_EIGHT_ID, num_envs=n, vectorization_mode="sync",
+def sync(n, mode=AutoresetMode.SAME_STEP, env_id=FIGURE_EIGHT_ID, **kwargs):
+    return gym.make_vec(env_id, num_envs=n, vectorization_mode="sync",
                         vector_kwargs={"autoreset_mode": mode}, **kwargs)
 
 
@@ -99,12 +99,13 @@ CONFIGS = [
 ]
 
 
+@pytest.mark.parametrize("env_id", [FIGURE_EIGHT_ID, FIGURE_EIGHT_V1_ID])
 @pytest.mark.parametrize("mode", MODES, ids=[m.value for m in MODES])
 @pytest.mark.parametrize("config", CONFIGS)
-def test_same_results_as_sync_vector_env_of_single_envs_across_autoresets(config, mode):
+def test_same_results_as_sync_vector_env_of_single_envs_across_autoresets(config, mode, env_id):
     n, steps = 5, 150
-    ours = native(n, max_episode_steps=40, autoreset_mode=mode, **config)
-    theirs = sync(n, mode, max_episode_steps=40, **config)
+    ours = native(n, env_id, max_episode_steps=40, autoreset_mode=mode, **config)
+    theirs = sync(n, mode, env_id, max_episode_steps=40, **config)
     assert ours.metadata["autoreset_mode"] is mode
     assert_close(ours.reset(seed=11), theirs.reset(seed=11))
     ends = {"terminated": 0, "truncated": 0}

@@ -75,7 +75,7 @@ def derivatives(state, command, coef, a, out):  # pragma: no cover (compiled)
 
 @register_jitable
 def step_robots(state, heading, command, limit, coef, a, h, n, moving, steps, table,
-                neg_error_scale, effort_u, effort_w, worst_reward, safe, out_state,
+                neg_error_scale, effort_u, effort_w, worst_reward, safe, body, out_state,
                 out_command, obs, reference, error, rewards):  # pragma: no cover (compiled)
     """Every robot's step and its outputs (see :func:`step_outputs`), written once for
     every compiled loop that steps robots (the core's, the row crop's).
@@ -109,7 +109,8 @@ def step_robots(state, heading, command, limit, coef, a, h, n, moving, steps, ta
         row = table[steps[i]]
         for k in range(6):
             reference[k, i] = row[k]
-        e, exponent = tracking_outputs(x, y, c, s, u, w, cu, cw, row, obs[i], neg_error_scale)
+        e, exponent = tracking_outputs(x, y, c, s, u, w, cu, cw, row, obs[i], neg_error_scale,
+                                       body)
         error[i] = e
         rewards[i] = reward(exponent, cu, cw, effort_u, effort_w) if ok else worst_reward
 
@@ -132,7 +133,7 @@ def robot_coefficients(columns, coefficients, substeps, substep_s, r,
 
 @_jit
 def step_outputs(state, heading, command, limit, coef, a, h, n, moving, steps, table,
-                 neg_error_scale, effort_u, effort_w, worst_reward, safe, out_state,
+                 neg_error_scale, effort_u, effort_w, worst_reward, safe, body, out_state,
                  out_command, obs, reference, error, rewards):  # pragma: no cover (compiled)
     """The batched step and its outputs, one robot at a time while its numbers are in
     registers: the only batched path of :class:`rowbot_env.simulation.core.TrackingCore`.
@@ -145,9 +146,10 @@ def step_outputs(state, heading, command, limit, coef, a, h, n, moving, steps, t
     Its outputs read row ``steps[i]`` of ``table`` ``(L, 6 + 2K)``: ``obs[i]`` (float32,
     :func:`tracking_outputs`), ``reference[:, i]`` (the 6 reference values), ``error[i]``
     and ``rewards[i]`` (:func:`reward`, ``worst_reward`` for a diverged robot, whose
-    outputs are those of its state :func:`bounded` by ``safe``)."""
+    outputs are those of its state :func:`bounded` by ``safe``). ``body``: the
+    observation's frame (:func:`tracking_outputs`)."""
     step_robots(state, heading, command, limit, coef, a, h, n, moving, steps, table,
-                neg_error_scale, effort_u, effort_w, worst_reward, safe, out_state,
+                neg_error_scale, effort_u, effort_w, worst_reward, safe, body, out_state,
                 out_command, obs, reference, error, rewards)
 
 

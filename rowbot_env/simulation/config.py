@@ -17,6 +17,12 @@ from rowbot_env.simulation.randomization import PlantDistribution, plant_distrib
 from rowbot_env.simulation.trajectories import Trajectory, make_trajectory
 from rowbot_env.validation import choice, float_vector, integer, positive_float
 
+OBSERVATION_FRAMES = ("world", "body")
+"""Frames of the observation's vectors (``observation_frame``): ``"world"`` (the -v0
+ids: world-frame position error, reference velocity and acceleration, absolute heading)
+or ``"body"`` (the -v1 ids: every vector in the robot's body frame, the heading relative
+to the reference's direction; invariant to the world's orientation and origin).
+:mod:`rowbot_env.simulation.observation` gives both layouts."""
 MAX_PREVIEW_STEPS = 1000
 """Most preview points the observation may carry."""
 MAX_COMMAND_LIMIT = 1e3
@@ -73,6 +79,7 @@ def figure_eight_config() -> dict[str, Any]:
         # --- observation ---
         "preview_steps": 5,  # number of future reference points in the observation
         "preview_dt": 0.5,  # [s] spacing of the preview points
+        "observation_frame": "world",  # "world" (the -v0 ids) or "body" (the -v1 ids)
         # --- reward ---
         "reward_error_scale": 0.05,  # [m] e at which the tracking term is 1/e
         "reward_effort_weight": 0.01,  # weight of the normalised command effort
@@ -98,6 +105,7 @@ class TaskConfig:
     reward_error_scale: float
     reward_effort_weight: float
     extra: dict[str, Any] = field(default_factory=dict)
+    observation_frame: str = "world"
 
     @property
     def a(self) -> float:
@@ -130,6 +138,7 @@ class TaskConfig:
             "preview_dt": self.preview_dt,
             "reward_error_scale": self.reward_error_scale,
             "reward_effort_weight": self.reward_effort_weight,
+            "observation_frame": self.observation_frame,
             **self.extra,
         }
 
@@ -217,6 +226,8 @@ def resolve_config(defaults: dict[str, Any], overrides: dict[str, Any]) -> TaskC
         reward_effort_weight=positive_float("reward_effort_weight", cfg["reward_effort_weight"],
                                             allow_zero=True),
         extra={k: v for k, v in cfg.items() if k not in known},
+        observation_frame=choice("observation_frame", cfg["observation_frame"],
+                                 list(OBSERVATION_FRAMES)),
     )
 
 

@@ -198,7 +198,8 @@ class TrackingCore:
         self.report_plant = config.plants.enabled
         """Whether ``info`` carries ``plant``: when the plants are randomised or were
         changed (:meth:`set_plant`, :meth:`write_plant`, e.g. by the row-crop task)."""
-        self.layout = ObservationLayout(config.preview_steps)
+        self.layout = ObservationLayout(config.preview_steps, frame=config.observation_frame)
+        self._body_frame = config.observation_frame == "body"
         self._preview_offsets = tuple(k * config.preview_dt
                                       for k in range(1, config.preview_steps + 1))
         u_max, omega_max = config.command_limit
@@ -440,7 +441,8 @@ class OneRobotCore(TrackingCore):
         self._rows = rows = self._table.row(self.steps)
         self._obs_components = out = [0.0] * self.layout.size
         self.tracking_error, exponent = tracking_outputs(x, y, c, s, u, w, cu, cw, rows, out,
-                                                         self._neg_error_scale)
+                                                         self._neg_error_scale,
+                                                         self._body_frame)
         self.reward = (self._worst_reward if diverged
                        else reward_of(exponent, cu, cw, *self._effort_scale))
 
@@ -529,9 +531,9 @@ class BatchCore(TrackingCore):
     @property
     def step_parameters(self) -> tuple[Any, ...]:
         """The compiled step's constant arguments after the plant's: ``(command limit,
-        -e_s, effort_u, effort_w, worst reward, SAFE_STATE)``."""
+        -e_s, effort_u, effort_w, worst reward, SAFE_STATE, body frame)``."""
         return (self._command_limit, self._neg_error_scale, *self._effort_scale,
-                self._worst_reward, SAFE_STATE)
+                self._worst_reward, SAFE_STATE, self._body_frame)
 
     def _run(self, state: np.ndarray, command: np.ndarray, steps: np.ndarray,
              moving: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -541,10 +543,10 @@ class BatchCore(TrackingCore):
         rows, row_of = self.reference_rows(steps)
         plant = self.plant
         outputs = self.new_outputs(state.shape[1])
-        limit, neg_error_scale, effort_u, effort_w, worst, safe = self.step_parameters
+        limit, neg_error_scale, effort_u, effort_w, worst, safe, body = self.step_parameters
         self._step_outputs(state, self._heading, command, limit, plant.coefficients,
                            plant.a, plant.substep_s, plant.substeps, moving, row_of, rows,
-                           neg_error_scale, effort_u, effort_w, worst, safe, *outputs)
+                           neg_error_scale, effort_u, effort_w, worst, safe, body, *outputs)
         return outputs
 
     def step_inputs(self, command: Any, reset: tuple[np.ndarray, Any] | None

@@ -14,10 +14,15 @@ from __future__ import annotations
 import math
 from typing import Any
 
+AT_REST_M_S = 1e-6
+"""[m/s] below this reference speed the reference's direction is not defined (a path
+starting from rest has a velocity of round-off size, pointing anywhere): the relative
+heading of the body-frame observation is then (1, 0)."""
+
 
 def tracking_outputs(x: float, y: float, c: float, s: float, u: float, w: float,
                      u_ref: float, w_ref: float, ref: Any, out: Any,
-                     neg_error_scale: float) -> tuple[float, float]:
+                     neg_error_scale: float, body: bool) -> tuple[float, float]:
     """Write the observation of a robot at ``(x, y)`` [m, world frame] with heading
     ``(cos psi, sin psi) = (c, s)``, body-frame velocity ``(u, w)`` [m/s, rad/s] and last
     command ``(u_ref, w_ref)`` into ``out[0 : 12 + 2K]`` (the layout of
@@ -27,19 +32,36 @@ def tracking_outputs(x: float, y: float, c: float, s: float, u: float, w: float,
 
     ``ref`` holds ``[x, y, vx, vy, ax, ay]`` of h_d(t) (world frame) and the K preview
     points ``x_k, y_k`` (world frame); the preview goes to the body frame (x forward, y
-    to the left)."""
+    to the left). With ``body`` False (``observation_frame="world"``, the -v0 ids) the
+    position error, reference velocity and acceleration stay in the world frame beside
+    ``(c, s)``; with ``body`` True (``"body"``, the -v1 ids) they are rotated by -psi into
+    the body frame, and entries 2:4 hold ``(cos, sin)`` of ``psi - psi_d``, psi_d the
+    direction of dh_d/dt (``(1, 0)`` where the reference is at rest, below
+    :data:`AT_REST_M_S`): nothing then depends on the world's orientation or origin.
+    The tracking error is the world frame's (the same number in both)."""
     ex = ref[0] - x
     ey = ref[1] - y
+    error = math.sqrt(ex * ex + ey * ey)  # |h_d - h|; no overflow below 1e154 m
+    vx, vy, ax, ay = ref[2], ref[3], ref[4], ref[5]
+    if body:  # every vector turned by -psi; the heading relative to dh_d/dt
+        speed = math.sqrt(vx * vx + vy * vy)
+        hc, hs = ((c * vx + s * vy) / speed, (s * vx - c * vy) / speed) \
+            if speed > AT_REST_M_S else (1.0, 0.0)
+        ex, ey = c * ex + s * ey, c * ey - s * ex
+        vx, vy = c * vx + s * vy, c * vy - s * vx
+        ax, ay = c * ax + s * ay, c * ay - s * ax
+    else:
+        hc, hs = c, s
     out[0] = ex
     out[1] = ey
-    out[2] = c
-    out[3] = s
+    out[2] = hc
+    out[3] = hs
+    out[6] = vx
+    out[7] = vy
+    out[8] = ax
+    out[9] = ay
     out[4] = u
     out[5] = w
-    out[6] = ref[2]
-    out[7] = ref[3]
-    out[8] = ref[4]
-    out[9] = ref[5]
     out[10] = u_ref
     out[11] = w_ref
     for k in range(6, len(ref), 2):
@@ -47,7 +69,6 @@ def tracking_outputs(x: float, y: float, c: float, s: float, u: float, w: float,
         dy = ref[k + 1] - y
         out[k + 6] = c * dx + s * dy
         out[k + 7] = c * dy - s * dx
-    error = math.sqrt(ex * ex + ey * ey)  # |h_d - h|; no overflow below 1e154 m
     return error, error / neg_error_scale
 
 

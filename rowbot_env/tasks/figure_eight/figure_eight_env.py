@@ -1,5 +1,6 @@
-"""``RowBot/FigureEight-v0``: the paper's figure-eight tracking task (eq. 57), as a single
-environment on the core's one-robot path and as a native vector environment."""
+"""``RowBot/FigureEight-v0`` and ``-v1``: the paper's figure-eight tracking task (eq. 57),
+as a single environment on the core's one-robot path and as a native vector
+environment."""
 
 from __future__ import annotations
 
@@ -43,7 +44,21 @@ class FigureEightEnv(TrackingEnv):
     | 10:12 | `last_command` | m/s, rad/s | applied [u_ref, omega_ref] of the last period |
     | 12:12+2K | `preview_body` | m | h_d(t + k preview_dt) - h, k = 1..K, body frame |
 
-    The slices are in ``env.unwrapped.observation_layout``.
+    The slices are in ``env.unwrapped.observation_layout``. That is ``-v0``
+    (``observation_frame="world"``). ``-v1`` (``observation_frame="body"``) has the same
+    size and slices with every vector in the body frame (x forward, y to the left) and
+    the heading relative to the reference, so that nothing in it depends on where the
+    trajectory lies or how it is turned:
+
+    | index | name | unit | meaning |
+    |---|---|---|---|
+    | 0:2 | `position_error_body` | m | h_d - h, body frame |
+    | 2:4 | `heading_relative_cos_sin` | - | cos, sin of psi - psi_d, psi_d the direction of dh_d/dt ((1, 0) below 1e-6 m/s) |
+    | 4:6 | `velocity` | m/s, rad/s | u, omega |
+    | 6:8 | `reference_velocity_body` | m/s | dh_d/dt, body frame |
+    | 8:10 | `reference_acceleration_body` | m/s^2 | d2h_d/dt2, body frame |
+    | 10:12 | `last_command` | m/s, rad/s | as -v0 |
+    | 12:12+2K | `preview_body` | m | as -v0 |
 
     ## Rewards
 
@@ -77,8 +92,9 @@ class FigureEightEnv(TrackingEnv):
     ``command_limit``, ``disturbance`` (delta of eq. 3), ``trajectory`` (name or a
     :class:`rowbot_env.Trajectory`), ``trajectory_kwargs``, ``max_error``,
     ``start_position_std``, ``start_heading_std``, ``preview_steps``, ``preview_dt``,
-    ``reward_error_scale``, ``reward_effort_weight``, ``episode_steps``; and
-    ``render_mode`` (``"rgb_array"`` or ``"human"``).
+    ``reward_error_scale``, ``reward_effort_weight``, ``episode_steps``,
+    ``observation_frame`` (``"world"``, the -v0 default, or ``"body"``, the -v1
+    default); and ``render_mode`` (``"rgb_array"`` or ``"human"``).
 
     Domain randomisation, drawn at every reset from the generator seeded by
     ``reset(seed=...)`` (after the start): ``theta_choices`` (presets or 6-vectors, one
@@ -94,9 +110,20 @@ class FigureEightEnv(TrackingEnv):
 
     ## Version History
 
+    * v1: the observation is invariant to the world's orientation and origin
+      (``observation_frame="body"``, issue 17): the position error, reference velocity
+      and acceleration in the body frame, the heading relative to the reference's
+      direction instead of the absolute cos psi, sin psi; dynamics, reward, episode end
+      and info unchanged. A policy learnt on -v0 saw the world frame of the headings it
+      was trained at and fails at others. The baselines read both
+      (:meth:`rowbot_env.ObservationLayout.frame_fields`); those equivariant to
+      rotations give the same episodes on both, eq. 8 (and the controllers built on it)
+      is evaluated in the body frame on -v1, where its per-axis saturation acts on the
+      forward and lateral errors instead of the world's x and y.
     * v0: initial version; robot parameters are run-time inputs of the core (domain
       randomisation keywords, ``info["plant"]``, ``info["diverged"]``), the episode
-      length follows the trajectory (``episode_steps``).
+      length follows the trajectory (``episode_steps``). Kept registered and unchanged:
+      the shipped agents were trained on its observation and see only it.
     """
 
     @staticmethod

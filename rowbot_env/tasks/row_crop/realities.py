@@ -123,6 +123,9 @@ def rowcrop_config() -> dict[str, Any]:
         "nozzle_width": 0.15,  # [m] nozzle array width across the robot at h
         "track_width": 1.0,  # [m] between the drive wheels (the paper's robot, d)
         "crop_half_width": 0.05,  # [m] crop strip a wheel must not touch
+        # None (-v0): any field; a distance [m] (-v1: 0.05): refuse a field or track on
+        # which a wheel would drive within it of a crop strip (check_wheel_rows)
+        "wheel_row_clearance": None,
         "field_margin": 1.0,  # [m] beyond the field's edges the episode terminates
         # --- realities ---
         "mass_full_kg": MASS_FULL_KG,  # [kg]
@@ -183,7 +186,7 @@ def build_spec(cfg: dict[str, Any], limits: Any) -> RowCropSpec:
     values: dict[str, Any] = {}
     defaults = rowcrop_config()
     for key in defaults:
-        if key in ("field", "field_seed", "turn"):
+        if key in ("field", "field_seed", "turn", "wheel_row_clearance"):
             continue
         values[key] = positive_float(key, cfg[key], allow_zero=key in REALITY_KEYS or key in (
             "reward_weed_weight", "reward_damage_weight", "bump_u_std", "bump_omega_std",
@@ -224,7 +227,42 @@ def build_spec(cfg: dict[str, Any], limits: Any) -> RowCropSpec:
     if 2.0 * values["crop_half_width"] >= field.min_spacing:
         raise ValueError(f"crop_half_width must be below half the row spacing "
                          f"{field.min_spacing / 2:.4g} m, got {values['crop_half_width']!r}")
-    return RowCropSpec(field, route, {**values, "field_seed": seed, "turn": cfg["turn"]})
+    clearance = cfg["wheel_row_clearance"]
+    if clearance is not None:
+        clearance = positive_float("wheel_row_clearance", clearance, allow_zero=True)
+        check_wheel_rows(field, values["track_width"], values["crop_half_width"], clearance)
+    return RowCropSpec(field, route, {**values, "field_seed": seed, "turn": cfg["turn"],
+                                      "wheel_row_clearance": clearance})
+
+
+def check_wheel_rows(field: CropField, track_width: float, crop_half_width: float,
+                     clearance: float) -> None:
+    """``ValueError`` if a wheel of a robot driving h along a row's centre line (the
+    wheels ``track_width / 2`` either side of it) would be within ``crop_half_width +
+    clearance`` of any row line (the row driven or another): then every pass puts that
+    wheel on the crop (on the default 1.0 m track with rows 0.5 m apart, each wheel
+    sits on the neighbouring row: 6 damage events on 4 rows, for every controller). The
+    message names the track, the spacings and the valid tracks for the field."""
+    offsets = np.asarray(field.offsets)
+    half = 0.5 * track_width
+    keep = crop_half_width + clearance
+    gaps = np.abs(offsets[:, None] - offsets[None, :])  # 0 on the diagonal: the row driven
+    near = np.abs(gaps - half) <= keep
+    if not near.any():
+        return
+    i, j = (int(v) for v in np.argwhere(near)[0])
+    distances = np.unique(np.round(gaps[np.triu_indices(len(offsets), 1)], 9))
+    bad = [(max(0.0, 2.0 * (d - keep)), 2.0 * (d + keep)) for d in [0.0, *distances]]
+    spacing = ", ".join(f"{d:.4g}" for d in np.diff(offsets)[:6])
+    what = "on the row it drives" if i == j else f"on row {j} while h follows row {i}"
+    raise ValueError(
+        f"track_width={track_width!r} m puts a wheel {what} (wheels {half:.4g} m either "
+        f"side of h; row spacing {spacing} m; crop_half_width {crop_half_width:g} m plus "
+        f"wheel_row_clearance {clearance:g} m): every controller would damage the crop "
+        f"on every pass. Valid tracks avoid "
+        + ", ".join(f"[{lo:.4g}, {hi:.4g}] m" for lo, hi in bad[:6])
+        + "; choose another track_width or row spacing (or wheel_row_clearance=None, as "
+        "-v0, to allow it)")
 
 
 INFO_KEYS = ("weeds_total", "weeds_passed", "weeds_treated", "weeds_missed",
@@ -471,11 +509,12 @@ class RowCropState:
 
     def observe(self, state: np.ndarray, command: np.ndarray, diverged: np.ndarray,
                 table: np.ndarray, steps: np.ndarray, safe: float, size: int,
-                index: np.ndarray | None = None) -> np.ndarray | None:
+                index: np.ndarray | None = None, body: bool = False) -> np.ndarray | None:
         """The observation ``(N, size)`` from every robot's measured pose (true state
         ``(5, N)`` plus the GNSS error), the reference rows ``table[steps]``, and the
         task's numbers of ``info`` (of the true state, never the noisy measurement). With
-        ``index``, only those robots' info is updated (no observation: None)."""
+        ``index``, only those robots' info is updated (no observation: None). ``body``:
+        the observation's frame (``observation_frame="body"``)."""
         from rowbot_env.tasks.row_crop.row_crop_kernels import observe
 
         with_obs = index is None
@@ -484,7 +523,7 @@ class RowCropState:
         observe(np.arange(self.n) if index is None else np.asarray(index, dtype=np.intp),
                 state, command, diverged, self.gnss, table, steps, safe, self._geo,
                 self._offsets, self._edges, self.spec.field.length, self.dt,
-                self._mass_params, with_obs, obs, rows)
+                self._mass_params, with_obs, obs, rows, body)
         tally, total, events = self.nozzles.tally, self.nozzles.total, self.damage.events
         info = self.info
         info["weeds_total"] = total.astype(np.float64)

@@ -1,4 +1,4 @@
-"""``RowBot/RowCrop-v0``: follow the crop rows, turn at the headland, put the nozzles on
+"""``RowBot/RowCrop-v0`` and ``-v1``: follow the crop rows, turn at the headland, put the nozzles on
 every weed. The vector environment holds the task for N robots on the one simulation
 core; the single environment is that vector environment with one robot, so the two
 share every line of the task (and the vector env equals N single envs)."""
@@ -56,7 +56,8 @@ class RowCropVectorEnv(TrackingVectorEnv):
     def __init__(self, num_envs: int = 1, **kwargs: Any) -> None:
         """The arguments of :class:`rowbot_env.envs.vector_env.TrackingVectorEnv`."""
         super().__init__(num_envs, **kwargs)
-        self.observation_layout = ObservationLayout(self.task.preview_steps, ROWCROP_FIELDS)
+        self.observation_layout = ObservationLayout(self.task.preview_steps, ROWCROP_FIELDS,
+                                                    frame=self.task.observation_frame)
         self.single_observation_space = self.observation_layout.space()
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.rowcrop = RowCropState(self.field_spec, self.num_envs, self.task.dt, self.task.a)
@@ -172,7 +173,7 @@ class RowCropVectorEnv(TrackingVectorEnv):
             rows, steps = np.ascontiguousarray(table.rows(steps).T), np.arange(self.num_envs)
         return self.rowcrop.observe(core.state_block, np.vstack(core.command), core.diverged,
                                     rows, steps, SAFE_STATE, self.observation_layout.size,
-                                    index)
+                                    index, self.task.observation_frame == "body")
 
     def _task_info(self, info: dict[str, Any]) -> dict[str, Any]:
         return {**info, **{k: v.copy() for k, v in self.rowcrop.info.items()}}
@@ -223,7 +224,10 @@ class RowCropEnv(TaskAttributes, gym.Env[np.ndarray, np.ndarray]):
 
     The figure eight's layout (its fields measured through the RTK-GNSS errors) followed
     by ``row_lateral_error`` [m] and ``spraying`` [-]: ``Box(-inf, inf, (14 + 2 K,),
-    float32)``; the slices are in ``env.unwrapped.observation_layout``.
+    float32)``; the slices are in ``env.unwrapped.observation_layout``. On ``-v1`` the
+    tracking fields are those of ``RowBot/FigureEight-v1`` (body frame, heading relative
+    to the reference), so the observation is the same on a field turned or moved
+    anywhere; ``row_lateral_error`` and ``spraying`` are the same on both.
 
     ## Rewards
 
@@ -261,11 +265,25 @@ class RowCropEnv(TaskAttributes, gym.Env[np.ndarray, np.ndarray]):
     is the task's) and :func:`rowbot_env.tasks.row_crop.realities.rowcrop_config`'s: ``field`` (None: 4
     rows of 10 m, 0.75 m apart, 2 m headland; a :class:`rowbot_env.CropField`; or a dict
     of ``CropField.regular`` keywords), ``field_seed``, ``working_speed``, ``turn``,
-    the weeds, nozzle, wheels and realities, and the reward weights.
+    the weeds, nozzle, wheels and realities, the reward weights, ``observation_frame``
+    and ``wheel_row_clearance`` (None on -v0; 0.05 m on -v1: a field or track on which
+    a wheel would drive within ``crop_half_width`` + 0.05 m of a row line, with h on a
+    row's centre line, is refused with a message naming the track, the spacing and the
+    valid tracks; the default field and track pass).
 
     ## Version History
 
-    * v0: initial version. (The task now runs on compiled kernels with the same numbers:
+    * v1: the observation is invariant to the field's orientation and position
+      (``observation_frame="body"``, as ``RowBot/FigureEight-v1``; issue 17: the direct
+      agents trained on -v0 failed at every heading but the ones they were trained at),
+      and a field whose rows the wheels would drive on is refused
+      (``wheel_row_clearance=0.05``; with the 1.0 m track and rows 0.5 m apart every
+      controller damaged the crop 6 times a run, measured). Dynamics, reward, episode
+      end and info unchanged: on the default field the baselines equivariant to rotations
+      drive the same episodes as on -v0; eq. 8 is evaluated in the body frame
+      (:class:`rowbot_baselines.kinematic.KinematicController`).
+    * v0: kept registered and unchanged: the shipped agents were trained on it and see
+      only its observation. Initial version. (The task now runs on compiled kernels with the same numbers:
       equal counts, rewards and true state on a recorded episode; the observation within
       one float32 ulp, since the GNSS error now enters the measured pose before the
       observation is rounded. Not a new version: no definition changed.)

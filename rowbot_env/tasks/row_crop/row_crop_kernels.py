@@ -313,14 +313,16 @@ def observe(index: np.ndarray, state: np.ndarray, command: np.ndarray, diverged:
             gnss: np.ndarray, table: np.ndarray, steps: np.ndarray, safe: float,
             geo: np.ndarray, offsets: np.ndarray, edges: np.ndarray, length: float, dt: float,
             mass_params: np.ndarray, with_obs: bool, obs: np.ndarray,
-            info: np.ndarray) -> None:  # pragma: no cover
+            info: np.ndarray, body: bool = False) -> None:  # pragma: no cover
     """For robots ``index``: if ``with_obs``, the observation ``obs[i]`` (``14 + 2K``)
     from the measured pose (the true h and psi plus the GNSS error): the tracking fields
     (:func:`tracking_outputs` on the measured pose, the reference row ``table[steps[i]]``),
     then the lateral error from the row the measured h is in and whether it sprays; and
     ``info[:, i]``: row, lateral error and spraying of the true pose, and the mass [kg]
     at the robot's time (``mass_params``: full mass, tank, route duration). A diverged
-    robot is measured at its state with NaN as 0, clipped to ``[-safe, safe]``."""
+    robot is measured at its state with NaN as 0, clipped to ``[-safe, safe]``.
+    ``body``: the observation's frame (``observation_frame="body"``, the -v1 ids;
+    :func:`tracking_outputs`); the row-crop fields are the same in both frames."""
     width = obs.shape[1]
     for j in range(index.shape[0]):
         i = index[j]
@@ -331,7 +333,7 @@ def observe(index: np.ndarray, state: np.ndarray, command: np.ndarray, diverged:
         if with_obs:
             mx, my, mpsi = x + gnss[i, 0], y + gnss[i, 1], psi + gnss[i, 2]
             tracking_outputs(mx, my, math.cos(mpsi), math.sin(mpsi), u, w, command[0, i],
-                             command[1, i], table[steps[i]], obs[i], -1.0)
+                             command[1, i], table[steps[i]], obs[i], -1.0, body)
             along, lateral = to_field(mx, my, geo)
             row = row_at(along, lateral, length, edges)
             obs[i, width - 2] = row_lateral(lateral, row, offsets)
@@ -388,7 +390,7 @@ def next_plant(i: int, noise: np.ndarray, old_steps: np.ndarray, heading: np.nda
 def step(noise, old_steps, base_theta, base_delta, drift, params, scale_intercept,
          scale_slope, columns, substeps, state, heading, command, limit, coef, a, h,
          moving, steps, table, neg_error_scale, effort_u, effort_w, worst_reward, safe,
-         out_state, out_command, obs, reference, error, rewards):  # pragma: no cover
+         body, out_state, out_command, obs, reference, error, rewards):  # pragma: no cover
     """The row crop's period of every robot: for each moving robot, its plant of the
     period (:func:`next_plant`, then its coefficients,
     :func:`rowbot_env.simulation.compiled_batch.robot_coefficients`); then every robot's
@@ -402,7 +404,7 @@ def step(noise, old_steps, base_theta, base_delta, drift, params, scale_intercep
                        drift, params, scale_intercept, scale_slope)
             robot_coefficients(columns, coef, substeps, h, i, dt)
     step_robots(state, heading, command, limit, coef, a, h, substeps, moving, steps, table,
-                neg_error_scale, effort_u, effort_w, worst_reward, safe, out_state,
+                neg_error_scale, effort_u, effort_w, worst_reward, safe, body, out_state,
                 out_command, obs, reference, error, rewards)
 
 
