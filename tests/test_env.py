@@ -23,6 +23,9 @@ DESIGNED_WARNINGS = (
     "symmetric and normalized",
     "Box observation space minimum value is -infinity",
     "Box observation space maximum value is infinity",
+    # gym.make of a -v0 id: Gymnasium says a -v1 exists (kept on purpose: the shipped
+    # agents' observation; docs/invariant_observation.md)
+    "is out of date. You should consider upgrading to version `v1`",
 )
 
 

@@ -188,7 +188,7 @@ def test_nmpc_recovers_the_world_pose_from_a_body_frame_observation():
         estimate = []
         for step in range(60):
             fields = env.unwrapped.observation_layout.frame_fields(
-                env.unwrapped.observation_layout.split(obs.astype(np.float64)))
+                env.unwrapped.observation_layout.split(obs[None].astype(np.float64)))
             if env_id == ROW_CROP_V1_ID:
                 estimate.append(controller.world_heading(fields, 0, step * env.unwrapped.dt))
             action, _ = controller.predict(obs, episode_start=step == 0)

@@ -41,7 +41,8 @@ SMALL = {"n_rows": 2, "length": 3.0}
 """Two rows and one headland turn: a short episode (about 27 s, 536 steps)."""
 TINY = {"n_rows": 1, "length": 1.0}
 """One short row (about 8.5 s)."""
-DESIGNED_WARNINGS = ("symmetric and normalized", "Box observation space minimum value",
+DESIGNED_WARNINGS = ("is out of date. You should consider upgrading to version `v1`",  # -v0
+                     "symmetric and normalized", "Box observation space minimum value",
                      "Box observation space maximum value")
 
 
