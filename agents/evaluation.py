@@ -72,8 +72,11 @@ def resolve_task(task: str) -> tuple[str, str]:
     for name, env_id in tasks.items():
         if task == env_id:
             return name, env_id
-    raise ValueError(f"unknown task {task!r}; valid tasks: {sorted(tasks)} "
-                     f"(or their environment ids {sorted(tasks.values())})")
+    study = available_tasks()
+    later = sorted(set(tasks) - set(study))
+    raise ValueError(f"unknown task {task!r}; valid tasks: {sorted(study)}, of later "
+                     f"versions {later} (or their environment ids "
+                     f"{sorted(tasks.values())})")
 
 
 def check_dynamics(dynamics: str | None) -> str | None:

@@ -88,6 +88,7 @@ class KinematicController(BaselineController):
         differentiation noise, no filter lag, and nothing to reset between episodes.
         """
         a = self.context.a
+        fields = self.context.layout.frame_fields(dict(fields))  # also from split() alone
         cos, sin = fields["heading"].T
         hd_dot = fields["reference_velocity"]
         tanh = np.tanh(self.k / self.l * fields["position_error"])

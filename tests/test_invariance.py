@@ -158,7 +158,7 @@ few 1e-9 m over two laps)."""
 def test_equivariant_baselines_drive_the_same_episode_on_v0_and_v1(name):
     paths = []
     for env_id in (FIGURE_EIGHT_ID, FIGURE_EIGHT_V1_ID):
-        env = make(env_id, dynamics="slow")
+        env = make(env_id)  # the paper's dynamics: each of them tracks both laps
         controller = rowbot_baselines.make(name, env)
         obs, info = env.reset(seed=3)
         path, start, done = [info["state"][:2]], True, False

@@ -132,7 +132,10 @@ class ObservationLayout:
         heading in that frame). World frame: the world vectors and ``heading_cos_sin``.
         Body frame: the body vectors and heading (1, 0), i.e. a controller is evaluated
         in the frame attached to the robot at that instant; one that is equivariant to
-        rotations gives the same commands in both (:mod:`rowbot_baselines.base`)."""
+        rotations gives the same commands in both (:mod:`rowbot_baselines.base`).
+        Fields that have them already are returned as they are."""
+        if "heading" in fields:
+            return fields
         out = dict(fields)
         for name, field_name in FRAME_VECTORS[self.frame].items():
             out[name] = fields[field_name]
