@@ -15,6 +15,7 @@ theme:
 nav:
   - Home: index.md
   - Environments: environments.md
+  - Invariant observation (-v1): invariant_observation.md
   - Baselines: controllers.md
   - Identification: identification.md
   - Study results: study.md

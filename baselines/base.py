@@ -20,11 +20,19 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import ArrayLike
 
-from rowbot_env.simulation.observation import BASE_FIELDS, ObservationLayout
+from rowbot_env.simulation.observation import FRAME_VECTORS, ObservationLayout
 from rowbot_env.validation import float_vector, positive_float
 
 Fields = Mapping[str, np.ndarray]
-"""The observation of a batch by field name, each of shape ``(n_envs, size)``, float64."""
+"""The observation of a batch by field name, each of shape ``(n_envs, size)``, float64,
+with the frame-neutral entries of
+:meth:`rowbot_env.simulation.observation.ObservationLayout.frame_fields`:
+``position_error``, ``reference_velocity``, ``reference_acceleration`` and ``heading`` in
+the frame the observation gives (the world frame on the -v0 ids, the robot's body frame
+on the -v1 ids, where the heading is (1, 0)). A controller computes with these, so it
+runs on both; one that is equivariant to rotations gives the same commands on both (to
+float32 round-off of the observation), one that is not (eq. 8 saturates each axis
+separately) is evaluated in the observation's frame."""
 
 CONTEXT_ATTRIBUTES = ("dt", "a", "command_limit", "observation_layout")
 _T = TypeVar("_T")
@@ -74,7 +82,8 @@ class ControllerContext:
         object.__setattr__(self, "command_limit", limits)
         if not isinstance(self.layout, ObservationLayout):
             raise TypeError(f"layout must be an rowbot_env ObservationLayout, got {self.layout!r}")
-        missing = [f.name for f in BASE_FIELDS if f.name not in self.layout.slices]
+        missing = [f.name for f in self.layout.tracking_fields
+                   if f.name not in self.layout.slices]
         if missing:
             raise ValueError(f"the observation layout lacks the fields {missing}")
 
@@ -346,8 +355,22 @@ class BaselineController(Component):
     def __init__(self, context: ControllerContext) -> None:
         self.context = context
         self._limit = np.array(context.command_limit)
-        self.at: dict[str, int] = {n: s.start for n, s in context.layout.slices.items()}
-        """The index of each observation field's first entry, for :meth:`act_one`."""
+        layout = context.layout
+        self.at: dict[str, int] = {n: s.start for n, s in layout.slices.items()}
+        """The index of each observation field's first entry, for :meth:`act_one`; also
+        under the frame-neutral names of :meth:`ObservationLayout.frame_fields`
+        (``position_error``, ``reference_velocity``, ``reference_acceleration``)."""
+        for name, field_name in FRAME_VECTORS[layout.frame].items():
+            self.at[name] = self.at[field_name]
+        self._heading_at: int | None = (self.at["heading_cos_sin"] if layout.frame == "world"
+                                        else None)
+
+    def heading_one(self, row: list[float]) -> tuple[float, float]:
+        """``(cos, sin)`` of the heading in the frame of one env's observation ``row``, as
+        ``frame_fields(...)["heading"]`` gives it: the absolute heading in the world frame
+        (-v0), ``(1.0, 0.0)`` in the body frame (-v1)."""
+        at = self._heading_at
+        return (1.0, 0.0) if at is None else (row[at], row[at + 1])
 
     def memories(self) -> tuple[BatchMemory, ...]:
         """The per-env memories of this controller and its parts (none by default)."""
@@ -372,7 +395,9 @@ class BaselineController(Component):
         same float operations in the same order) and write its memory only once it has
         computed everything. This default runs :meth:`act` on the batch of one."""
         with np.errstate(all="ignore"):
-            action = self.act(self.context.layout.split(np.array([row])), np.array([fresh]))
+            layout = self.context.layout
+            action = self.act(layout.frame_fields(layout.split(np.array([row]))),
+                              np.array([fresh]))
         return float(action[0, 0]), float(action[0, 1])
 
     def predict(
@@ -407,7 +432,8 @@ class BaselineController(Component):
         for memory in self.memories():
             fresh |= memory.sync(starts)
         with np.errstate(all="ignore"):
-            action = self.act(self.context.layout.split(obs), fresh)
+            layout = self.context.layout
+            action = self.act(layout.frame_fields(layout.split(obs)), fresh)
         bad = ~np.all(np.isfinite(action), axis=-1)
         if np.any(bad):
             i = int(np.flatnonzero(bad)[0])

@@ -4,9 +4,21 @@ paper's sec. III-A)::
     nu_ref^c = [u_ref^c, omega_ref^c] = A^{-1}(psi) (hd_dot + L tanh(L^{-1} K h_tilde))
 
 with ``A^{-1}(psi) = [[cos psi, sin psi], [-sin psi / a, cos psi / a]]`` (eq. 7),
-``h_tilde = h_d - h`` (obs ``position_error_world``), ``K = diag(k_x, k_y)`` and
+``h_tilde = h_d - h`` (obs ``position_error_world``, or ``position_error_body``), ``K = diag(k_x, k_y)`` and
 ``L = diag(l_x, l_y)``. Used alone it assumes ``u = u_ref^c, omega = omega_ref^c``
 (eq. 4); the dynamic controller and the MRAC take its output as their reference.
+
+The frame (a deviation on the -v1 ids): the saturation ``L tanh(L^{-1} K h_tilde)`` acts
+on each axis of the frame ``h_tilde`` and ``hd_dot`` are given in, so eq. 8 is not
+invariant to rotations (on the default row-crop field turned to -2.04 rad, -v0 treats
+far fewer weeds than at 0 rad: ``tests/test_invariance.py``). On -v0 that frame is the
+world's, as in the paper. The -v1 observation gives no world frame (it is invariant to
+the world's orientation by design), so there the controller reads the frame-neutral
+fields (:meth:`rowbot_env.ObservationLayout.frame_fields`) and is evaluated in the body
+frame at each instant (psi = 0, ``h_tilde`` = forward and lateral error): the same
+formula, saturating the forward and lateral errors instead of x and y, which makes it
+invariant to the field's orientation. With the errors inside the linear part of tanh
+the two coincide.
 """
 
 from __future__ import annotations
@@ -104,15 +116,16 @@ class KinematicController(BaselineController):
         measured u, omega), so no numerical differentiation of nu_ref^c is needed: no
         differentiation noise, no filter lag, and nothing to reset between episodes.
         """
-        cos, sin = fields["heading_cos_sin"].T
-        hd_x, hd_y = fields["reference_velocity_world"].T
-        tanh_x, tanh_y = np.tanh(self.k / self.l * fields["position_error_world"]).T
+        fields = self.context.layout.frame_fields(dict(fields))  # also from split() alone
+        cos, sin = fields["heading"].T
+        hd_x, hd_y = fields["reference_velocity"].T
+        tanh_x, tanh_y = np.tanh(self.k / self.l * fields["position_error"]).T
         u_c, omega_c, _, _ = self._eq8(cos, sin, hd_x, hd_y, tanh_x, tanh_y)
         nu_c = np.stack([u_c, omega_c], axis=-1)
         if not derivative:
             return nu_c
         u, omega = fields["velocity"].T
-        hdd_x, hdd_y = fields["reference_acceleration_world"].T
+        hdd_x, hdd_y = fields["reference_acceleration"].T
         rate = self._eq8_rate(cos, sin, hd_x, hd_y, tanh_x, tanh_y, hdd_x, hdd_y, u, omega,
                               u_c, omega_c)
         return nu_c, np.stack(rate, axis=-1)
@@ -123,8 +136,9 @@ class KinematicController(BaselineController):
         by :attr:`at`): ``(u_c, omega_c)``, with ``derivative``
         ``(u_c, omega_c, u_c_dot, omega_c_dot)``; the same numbers bit for bit."""
         at = self.at
-        i, j, m = at["heading_cos_sin"], at["reference_velocity_world"], at["position_error_world"]
-        cos, sin, hd_x, hd_y = row[i], row[i + 1], row[j], row[j + 1]
+        j, m = at["reference_velocity"], at["position_error"]
+        cos, sin = self.heading_one(row)
+        hd_x, hd_y = row[j], row[j + 1]
         k_over_l_x, k_over_l_y = self._k_over_l
         # np.tanh, not math.tanh: NumPy's SIMD tanh rounds differently from libm's
         tanh_x = float(np.tanh(k_over_l_x * row[m]))
@@ -132,7 +146,7 @@ class KinematicController(BaselineController):
         u_c, omega_c, _, _ = self._eq8(cos, sin, hd_x, hd_y, tanh_x, tanh_y)
         if not derivative:
             return u_c, omega_c
-        v, h = at["velocity"], at["reference_acceleration_world"]
+        v, h = at["velocity"], at["reference_acceleration"]
         rate = self._eq8_rate(cos, sin, hd_x, hd_y, tanh_x, tanh_y, row[h], row[h + 1],
                               row[v], row[v + 1], u_c, omega_c)
         return u_c, omega_c, *rate

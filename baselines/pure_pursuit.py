@@ -92,8 +92,8 @@ class PurePursuitController(BaselineController):
 
     def path(self, fields: Fields) -> np.ndarray:
         """Reference polyline ``(n_envs, K + 1, 2)`` relative to h, body frame."""
-        cos, sin = fields["heading_cos_sin"].T
-        ex, ey = fields["position_error_world"].T
+        cos, sin = fields["heading"].T
+        ex, ey = fields["position_error"].T
         now = np.stack([cos * ex + sin * ey, -sin * ex + cos * ey], -1)
         preview = fields["preview_body"].reshape(len(now), -1, 2)
         return np.concatenate([now[:, None], preview], axis=1)
@@ -118,7 +118,7 @@ class PurePursuitController(BaselineController):
         return np.where((dist[:, 0] >= radius)[:, None], points[:, 0], goal)
 
     def act(self, fields: Fields, fresh: np.ndarray) -> np.ndarray:
-        vel, acc = fields["reference_velocity_world"], fields["reference_acceleration_world"]
+        vel, acc = fields["reference_velocity"], fields["reference_acceleration"]
         speed = np.hypot(*vel.T)
         speed_dot = np.sum(vel * acc, -1) / np.maximum(speed, 1e-9)
         pts = self.path(fields)
@@ -149,12 +149,12 @@ class PurePursuitController(BaselineController):
 
     def act_one(self, row: list[float], fresh: bool) -> tuple[float, float]:
         at = self.at
-        i, j, m = at["reference_velocity_world"], at["reference_acceleration_world"], \
-            at["heading_cos_sin"]
-        vx, vy, ax, ay, cos, sin = row[i], row[i + 1], row[j], row[j + 1], row[m], row[m + 1]
+        i, j = at["reference_velocity"], at["reference_acceleration"]
+        vx, vy, ax, ay = row[i], row[i + 1], row[j], row[j + 1]
+        cos, sin = self.heading_one(row)
         speed = float(np.hypot(vx, vy))  # np.hypot: math.hypot rounds differently
         speed_dot = (vx * ax + vy * ay) / maximum(speed, 1e-9)
-        e = at["position_error_world"]
+        e = at["position_error"]
         ex, ey = row[e], row[e + 1]
         p = at["preview_body"]
         xs = [cos * ex + sin * ey, *row[p:p + 2 * self.preview:2]]

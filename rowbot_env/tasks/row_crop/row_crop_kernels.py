@@ -295,14 +295,16 @@ def observe(index: np.ndarray, state: np.ndarray, command: np.ndarray, diverged:
             gnss: np.ndarray, table: np.ndarray, steps: np.ndarray, safe: float,
             geo: np.ndarray, offsets: np.ndarray, edges: np.ndarray, length: float, dt: float,
             mass_params: np.ndarray, with_obs: bool, obs: np.ndarray,
-            info: np.ndarray) -> None:  # pragma: no cover
+            info: np.ndarray, body: bool = False) -> None:  # pragma: no cover
     """For robots ``index``: if ``with_obs``, the observation ``obs[i]`` (``14 + 2K``)
     from the measured pose (the true h and psi plus the GNSS error): the tracking fields
     (:func:`tracking_outputs` on the measured pose, the reference row ``table[steps[i]]``),
     then the lateral error from the row the measured h is in and whether it sprays; and
     ``info[:, i]``: row, lateral error and spraying of the true pose, and the mass [kg]
     at the robot's time (``mass_params``: full mass, tank, route duration). A diverged
-    robot is measured at its state with NaN as 0, clipped to ``[-safe, safe]``."""
+    robot is measured at its state with NaN as 0, clipped to ``[-safe, safe]``.
+    ``body``: the observation's frame (``observation_frame="body"``, the -v1 ids;
+    :func:`tracking_outputs`); the row-crop fields are the same in both frames."""
     width = obs.shape[1]
     for j in range(index.shape[0]):
         i = index[j]
@@ -313,7 +315,7 @@ def observe(index: np.ndarray, state: np.ndarray, command: np.ndarray, diverged:
         if with_obs:
             mx, my, mpsi = x + gnss[i, 0], y + gnss[i, 1], psi + gnss[i, 2]
             tracking_outputs(mx, my, math.cos(mpsi), math.sin(mpsi), u, w, command[0, i],
-                             command[1, i], table[steps[i]], obs[i], -1.0)
+                             command[1, i], table[steps[i]], obs[i], -1.0, body)
             along, lateral = to_field(mx, my, geo)
             row = row_at(along, lateral, length, edges)
             obs[i, width - 2] = row_lateral(lateral, row, offsets)
@@ -360,7 +362,7 @@ def step_task(state, heading, command, moving, old_steps, new_steps, row_of, tab
               out_reward, out_terminated, out_truncated, out_success, task_info,
               rngs, noise, base_theta, base_delta, drift, params, scale_intercept,
               scale_slope, columns, substeps, limit, coef, a, h, neg_error_scale, effort_u,
-              effort_w, worst_reward, safe, constants, prev_pose, geo, offsets, edges,
+              effort_w, worst_reward, safe, body, constants, prev_pose, geo, offsets, edges,
               weeds_xy, weeds_along, row_start, max_lateral, passed, treated, counts, events,
               total, damage_prev, damage_inside, gnss, gnss_std, mass_params,
               info_rows):  # pragma: no cover (compiled)
@@ -441,7 +443,7 @@ def step_task(state, heading, command, moving, old_steps, new_steps, row_of, tab
         substeps[i] = int(count)
         h[i] = step
     step_robots(state, heading, command, limit, coef, a, h, substeps, moving, row_of,
-                table, neg_error_scale, effort_u, effort_w, worst_reward, safe, out_state,
+                table, neg_error_scale, effort_u, effort_w, worst_reward, safe, body, out_state,
                 out_command, core_obs, reference, error, rewards)
     step_treated = np.empty(n, dtype=np.int64)
     step_damage = np.empty(n, dtype=np.int64)
@@ -457,7 +459,7 @@ def step_task(state, heading, command, moving, old_steps, new_steps, row_of, tab
             for k in range(3):
                 gnss[i, k] = decay * gnss[i, k] + spread * (noise[i, 5 + k] * gnss_std[k])
     observe(np.arange(n), out_state, out_command, out_state[7], gnss, table, row_of, safe,
-            geo, offsets, edges, length, constants[12], mass_params, True, obs, info_rows)
+            geo, offsets, edges, length, constants[12], mass_params, True, obs, info_rows, body)
     weed_weight, damage_weight = constants[8], constants[9]
     max_error, duration, step_s = constants[10], constants[11], constants[12]
     for i in range(n):
@@ -570,12 +572,12 @@ def reset_robots(rngs, index, counts, starts, columns, length, half_band, geo, o
 @numba.njit(cache=False)
 def reset_outputs(index, state, command, diverged, gnss, table, steps, safe, geo, offsets,
                   edges, length, dt, mass_params, obs, info_rows, total, counts, events,
-                  task_info, success):  # pragma: no cover (compiled)
+                  task_info, success, body):  # pragma: no cover (compiled)
     """After :func:`reset_robots` outside a step: the observation, the info rows and the
     ``task_info`` column of robots ``index`` (:func:`observe`, :func:`fill_task_info`),
-    ``is_success`` False."""
+    ``is_success`` False; ``body``: the observation's frame (the -v1 ids)."""
     observe(index, state, command, diverged, gnss, table, steps, safe, geo, offsets, edges,
-            length, dt, mass_params, True, obs, info_rows)
+            length, dt, mass_params, True, obs, info_rows, body)
     for j in range(index.shape[0]):
         i = index[j]
         fill_task_info(i, total, counts, events, info_rows, task_info)
