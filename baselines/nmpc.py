@@ -17,11 +17,22 @@ and applies ``nu_0``; ``nu_-1`` is the command applied over the last period
 are constraints on eq. 1's accelerations at the start of each period (where they are
 largest: within a period under a held command they decay); the prediction model is eq. 1
 without the saturation, which these constraints keep inactive, so the graph stays
-smooth. Multiple shooting on SX graphs (:mod:`rowbot_env.symbolic.casadi_model`),
-solved by IPOPT warm-started from the previous solution shifted by one period
-(``solver="ipopt"``), or by CasADi's SQP method on the ``qrqp`` QP solver with a few
-iterations from the same warm start (``solver="sqp"``, real-time iterations when
-``max_iter = 1``).
+smooth. Multiple shooting on SX graphs (:mod:`rowbot_env.symbolic.casadi_model`), warm
+started from the previous solution shifted by one period, solved by one of:
+
+* ``solver="gauss_newton"`` (the default): CasADi's SQP method (``sqpmethod``) with the
+  Gauss-Newton Hessian, the Hessian of the (quadratic) cost alone, which is constant
+  and positive semi-definite, so no convexification and no second derivatives of the
+  dynamics; its QPs solved by ``qrqp`` (``qpsol``: also ``"qpoases"``, ``"osqp"``), at
+  most ``max_iter = 3`` iterations per period (``max_iter = 1``: real-time iterations);
+* ``solver="ipopt"``: IPOPT with the exact Hessian (30 iterations at most);
+* ``solver="sqp"``: the SQP method with the exact Hessian, regularised.
+
+The Gauss-Newton SQP reaches IPOPT's solutions (same settled error, whole-run RMS
+within 0.1 %) at a quarter of its step time: IPOPT spends most of a step in its own
+interior-point machinery on this small problem, not in CasADi's functions (which
+``jit=True`` compiles, at 30-40 s of gcc per problem). The measurements are in
+docs/comparison.md, section "The limit".
 
 The reference over the horizon comes from the task's trajectory (the figure eight or
 the row-crop route), read by :meth:`NMPCController.from_env` from the environment with
@@ -31,6 +42,7 @@ env)``); the time is the number of periods since the episode start times dt.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from typing import Any, ClassVar
@@ -50,7 +62,9 @@ from rowbot_env.simulation.dynamics import substeps_for
 from rowbot_env.simulation.model import resolve_theta
 from rowbot_env.simulation.trajectories import Trajectory
 
-SOLVERS = ("ipopt", "sqp")
+SOLVERS = ("gauss_newton", "ipopt", "sqp")
+DEFAULT_MAX_ITER = {"gauss_newton": 3, "ipopt": 30, "sqp": 3}
+"""Iterations per period of each solver unless ``max_iter`` says otherwise."""
 UNLIMITED = 1e9
 """The saturation level handed to the prediction model (never reached: the acceleration
 limits are constraints)."""
@@ -68,10 +82,24 @@ def task_of(env: Any) -> Any:
     return task
 
 
+QP_OPTIONS: dict[str, dict[str, Any]] = {
+    "qrqp": {"print_iter": False, "print_header": False, "print_info": False,
+             "error_on_fail": False},
+    "qpoases": {"printLevel": "none", "error_on_fail": False, "sparse": True},
+    "osqp": {"error_on_fail": False,
+             "osqp": {"verbose": False, "eps_abs": 1e-8, "eps_rel": 1e-8}},
+}
+"""The QP solvers of the SQP methods (CasADi ``conic`` plug-ins) and their quiet options."""
+
+
+@functools.lru_cache(maxsize=16)
 def build_problem(dt: float, horizon: int, substeps: int, solver: str, max_iter: int,
-                  tolerance: float, jit: bool = False) -> tuple[Any, dict[str, Any]]:
-    """The NLP solver and its bounds; parameters ``[x0 (5), reference (2 N), theta (6),
-    a, accel_limit (2), nu_prev (2), command_limit (2), weights q, r]``."""
+                  tolerance: float, jit: bool = False, qpsol: str = "qrqp"
+                  ) -> tuple[Any, dict[str, Any]]:
+    """The NLP solver and its sizes; parameters ``[x0 (5), reference (2 N), theta (6),
+    a, accel_limit (2), nu_prev (2), weights q, r]``. Cached: a CasADi solver keeps no
+    state between calls (the warm start is passed in), so controllers of one problem
+    share it (a study builds one per run)."""
     from rowbot_env.symbolic.casadi_model import Symbols, casadi_module, step_function
 
     ca = casadi_module()
@@ -105,12 +133,18 @@ def build_problem(dt: float, horizon: int, substeps: int, solver: str, max_iter:
             "ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-4,
             "ipopt.warm_start_bound_push": 1e-8, "ipopt.warm_start_mult_bound_push": 1e-8}
     else:
-        options = {"qpsol": "qrqp", "print_time": False, "print_header": False,
+        options = {"qpsol": qpsol, "print_time": False, "print_header": False,
                    "print_iteration": False, "print_status": False, "max_iter": max_iter,
                    "tol_pr": tolerance, "tol_du": tolerance, "error_on_fail": False,
-                   "convexify_strategy": "regularize",
-                   "qpsol_options": {"print_iter": False, "print_header": False,
-                                     "print_info": False, "error_on_fail": False}}
+                   "qpsol_options": QP_OPTIONS[qpsol]}
+        if solver == "gauss_newton":  # the cost's Hessian only (constant: cost quadratic)
+            w, lam_f, lam_g = nlp["x"], ca.SX.sym("lam_f"), ca.SX.sym("lam_g", nlp["g"].shape[0])
+            hess = lam_f * ca.hessian(cost, w)[0]  # symmetric: sqpmethod wants it whole
+            options["hess_lag"] = ca.Function("hess_gn", [w, params, lam_f, lam_g], [hess],
+                                              ["x", "p", "lam:f", "lam:g"],
+                                              ["hess:gamma:x:x"])
+        else:  # the exact Hessian of the Lagrangian can be indefinite
+            options["convexify_strategy"] = "regularize"
     if jit:  # the NLP's functions compiled by the system C compiler (seconds, once)
         options.update({"jit": True, "compiler": "shell",
                         "jit_options": {"flags": ["-O2"], "verbose": False}})
@@ -131,10 +165,11 @@ class NMPCController(BaselineController):
         horizon: N periods, >= 1.
         q: weight [1/m^2] of the position error, > 0.
         r: weight of the command changes, > 0.
-        solver: ``"ipopt"`` or ``"sqp"``.
-        max_iter: iterations per period (IPOPT or SQP), >= 1.
+        solver: ``"gauss_newton"`` (default), ``"ipopt"`` or ``"sqp"`` (module docstring).
+        max_iter: iterations per period, >= 1 (default :data:`DEFAULT_MAX_ITER`).
         tolerance: the solver's tolerance, > 0.
         jit: compile the NLP's functions with the system C compiler (CasADi's JIT).
+        qpsol: the SQP methods' QP solver, one of :data:`QP_OPTIONS`.
     """
 
     name = "nmpc"
@@ -149,10 +184,11 @@ class NMPCController(BaselineController):
         horizon: int = 20,
         q: float = 100.0,
         r: float = 0.01,
-        solver: str = "ipopt",
-        max_iter: int = 30,
+        solver: str = "gauss_newton",
+        max_iter: int | None = None,
         tolerance: float = 1e-8,
         jit: bool = False,
+        qpsol: str = "qrqp",
     ) -> None:
         super().__init__(context)
         if not isinstance(trajectory, Trajectory):
@@ -162,6 +198,10 @@ class NMPCController(BaselineController):
             raise ValueError(f"solver must be one of {list(SOLVERS)}, got {solver!r}")
         if isinstance(horizon, bool) or int(horizon) != horizon or horizon < 1:
             raise ValueError(f"horizon must be an integer >= 1, got {horizon!r}")
+        if qpsol not in QP_OPTIONS:
+            raise ValueError(f"qpsol must be one of {list(QP_OPTIONS)}, got {qpsol!r}")
+        if max_iter is None:
+            max_iter = DEFAULT_MAX_ITER[solver]
         if isinstance(max_iter, bool) or int(max_iter) != max_iter or max_iter < 1:
             raise ValueError(f"max_iter must be an integer >= 1, got {max_iter!r}")
         self.trajectory = trajectory
@@ -171,10 +211,11 @@ class NMPCController(BaselineController):
                                            positive_gain("accel_limit[1]", accel_limit[1])]))
         self.horizon = int(horizon)
         self.weights = np.array([positive_gain("q", q), positive_gain("r", r)])
+        self.solver_name, self.max_iter = solver, int(max_iter)
         n_sub = int(substeps_for(self.theta[None], context.dt)[0])
         self.solver, sizes = build_problem(context.dt, self.horizon, n_sub, solver,
                                            int(max_iter), positive_gain("tolerance", tolerance),
-                                           bool(jit))
+                                           bool(jit), qpsol)
         n = self.horizon
         self._lbx = np.concatenate([np.full(5 * n, -np.inf),
                                     np.tile(-np.array(context.command_limit), n)])

@@ -55,6 +55,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode
 
 import rowbot_env
+from rowbot_env import metrics
 from .outputs import writable_dir
 
 ENV_ID = rowbot_env.FIGURE_EIGHT_ID
@@ -415,28 +416,41 @@ def bench_baselines(s: BenchSettings) -> tuple[list[Row], list[str]]:
 
 def bench_nmpc(s: BenchSettings) -> tuple[list[Row], list[str]]:
     """The known-model NMPC's step: ``predict`` timed over one figure-eight run with the
-    slow preset (838 steps; quick: 100), median and 95th percentile [ms]."""
+    slow preset (838 steps; quick: 100), median and 95th percentile of the wall time and
+    median of the thread's CPU time [ms], for the default solver (the Gauss-Newton SQP:
+    the target) and for IPOPT (the solver it replaced); with each run's settled and
+    whole-run RMS error [cm], which show that the faster solver tracks as well."""
     try:
         import casadi  # noqa: F401
         import rowbot_baselines
     except ImportError as err:
         return [], [f"nmpc not measured ({err}): pip install 'rowbot-env[mpc]'"]
     steps = 100 if s.quick else 838
-    env = gym.make(ENV_ID, dynamics="slow")
-    controller = rowbot_baselines.make("nmpc", env)
-    obs, _ = env.reset(seed=s.seed)
-    times = []
-    for k in range(steps):
-        start = time.perf_counter()
-        action, _ = controller.predict(obs, episode_start=k == 0)
-        times.append(time.perf_counter() - start)
-        obs, *_ = env.step(action)
-    env.close()
-    median = 1e3 * float(np.median(times))
-    return [Row("nmpc", f"nmpc.predict, figure eight slow, {steps} steps", 1, median,
-                unit="ms/step (median)", target="nmpc_step",
-                notes={"p95_ms": 1e3 * float(np.percentile(times, 95.0)),
-                       "solver": "ipopt"})], []
+    rows = []
+    for gains in ({}, {"solver": "ipopt"}):
+        env = gym.make(ENV_ID, dynamics="slow")
+        controller = rowbot_baselines.make("nmpc", env, **gains)
+        obs, _ = env.reset(seed=s.seed)
+        times, cpu, errors = [], [], []
+        for k in range(steps):
+            start, start_cpu = time.perf_counter(), time.thread_time()
+            action, _ = controller.predict(obs, episode_start=k == 0)
+            times.append(time.perf_counter() - start)
+            cpu.append(time.thread_time() - start_cpu)
+            obs, *_ = env.step(action)
+            errors.append(float(np.hypot(*obs[:2])))
+        env.close()
+        solver = f"{controller.solver_name}, max_iter {controller.max_iter}"
+        rows.append(Row("nmpc", f"nmpc.predict ({solver}), figure eight slow, {steps} steps",
+                        1, 1e3 * float(np.median(times)), unit="ms/step (median)",
+                        target=None if gains else "nmpc_step",
+                        notes={"p95_ms": 1e3 * float(np.percentile(times, 95.0)),
+                               # the CPU time of the step: what the load does not inflate
+                               "cpu_median_ms": 1e3 * float(np.median(cpu)),
+                               "solver": solver,
+                               "settled_cm": 100 * metrics.settled_rms(errors),
+                               "rms_cm": 100 * float(np.sqrt(np.mean(np.square(errors))))}))
+    return rows, []
 
 
 # ---------------------------------------------------------------------- (d) PPO
@@ -552,6 +566,12 @@ def markdown(rows: Sequence[Row], missing: Sequence[str], info: dict[str, Any],
                      f"{n['make_vec_reset_s']:.3f} s (integrator {n['integrator']!r}, "
                      f"compiled in that process), first step "
                      f"{n['first_vector_step_s'] * 1e3:.2f} ms.")
+    for r in (r for r in rows if r.section == "nmpc"):
+        n = r.notes
+        lines.append(f"NMPC {n['solver']}: median step {r.ours:.2f} ms wall, "
+                     f"{n['cpu_median_ms']:.2f} ms CPU, p95 {n['p95_ms']:.2f} ms wall; "
+                     f"settled error {n['settled_cm']:.5f} cm, whole-run RMS "
+                     f"{n['rms_cm']:.3f} cm.")
     for note in missing:
         lines.append(f"Missing: {note}.")
     return "\n".join(lines) + "\n"

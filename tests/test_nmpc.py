@@ -30,6 +30,19 @@ def test_the_known_model_nmpc_settles_far_below_the_dynamic_controller():
     assert np.max(np.abs(acc)) <= 0.3 + 1e-6
 
 
+def test_the_gauss_newton_sqp_reaches_ipopts_solutions():
+    """The default solver (SQP, Gauss-Newton Hessian, 3 iterations) against IPOPT (exact
+    Hessian, to convergence): the same run to within 1 mm at every step (measured 0.2 mm
+    at most, in the start transient) and the same settled error."""
+    runs = [run_episode(lambda env, g=g: rowbot_baselines.make("nmpc", env, **g), seed=1,
+                        dynamics="fast", duration=10.0)
+            for g in ({}, {"solver": "ipopt"})]
+    gn, ipopt = runs
+    assert not gn.terminated and not ipopt.terminated
+    assert np.max(np.abs(gn.error - ipopt.error)) < 1e-3
+    assert abs(np.abs(gn.error[-50:]).max() - np.abs(ipopt.error[-50:]).max()) < 1e-6
+
+
 def test_the_adaptive_nmpc_tracks_with_the_estimate():
     out = run_episode(lambda env: rowbot_baselines.make("adaptive_nmpc", env), seed=0,
                       dynamics="slow", duration=20.0)
@@ -52,8 +65,31 @@ def test_the_nmpc_acts_on_a_vector_env_per_robot_and_checks_its_gains():
     envs.close()
     env = gym.make(rowbot_env.FIGURE_EIGHT_ID)
     for gains, match in (({"horizon": 0}, "horizon"), ({"solver": "x"}, "solver"),
-                         ({"q": -1.0}, "q")):
+                         ({"q": -1.0}, "q"), ({"qpsol": "hpipm"}, "qpsol"),
+                         ({"max_iter": 0}, "max_iter")):
         with pytest.raises(ValueError, match=match):
             rowbot_baselines.make("nmpc", env, **gains)
     with pytest.raises(TypeError, match="trajectory"):
         rowbot_baselines.nmpc.NMPCController(rowbot_baselines.controller_context(env))
+
+
+def test_the_bench_times_both_solvers_and_their_tracking():
+    from rowbot_scripts import bench
+
+    settings = bench.BenchSettings(quick=True, repeats=1, single_steps=1, vector_sizes=(1,),
+                                   vector_env_steps=1, sync_env_steps=1, predict_batch=1,
+                                   predict_calls=1, ppo_timesteps=1, ppo_n_envs=1,
+                                   ppo_n_steps=1, ppo_batch_size=1, ppo_n_epochs=1,
+                                   torch_threads=1, seed=0, out="unused")
+    rows, missing = bench.bench_nmpc(settings)
+    assert not missing
+    assert [r.target for r in rows] == ["nmpc_step", None]
+    assert "gauss_newton" in rows[0].name and "ipopt" in rows[1].name
+    for r in rows:
+        assert r.ours > 0 and 0 < r.notes["cpu_median_ms"] and r.notes["p95_ms"] >= r.ours
+    # the same tracking from both solvers (the quick run is the start transient)
+    assert abs(rows[0].notes["rms_cm"] - rows[1].notes["rms_cm"]) < 0.05
+    info = {k: "-" for k in ("cpu", "cores", "platform", "python", "numpy", "gymnasium",
+                             "stable_baselines3", "torch", "load_average", "load_average_end")}
+    report = bench.markdown(rows, missing, info, settings, "rowbot-bench")
+    assert "NMPC gauss_newton, max_iter 3: median step" in report
