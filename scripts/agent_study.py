@@ -66,17 +66,50 @@ def plant_records(policies: Mapping[str, Any], tasks: Sequence[str], plants: str
     return records
 
 
-def plant_table(records: Sequence[Any], labels: Mapping[str, str]) -> str:
+def plant_table(records: Sequence[Any], labels: Mapping[str, str],
+                reference: str | None = None) -> str:
     """Markdown: per policy and dynamics, the plant-set metrics of
-    :func:`rowbot_agents.plants.plant_summary`."""
+    :func:`rowbot_agents.plants.plant_summary`; with the runs of a ``reference`` policy
+    among ``records``, also the median over the plants of each run's settled error and
+    whole-run RMS over the reference's on the same plant (:func:`reference_ratios`), the
+    reference's row first."""
+    ratios = reference_ratios(records, reference) if reference is not None else {}
+    name = labels.get(reference, reference) if reference is not None else ""
+    extra = [f"settled ÷ {name}", f"RMS ÷ {name}"] if ratios else []
     lines = ["| dynamics | controller | plants | settled median [cm] | in ±2.5 cm [%] | "
-             "runaways | TV median | RMS median [cm] |", "|" + "---|" * 8]
-    rows = sorted(plant_summary(records), key=lambda r: (r["dynamics"] == "all", r["dynamics"]))
+             "runaways | TV median | RMS median [cm] |" + "".join(f" {h} |" for h in extra),
+             "|" + "---|" * (8 + len(extra))]
+    rows = sorted(plant_summary(records), key=lambda r: (r["dynamics"] == "all", r["dynamics"],
+                                                         r["policy"] != reference))
     for r in rows:
+        cells = ""
+        if ratios:
+            settled, rms = ratios.get((r["policy"], r["dynamics"]), (np.nan, np.nan))
+            cells = f" {settled:.3g} | {rms:.3g} |"
         lines.append(f"| {r['dynamics']} | {labels.get(r['policy'], r['policy'])} | {r['n']} | "
                      f"{100 * r['settled_median']:.3f} | {100 * r['within_tol']:.1f} | "
-                     f"{r['runaways']} | {r['tv_median']:.1f} | {100 * r['rms_median']:.2f} |")
+                     f"{r['runaways']} | {r['tv_median']:.1f} | {100 * r['rms_median']:.2f} |"
+                     + cells)
     return "\n".join(lines)
+
+
+def reference_ratios(records: Sequence[Any], reference: str
+                     ) -> dict[tuple[str, str], tuple[float, float]]:
+    """Per ``(policy, dynamics)`` (and ``"all"``): the medians over the plants of
+    ``settled_rms / settled_rms of reference`` and ``rms_error / rms_error of reference``
+    on the same plant (``config["plant"]``) and task; empty without reference runs."""
+    refs = {(r.task, r.config["plant"]): r.metrics for r in records if r.policy == reference}
+    per: dict[tuple[str, str], list[tuple[float, float]]] = {}
+    for r in records:
+        ref = refs.get((r.task, r.config["plant"]))
+        if ref is None:
+            continue
+        pair = tuple(r.metrics[m] / ref[m] if ref[m] else np.nan
+                     for m in ("settled_rms", "rms_error"))
+        for dyn in (r.dynamics, "all"):
+            per.setdefault((r.policy, dyn), []).append(pair)
+    return {key: (float(np.median([p[0] for p in v])), float(np.median([p[1] for p in v])))
+            for key, v in per.items()}
 
 
 LEVEL_LABELS = {"kinematic": "kinematic", "dynamic": "dynamic (θ̂0)",

@@ -36,6 +36,7 @@ from __future__ import annotations
 import argparse
 import csv
 import importlib
+import importlib.util
 import json
 import math
 import os
@@ -109,7 +110,24 @@ def _attribute(name: str) -> Callable[[Any], Any]:
     return lambda policy: getattr(policy, name)
 
 
+REFERENCE = "nmpc"
+"""The reference row of every table: the nonlinear MPC on the known model (the plant's
+own θ, command box and acceleration limits), the limit the others are measured against
+(columns :data:`RATIO_COLUMNS`)."""
+MPC_CONTROLLERS: tuple[Controller, ...] = (
+    Controller(REFERENCE, "NMPC (true θ)", _baseline("nmpc"),
+               description="nonlinear MPC on eq. 1 with the plant's θ (the reference, the "
+                           "limit)"),
+    Controller("adaptive_nmpc", "adaptive NMPC", _baseline("adaptive_nmpc"),
+               {"theta_hat": _attribute("theta_hat")},
+               description="the same MPC on the estimator's θ̂, eqs. 25-34"),
+)
+MPC_NOTE = ("" if importlib.util.find_spec("casadi") is not None else
+            "NMPC and adaptive NMPC not run: CasADi is missing (pip install "
+            "'rowbot-env[mpc]'), so the tables have no reference row.")
+"""Why the NMPC rows are absent, if they are."""
 BASELINES: dict[str, Controller] = {c.name: c for c in (
+    *(MPC_CONTROLLERS if not MPC_NOTE else ()),
     Controller("kinematic", "kinematic", _baseline("kinematic"),
                description="inverse-kinematics tracking controller, eq. 8"),
     Controller("dynamic", "dynamic (θ̂0)", _baseline("dynamic"),
@@ -125,6 +143,10 @@ BASELINES: dict[str, Controller] = {c.name: c for c in (
     Controller("pure_pursuit", "pure pursuit", _baseline("pure_pursuit"),
                description="pure-pursuit path follower on the preview points (a "
                            "practitioner's baseline, not in the paper)"),
+    Controller("stanley", "Stanley", _baseline("stanley"),
+               description="Stanley's path tracker (Hoffmann et al. 2007)"),
+    Controller("lqr", "LQR tracker", _baseline("lqr"),
+               description="LQR path tracker linearised about the reference"),
 )}
 ROLES = {"kinematic": "kinematic", "dynamic": "dynamic", "dynamic_true": "dynamic_true_theta",
          "adaptive": "adaptive_dynamic", "mrac": "mrac", "pure_pursuit": "pure_pursuit"}
@@ -458,6 +480,40 @@ follows as a count. The tracking RMS is the distance to h_d(t), as the figure ei
 TASK_COLUMNS = {"row_crop": ROWCROP_COLUMNS}
 
 
+RATIO_COLUMNS = (("settled_rms", "settled ÷ NMPC"), ("rms_error", "RMS ÷ NMPC"))
+"""Each policy's mean settled error and whole-run RMS over the reference's
+(:data:`REFERENCE`) on the same task and dynamics (row key ``<metric>_vs_reference``)."""
+
+
+def add_reference_ratios(rows: Sequence[dict[str, Any]], reference: str = REFERENCE) -> None:
+    """Add ``<metric>_vs_reference`` for :data:`RATIO_COLUMNS` to every row whose task and
+    dynamics have a row of ``reference`` (NaN where the reference's value is 0)."""
+    refs = {(r["task"], r["dynamics"]): r for r in rows if r["policy"] == reference}
+    for r in rows:
+        ref = refs.get((r["task"], r["dynamics"]))
+        for metric, _ in RATIO_COLUMNS if ref is not None else ():
+            den = ref.get(metric, math.nan)
+            r[f"{metric}_vs_reference"] = (r.get(metric, math.nan) / den if den
+                                           else math.nan)
+
+
+def reference_first(rows: Sequence[Mapping[str, Any]], reference: str = REFERENCE
+                    ) -> list[Mapping[str, Any]]:
+    """``rows`` with the reference's row first within its task and dynamics (the groups
+    and the other rows keep their order)."""
+    order = {key: i for i, key in enumerate(dict.fromkeys((r["task"], r["dynamics"])
+                                                           for r in rows))}
+    return sorted(rows, key=lambda r: (order[(r["task"], r["dynamics"])],
+                                       r["policy"] != reference))
+
+
+def _ratio(value: Any) -> str:
+    """A ratio with 3 significant digits, never in exponent notation."""
+    if not isinstance(value, float) or not math.isfinite(value):
+        return "–"
+    return f"{value:.3g}" if abs(value) < 1000 else f"{value:.0f}"
+
+
 def _pm(row: Mapping[str, Any], metric: str, scale: float, digits: int) -> str:
     if metric not in row or not math.isfinite(row[metric]):
         return "–"
@@ -469,12 +525,14 @@ def _pm(row: Mapping[str, Any], metric: str, scale: float, digits: int) -> str:
 def markdown_table(rows: Sequence[Mapping[str, Any]], labels: Mapping[str, str],
                    columns: Sequence[tuple[str, str, float, int]] = TABLE_COLUMNS) -> str:
     finished = any("finished" in r for r in rows)
+    ratios = [(m, h) for m, h in RATIO_COLUMNS if any(f"{m}_vs_reference" in r for r in rows)]
     header = (["task", "dynamics", "controller"] + [h for _, h, _, _ in columns]
-              + (["finished"] if finished else []) + ["failed"])
+              + [h for _, h in ratios] + (["finished"] if finished else []) + ["failed"])
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    for r in rows:
+    for r in reference_first(rows):
         cells = [r["task"], str(r["dynamics"]), labels.get(r["policy"], r["policy"])]
         cells += [_pm(r, m, s, d) for m, _, s, d in columns]
+        cells += [_ratio(r.get(f"{m}_vs_reference")) for m, _ in ratios]
         if finished:
             cells.append(f"{round(r.get('finished', 0.0) * r['n'])}/{r['n']}")
         cells.append(f"{round(r['failed'] * r['n'])}/{r['n']}")
@@ -720,6 +778,7 @@ def _run_and_write(settings: StudySettings, args: argparse.Namespace,
     for r in records:
         add_theta_metrics(r)
     rows = aggregate(records)
+    add_reference_ratios(rows)
 
     from .findings import check_task_findings, findings_markdown
 
@@ -730,7 +789,7 @@ def _run_and_write(settings: StudySettings, args: argparse.Namespace,
                 + (f"; actuator delay {settings.delay} period(s)" if settings.delay else "")
                 + ". Mean ± std over seeds "
                 "(settled median: the median over seeds; the findings compare it).",
-                "", agents_note]
+                "", agents_note + (f" {MPC_NOTE}" if MPC_NOTE else "")]
     nominal = args.plants == "nominal"  # θ̂ and the paper's findings are about one robot
     if nominal:
         for task in settings.tasks:
@@ -752,7 +811,8 @@ def _run_and_write(settings: StudySettings, args: argparse.Namespace,
                        + (f"{settings.duration:g} s. " if settings.duration else "two laps. ")
                        + sections[2])
         sections += ["", markdown_table(rows, labels), "",
-                     f"Per plant set ({args.plants}):", "", plant_table(records, labels)]
+                     f"Per plant set ({args.plants}):", "",
+                     plant_table(records, labels, REFERENCE)]
     findings: dict[str, list[dict[str, Any]]] = {}
     sections += ["", "## Findings", ""] if nominal else []
     for task in settings.tasks if nominal else []:

@@ -272,7 +272,7 @@ def test_quick_writes_tables_and_findings(quick, capsys):
             "[cm] |") in table
     data = json.loads((quick / "results.json").read_text())
     n_ctrl = len(data["settings"]["controllers"])
-    assert n_ctrl == len(compare.BASELINES) == 6
+    assert n_ctrl == len(BASELINES_ONLY) - 1 == 6 and set(BASELINES_ONLY[1:]) < set(compare.BASELINES)
     # figure eight: 2 dynamics x 2 seeds of 10 s; row crop: slow x seed 0, the whole
     # quick field
     plans = data["settings"]["plans"]

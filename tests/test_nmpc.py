@@ -93,3 +93,75 @@ def test_the_bench_times_both_solvers_and_their_tracking():
                              "stable_baselines3", "torch", "load_average", "load_average_end")}
     report = bench.markdown(rows, missing, info, settings, "rowbot-bench")
     assert "NMPC gauss_newton, max_iter 3: median step" in report
+
+
+# ------------------------------------------------------- the limit in rowbot-compare
+def _row(policy, settled, rms, dynamics="slow", task="figure_eight"):
+    return {"task": task, "dynamics": dynamics, "policy": policy, "n": 2, "failed": 0.0,
+            "settled_rms": settled, "settled_rms_std": 0.0, "rms_error": rms,
+            "rms_error_std": 0.0}
+
+
+def test_compare_gives_every_row_its_ratio_to_the_nmpc_reference_row_first():
+    from rowbot_scripts import compare
+
+    rows = [_row("dynamic", 3e-4, 0.03), _row("nmpc", 5e-6, 0.03),
+            _row("dynamic", 3e-4, 0.012, "fast"), _row("nmpc", 6e-6, 0.012, "fast"),
+            _row("kinematic", 0.2, 0.16, "paper")]  # no reference on "paper"
+    compare.add_reference_ratios(rows)
+    assert rows[0]["settled_rms_vs_reference"] == pytest.approx(60.0)
+    assert rows[0]["rms_error_vs_reference"] == pytest.approx(1.0)
+    assert rows[2]["settled_rms_vs_reference"] == pytest.approx(50.0)
+    assert rows[1]["settled_rms_vs_reference"] == 1.0
+    assert "settled_rms_vs_reference" not in rows[4]
+    table = compare.markdown_table(rows, {"nmpc": "NMPC (true θ)"}).splitlines()
+    assert table[0].endswith("| settled ÷ NMPC | RMS ÷ NMPC | failed |")
+    # the reference first within each task and dynamics, the groups in their order
+    assert [line.split(" | ")[1:3] for line in table[2:]] == [
+        ["slow", "NMPC (true θ)"], ["slow", "dynamic"], ["fast", "NMPC (true θ)"],
+        ["fast", "dynamic"], ["paper", "kinematic"]]
+    assert table[3].split(" | ")[-3:-1] == ["60", "1"]
+    assert table[6].split(" | ")[-3:-1] == ["–", "–"]
+
+
+def test_plant_table_gives_the_median_over_plants_of_the_ratio_on_the_same_plant():
+    from types import SimpleNamespace
+
+    from rowbot_scripts.agent_study import plant_table, reference_ratios
+
+    def rec(policy, plant, settled, rms, dynamics="slow"):
+        return SimpleNamespace(policy=policy, task="figure_eight", dynamics=dynamics,
+                               config={"plant": plant}, terminated=False,
+                               metrics={"settled_rms": settled, "rms_error": rms,
+                                        "within_tol": 1.0, "smoothness": 1.0})
+
+    records = [rec("nmpc", 0, 1e-5, 0.02), rec("nmpc", 1, 1e-3, 0.04),
+               rec("nmpc", 2, 2e-5, 0.03, "fast"),
+               rec("mrac", 0, 1e-3, 0.02), rec("mrac", 1, 2e-3, 0.08),
+               rec("mrac", 2, 2e-5, 0.06, "fast")]
+    ratios = reference_ratios(records, "nmpc")
+    assert ratios[("mrac", "slow")] == pytest.approx((51.0, 1.5))  # medians of 100, 2 and 1, 2
+    assert ratios[("mrac", "all")] == pytest.approx((2.0, 2.0))
+    assert ratios[("nmpc", "all")] == (1.0, 1.0)
+    table = plant_table(records, {"nmpc": "NMPC"}, "nmpc").splitlines()
+    assert table[0].endswith("| settled ÷ NMPC | RMS ÷ NMPC |")
+    assert [line.split(" | ")[:2] for line in table[2:]] == [
+        ["| fast", "NMPC"], ["| fast", "mrac"], ["| slow", "NMPC"], ["| slow", "mrac"],
+        ["| all", "NMPC"], ["| all", "mrac"]]
+    assert table[5].endswith("| 51 | 1.5 |")
+    assert "÷" not in plant_table(records, {})  # no reference: the table as before
+
+
+def test_rowbot_compare_runs_the_reference_and_writes_the_ratios(tmp_path):
+    import json
+
+    from rowbot_scripts import compare
+
+    assert compare.main(["--controllers", "nmpc", "dynamic_true_theta", "--tasks",
+                         "figure_eight", "--dynamics", "fast", "--seeds", "0", "--duration",
+                         "8", "--no-figures", "--no-progress", "--out", str(tmp_path)]) == 0
+    rows = {r["policy"]: r for r in json.loads((tmp_path / "results.json").read_text())["rows"]}
+    assert rows["nmpc"]["settled_rms_vs_reference"] == 1.0
+    # the known-model NMPC settles below the dynamic controller with the same true θ
+    assert rows["dynamic_true_theta"]["settled_rms_vs_reference"] > 10
+    assert "| figure_eight | fast | NMPC (true θ) |" in (tmp_path / "table.md").read_text()
