@@ -165,3 +165,16 @@ def test_rowbot_compare_runs_the_reference_and_writes_the_ratios(tmp_path):
     # the known-model NMPC settles below the dynamic controller with the same true θ
     assert rows["dynamic_true_theta"]["settled_rms_vs_reference"] > 10
     assert "| figure_eight | fast | NMPC (true θ) |" in (tmp_path / "table.md").read_text()
+
+
+def test_the_solver_study_times_every_variant(capsys):
+    from rowbot_scripts import nmpc_solvers
+
+    assert nmpc_solvers.main(["--steps", "5", "--dynamics", "fast"]) == 0
+    out = capsys.readouterr().out
+    rows = [line for line in out.splitlines() if line.startswith("| ") and "[ms]" not in line]
+    assert [r.split(" | ")[0][2:] for r in rows] == list(nmpc_solvers.VARIANTS)
+    assert all(float(r.split(" | ")[2]) > 0 for r in rows)  # a median step time
+    with pytest.raises(SystemExit):
+        nmpc_solvers.main(["--steps", "0"])
+    assert "--steps must be an integer >= 1, got 0" in capsys.readouterr().err
