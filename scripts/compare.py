@@ -127,7 +127,6 @@ MPC_NOTE = ("" if importlib.util.find_spec("casadi") is not None else
             "'rowbot-env[mpc]'), so the tables have no reference row.")
 """Why the NMPC rows are absent, if they are."""
 BASELINES: dict[str, Controller] = {c.name: c for c in (
-    *(MPC_CONTROLLERS if not MPC_NOTE else ()),
     Controller("kinematic", "kinematic", _baseline("kinematic"),
                description="inverse-kinematics tracking controller, eq. 8"),
     Controller("dynamic", "dynamic (θ̂0)", _baseline("dynamic"),
@@ -147,6 +146,7 @@ BASELINES: dict[str, Controller] = {c.name: c for c in (
                description="Stanley's path tracker (Hoffmann et al. 2007)"),
     Controller("lqr", "LQR tracker", _baseline("lqr"),
                description="LQR path tracker linearised about the reference"),
+    *(MPC_CONTROLLERS if not MPC_NOTE else ()),  # its rows go first (reference_first)
 )}
 ROLES = {"kinematic": "kinematic", "dynamic": "dynamic", "dynamic_true": "dynamic_true_theta",
          "adaptive": "adaptive_dynamic", "mrac": "mrac", "pure_pursuit": "pure_pursuit"}
