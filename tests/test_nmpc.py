@@ -30,6 +30,19 @@ def test_the_known_model_nmpc_settles_far_below_the_dynamic_controller():
     assert np.max(np.abs(acc)) <= 0.3 + 1e-6
 
 
+def test_the_gauss_newton_sqp_reaches_ipopts_solutions():
+    """The default solver (SQP, Gauss-Newton Hessian, 3 iterations) against IPOPT (exact
+    Hessian, to convergence): the same run to within 1 mm at every step (measured 0.2 mm
+    at most, in the start transient) and the same settled error."""
+    runs = [run_episode(lambda env, g=g: rowbot_baselines.make("nmpc", env, **g), seed=1,
+                        dynamics="fast", duration=10.0)
+            for g in ({}, {"solver": "ipopt"})]
+    gn, ipopt = runs
+    assert not gn.terminated and not ipopt.terminated
+    assert np.max(np.abs(gn.error - ipopt.error)) < 1e-3
+    assert abs(np.abs(gn.error[-50:]).max() - np.abs(ipopt.error[-50:]).max()) < 1e-6
+
+
 def test_the_adaptive_nmpc_tracks_with_the_estimate():
     out = run_episode(lambda env: rowbot_baselines.make("adaptive_nmpc", env), seed=0,
                       dynamics="slow", duration=20.0)
@@ -52,8 +65,116 @@ def test_the_nmpc_acts_on_a_vector_env_per_robot_and_checks_its_gains():
     envs.close()
     env = gym.make(rowbot_env.FIGURE_EIGHT_ID)
     for gains, match in (({"horizon": 0}, "horizon"), ({"solver": "x"}, "solver"),
-                         ({"q": -1.0}, "q")):
+                         ({"q": -1.0}, "q"), ({"qpsol": "hpipm"}, "qpsol"),
+                         ({"max_iter": 0}, "max_iter")):
         with pytest.raises(ValueError, match=match):
             rowbot_baselines.make("nmpc", env, **gains)
     with pytest.raises(TypeError, match="trajectory"):
         rowbot_baselines.nmpc.NMPCController(rowbot_baselines.controller_context(env))
+
+
+def test_the_bench_times_both_solvers_and_their_tracking():
+    from rowbot_scripts import bench
+
+    settings = bench.BenchSettings(quick=True, repeats=1, single_steps=1, vector_sizes=(1,),
+                                   vector_env_steps=1, sync_env_steps=1, predict_batch=1,
+                                   predict_calls=1, ppo_timesteps=1, ppo_n_envs=1,
+                                   ppo_n_steps=1, ppo_batch_size=1, ppo_n_epochs=1,
+                                   torch_threads=1, seed=0, out="unused")
+    rows, missing = bench.bench_nmpc(settings)
+    assert not missing
+    assert [r.target for r in rows] == ["nmpc_step", None]
+    assert "gauss_newton" in rows[0].name and "ipopt" in rows[1].name
+    for r in rows:
+        assert r.ours > 0 and 0 < r.notes["cpu_median_ms"] and r.notes["p95_ms"] >= r.ours
+    # the same tracking from both solvers (the quick run is the start transient)
+    assert abs(rows[0].notes["rms_cm"] - rows[1].notes["rms_cm"]) < 0.05
+    info = {k: "-" for k in ("cpu", "cores", "platform", "python", "numpy", "gymnasium",
+                             "stable_baselines3", "torch", "load_average", "load_average_end")}
+    report = bench.markdown(rows, missing, info, settings, "rowbot-bench")
+    assert "NMPC gauss_newton, max_iter 3: median step" in report
+
+
+# ------------------------------------------------------- the limit in rowbot-compare
+def _row(policy, settled, rms, dynamics="slow", task="figure_eight"):
+    return {"task": task, "dynamics": dynamics, "policy": policy, "n": 2, "failed": 0.0,
+            "settled_rms": settled, "settled_rms_std": 0.0, "rms_error": rms,
+            "rms_error_std": 0.0}
+
+
+def test_compare_gives_every_row_its_ratio_to_the_nmpc_reference_row_first():
+    from rowbot_scripts import compare
+
+    rows = [_row("dynamic", 3e-4, 0.03), _row("nmpc", 5e-6, 0.03),
+            _row("dynamic", 3e-4, 0.012, "fast"), _row("nmpc", 6e-6, 0.012, "fast"),
+            _row("kinematic", 0.2, 0.16, "paper")]  # no reference on "paper"
+    compare.add_reference_ratios(rows)
+    assert rows[0]["settled_rms_vs_reference"] == pytest.approx(60.0)
+    assert rows[0]["rms_error_vs_reference"] == pytest.approx(1.0)
+    assert rows[2]["settled_rms_vs_reference"] == pytest.approx(50.0)
+    assert rows[1]["settled_rms_vs_reference"] == 1.0
+    assert "settled_rms_vs_reference" not in rows[4]
+    table = compare.markdown_table(rows, {"nmpc": "NMPC (true θ)"}).splitlines()
+    assert table[0].endswith("| settled ÷ NMPC | RMS ÷ NMPC | failed |")
+    # the reference first within each task and dynamics, the groups in their order
+    assert [line.split(" | ")[1:3] for line in table[2:]] == [
+        ["slow", "NMPC (true θ)"], ["slow", "dynamic"], ["fast", "NMPC (true θ)"],
+        ["fast", "dynamic"], ["paper", "kinematic"]]
+    assert table[3].split(" | ")[-3:-1] == ["60", "1"]
+    assert table[6].split(" | ")[-3:-1] == ["–", "–"]
+
+
+def test_plant_table_gives_the_median_over_plants_of_the_ratio_on_the_same_plant():
+    from types import SimpleNamespace
+
+    from rowbot_scripts.agent_study import plant_table, reference_ratios
+
+    def rec(policy, plant, settled, rms, dynamics="slow"):
+        return SimpleNamespace(policy=policy, task="figure_eight", dynamics=dynamics,
+                               config={"plant": plant}, terminated=False,
+                               metrics={"settled_rms": settled, "rms_error": rms,
+                                        "within_tol": 1.0, "smoothness": 1.0})
+
+    records = [rec("nmpc", 0, 1e-5, 0.02), rec("nmpc", 1, 1e-3, 0.04),
+               rec("nmpc", 2, 2e-5, 0.03, "fast"),
+               rec("mrac", 0, 1e-3, 0.02), rec("mrac", 1, 2e-3, 0.08),
+               rec("mrac", 2, 2e-5, 0.06, "fast")]
+    ratios = reference_ratios(records, "nmpc")
+    assert ratios[("mrac", "slow")] == pytest.approx((51.0, 1.5))  # medians of 100, 2 and 1, 2
+    assert ratios[("mrac", "all")] == pytest.approx((2.0, 2.0))
+    assert ratios[("nmpc", "all")] == (1.0, 1.0)
+    table = plant_table(records, {"nmpc": "NMPC"}, "nmpc").splitlines()
+    assert table[0].endswith("| settled ÷ NMPC | RMS ÷ NMPC |")
+    assert [line.split(" | ")[:2] for line in table[2:]] == [
+        ["| fast", "NMPC"], ["| fast", "mrac"], ["| slow", "NMPC"], ["| slow", "mrac"],
+        ["| all", "NMPC"], ["| all", "mrac"]]
+    assert table[5].endswith("| 51 | 1.5 |")
+    assert "÷" not in plant_table(records, {})  # no reference: the table as before
+
+
+def test_rowbot_compare_runs_the_reference_and_writes_the_ratios(tmp_path):
+    import json
+
+    from rowbot_scripts import compare
+
+    assert compare.main(["--controllers", "nmpc", "dynamic_true_theta", "--tasks",
+                         "figure_eight", "--dynamics", "fast", "--seeds", "0", "--duration",
+                         "8", "--no-figures", "--no-progress", "--out", str(tmp_path)]) == 0
+    rows = {r["policy"]: r for r in json.loads((tmp_path / "results.json").read_text())["rows"]}
+    assert rows["nmpc"]["settled_rms_vs_reference"] == 1.0
+    # the known-model NMPC settles below the dynamic controller with the same true θ
+    assert rows["dynamic_true_theta"]["settled_rms_vs_reference"] > 10
+    assert "| figure_eight | fast | NMPC (true θ) |" in (tmp_path / "table.md").read_text()
+
+
+def test_the_solver_study_times_every_variant(capsys):
+    from rowbot_scripts import nmpc_solvers
+
+    assert nmpc_solvers.main(["--steps", "5", "--dynamics", "fast"]) == 0
+    out = capsys.readouterr().out
+    rows = [line for line in out.splitlines() if line.startswith("| ") and "[ms]" not in line]
+    assert [r.split(" | ")[0][2:] for r in rows] == list(nmpc_solvers.VARIANTS)
+    assert all(float(r.split(" | ")[2]) > 0 for r in rows)  # a median step time
+    with pytest.raises(SystemExit):
+        nmpc_solvers.main(["--steps", "0"])
+    assert "--steps must be an integer >= 1, got 0" in capsys.readouterr().err
