@@ -187,8 +187,8 @@ class RandomPlant(gym.Wrapper):
         self._env_id = env.spec.id
         self._kwargs = {k: v for k, v in (env.spec.kwargs or {}).items()
                         if k not in ("theta", "dynamics", "accel_limit", "start_position_std")}
-        self._sampler: Callable[[np.random.Generator], PlantCase] = lambda rng: sample_plant(
-            rng, spread, bases, dynamics, start_position_std)
+        # The distribution as plain values, not a closure: the wrapper pickles (issue 19).
+        self._distribution = (spread, bases, dynamics, start_position_std)
         self._sampler(np.random.default_rng(0))  # check the arguments now
         self.plants = plant_set(plants) if isinstance(plants, str) else \
             (None if plants is None else list(plants))
@@ -201,6 +201,10 @@ class RandomPlant(gym.Wrapper):
         self._next, self._stride = index, stride
         self._rng: np.random.Generator | None = None
         self.plant: PlantCase | None = None
+
+    def _sampler(self, rng: np.random.Generator) -> PlantCase:
+        """A plant of the distribution given to the constructor (:func:`sample_plant`)."""
+        return sample_plant(rng, *self._distribution)
 
     def reset(self, *, seed: int | None = None,
               options: Mapping[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:

@@ -25,6 +25,7 @@ from rowbot_env.tasks.row_crop.row_crop_env import RowCropEnv, RowCropVectorEnv
 from rowbot_env.tasks.row_crop.field import CropField
 from rowbot_env.identification import LogError, RobotLog, ThetaEstimate, identify, read_log
 from rowbot_env.registration import ENV_SPECS, FIGURE_EIGHT_ID, ROW_CROP_ID, register_envs
+from rowbot_env.envs.wrapper_pickling import register as register_wrapper_pickling
 from rowbot_env.tasks.row_crop.route import RowRoute
 from rowbot_env.simulation.trajectories import (
     TRAJECTORIES,
@@ -39,6 +40,7 @@ from rowbot_env.simulation.trajectories import (
 __version__ = "0.1.0"
 
 register_envs()
+register_wrapper_pickling()  # Gymnasium's RescaleAction & co. pickle (envs.wrapper_pickling)
 
 __all__ = [
     "COMMAND_NAMES",

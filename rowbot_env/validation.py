@@ -12,15 +12,21 @@ import numpy as np
 from rowbot_env._typing import FloatArray
 
 
-def positive_float(name: str, value: object, *, allow_zero: bool = False) -> float:
-    """Return ``value`` as a finite float > 0 (or >= 0), else raise ``ValueError``
-    (a string or a bool is not a number here)."""
+def real_number(name: str, value: object) -> float:
+    """Return ``value`` as a float (possibly non-finite), else raise ``ValueError``: a
+    string or a bool is not a number here."""
     if isinstance(value, (str, bytes, bool, np.bool_)):
         raise ValueError(f"{name} must be a real number, got {value!r}")
     try:
-        out = float(cast(SupportsFloat, value))  # anything else raises TypeError
+        return float(cast(SupportsFloat, value))  # anything else raises TypeError
     except (TypeError, ValueError):
         raise ValueError(f"{name} must be a real number, got {value!r}") from None
+
+
+def positive_float(name: str, value: object, *, allow_zero: bool = False) -> float:
+    """Return ``value`` as a finite float > 0 (or >= 0), else raise ``ValueError``
+    (a string or a bool is not a number here)."""
+    out = real_number(name, value)
     bound_ok = out >= 0.0 if allow_zero else out > 0.0
     if not math.isfinite(out) or not bound_ok:
         valid = "a finite number >= 0" if allow_zero else "a finite number > 0"
@@ -69,3 +75,25 @@ def choice(name: str, value: object, valid: Sequence[str]) -> str:
     if not isinstance(value, str) or value not in valid:
         raise ValueError(f"{name} must be one of {sorted(valid)}, got {value!r}")
     return value
+
+
+def in_range(name: str, value: object, low: float, high: float, unit: str = "") -> float:
+    """Return ``value`` as a finite float from ``low`` to ``high``, else raise
+    ``ValueError`` naming the range (``unit``, e.g. ``" m"``, follows the bounds)."""
+    out = real_number(name, value)
+    if not low <= out <= high:  # False for NaN
+        raise ValueError(f"{name} must be from {low:g} to {high:g}{unit}, got {value!r}")
+    return out
+
+
+def bounded_vector(name: str, value: object, bounds: Sequence[tuple[str, float, str]]
+                   ) -> tuple[float, ...]:
+    """Return ``value`` as ``len(bounds)`` finite floats, each within ``+- bound`` of its
+    ``(component name, bound, unit)``, else raise ``ValueError`` naming the component,
+    its value and its bound."""
+    out = float_vector(name, value, len(bounds))
+    for i, (v, (component, bound, unit)) in enumerate(zip(out, bounds)):
+        if not abs(v) <= bound:
+            raise ValueError(f"{name}[{i}] ({component}) must be within +-{bound:g}{unit}, "
+                             f"got {v!r}")
+    return out

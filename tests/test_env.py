@@ -193,7 +193,7 @@ def test_a_trajectory_object_can_be_passed():
         ({"theta": (0.0, 0.4, 0.2, 1.1, 0.2, 0.9)}, ValueError, r"theta\[0\] \(theta1"),
         ({"theta": (1.0, 0.0, 0.2, 1.1, 0.2, 0.9)}, ValueError, r"theta\[1\] \(theta2"),
         ({"theta": "robot9000"}, ValueError, r"preset 'robot9000' is unknown; valid presets"),
-        ({"a": -0.1}, ValueError, r"a must be a finite number >= 0, got -0.1"),
+        ({"a": -0.1}, ValueError, r"a must be from 0 to 10 m, got -0.1"),
         ({"dt": -0.05}, ValueError, r"dt must be a finite number > 0, got -0.05"),
         ({"dt": 0.0}, ValueError, r"dt must be"),
         ({"dynamics": "medium"}, ValueError, r"dynamics must be one of \['fast', 'paper', 'slow', 'very_slow'\]"),

@@ -238,7 +238,7 @@ def test_bad_theta_is_rejected_with_a_clear_message(theta, match):
 
 
 def test_bad_a_and_accel_limit_are_rejected():
-    with pytest.raises(ValueError, match=r"a must be a finite number >= 0, got -0.1"):
+    with pytest.raises(ValueError, match=r"a must be from 0 to 10 m, got -0.1"):
         RobotModel(PAPER, a=-0.1)
     with pytest.raises(ValueError, match=r"accel_limit\[1\]"):
         RobotModel(PAPER, accel_limit=(0.1, 0.0))

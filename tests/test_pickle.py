@@ -37,6 +37,7 @@ SINGLE_WRAPPERS = {
     "FrameStackObservation": lambda env: W.FrameStackObservation(env, 3),
     "ClipAction": W.ClipAction,
     "TimeLimit": lambda env: W.TimeLimit(env, 18),
+    "RescaleAction": lambda env: W.RescaleAction(env, -1.0, 1.0),
     "all": lambda env: W.TimeLimit(W.ClipAction(W.FrameStackObservation(
         W.NormalizeObservation(W.RecordEpisodeStatistics(env)), 2)), 18),
 }
@@ -45,23 +46,22 @@ VECTOR_WRAPPERS = {
     "RecordEpisodeStatistics": VW.RecordEpisodeStatistics,
     "NormalizeObservation": VW.NormalizeObservation,
     "ClipAction": VW.ClipAction,
+    "RescaleAction": lambda env: VW.RescaleAction(env, -1.0, 1.0),
     "all": lambda env: VW.ClipAction(VW.NormalizeObservation(VW.RecordEpisodeStatistics(env))),
     "RecordEpisodeStatistics+ClipAction": lambda env: VW.ClipAction(
         VW.RecordEpisodeStatistics(env)),
 }
 # Gymnasium's vector NormalizeObservation refuses a SAME_STEP env (by design).
 NEXT_STEP_ONLY = {"NormalizeObservation", "all"}
-# Gymnasium's ClipAction holds a lambda (Gymnasium 1.x), which the standard pickle
-# refuses whatever the environment; cloudpickle and deepcopy cover it.
-GYMNASIUM_LAMBDA = {"ClipAction", "all", "RecordEpisodeStatistics+ClipAction"}
+# Gymnasium's ClipAction and RescaleAction hold closures (Gymnasium 1.x), which the
+# standard pickle refused; rowbot_env.envs.wrapper_pickling rebuilds them from their arguments.
 
 
 def cases(wrappers, modes=(None,)):
     return [pytest.param(env_id, w, c, *([m] if m else []),
                          id="-".join([env_id, w, c, *([m.value] if m else [])]))
             for env_id in IDS for w in wrappers for c in COPIES for m in modes
-            if not (c == "pickle" and w in GYMNASIUM_LAMBDA)
-            and not (m is AutoresetMode.SAME_STEP and w in NEXT_STEP_ONLY)]
+            if not (m is AutoresetMode.SAME_STEP and w in NEXT_STEP_ONLY)]
 
 
 def assert_same(a, b):

@@ -4,6 +4,7 @@ issue it reproduces."""
 
 from __future__ import annotations
 
+import math
 import os
 import re
 
@@ -559,3 +560,227 @@ def test_a_reset_state_of_none_is_refused_on_every_task(env_id, vector):
     with pytest.raises(ValueError, match=r"options\['state'\] must be"):
         env.reset(seed=0, options={"state": None})
     env.reset(seed=0)  # leaving the key out draws the start
+
+
+# ----------------------- 4. non-finite observations and impossible setups, continued
+def test_a_preview_past_a_finite_reference_is_refused():
+    """Issue 19, 4: trajectory="line" with preview_dt=1e40 gave infinite preview points in
+    the first observation (the check covered the episode, not the preview horizon)."""
+    with pytest.raises(ValueError, match=r"StraightLine\(.*the preview horizon \(preview_steps"
+                                         r" x preview_dt = 5e\+40 s\).*smaller preview_dt"):
+        gym.make("RowBot/FigureEight-v0", trajectory="line", preview_dt=1e40)
+    with pytest.raises(ValueError, match="preview horizon"):
+        gym.make_vec("RowBot/FigureEight-v0", num_envs=2, vectorization_mode="vector_entry_point",
+                     trajectory="line", preview_steps=1000, preview_dt=1e3)
+    for kwargs in ({"trajectory": "line", "preview_dt": 10.0}, {"preview_dt": 1e40}):
+        obs, _ = gym.make("RowBot/FigureEight-v0", **kwargs).reset(seed=0)  # finite: accepted
+        assert np.all(np.isfinite(obs))
+
+
+@pytest.mark.parametrize("env_id", ["RowBot/FigureEight-v0", "RowBot/RowCrop-v0"])
+@pytest.mark.parametrize("key, value, match", [
+    ("a", 1e30, "a must be from 0 to 10 m, got 1e\\+30"),
+    ("a", -0.1, "a must be from 0 to 10 m, got -0.1"),
+    ("a", "0.1", "a must be a real number, got '0.1'"),
+    ("start_position_std", 1e30, "start_position_std must be from 0 to 100 m, got 1e\\+30"),
+    ("start_heading_std", 1e300, "start_heading_std must be from 0 to 3.14159 rad"),
+])
+def test_tracking_values_outside_a_physical_range_are_refused(env_id, key, value, match):
+    """Issue 19, 4: a huge a or start_position_std was accepted and diverged at step 0 (a
+    huge start_heading_std gave a heading of 6e299 rad)."""
+    with pytest.raises(ValueError, match=match):
+        gym.make(env_id, **{key: value})
+
+
+def test_the_tracking_ranges_bounds_themselves_are_valid():
+    from rowbot_env import RobotModel
+
+    for kwargs in ({"a": 10.0}, {"a": 0.0}, {"start_position_std": 100.0},
+                   {"start_heading_std": math.pi}):
+        obs, _ = gym.make("RowBot/FigureEight-v0", **kwargs).reset(seed=0)
+        assert np.all(np.isfinite(obs))
+    with pytest.raises(ValueError, match="a must be from 0 to 10 m"):
+        RobotModel((1.0, 0.4, 0.2, 1.1, 0.2, 0.9), a=11.0)  # the model used directly too
+
+
+def test_a_tank_of_almost_nothing_is_refused():
+    """Issue 19, 4: a tank of 1e-300 kg was accepted and ran as no tank at all."""
+    with pytest.raises(ValueError, match="tank_kg must be 0 \\(no tank\\) or from 0.001 kg to "
+                                         "below mass_full_kg, got 1e-300"):
+        gym.make("RowBot/RowCrop-v0", tank_kg=1e-300)
+    for tank in (0.0, 0.001):
+        env = gym.make("RowBot/RowCrop-v0", tank_kg=tank)
+        env.reset(seed=0)
+        assert env.step(np.zeros(2, np.float32))[4]["mass_kg"] == pytest.approx(150.0)
+
+
+@pytest.mark.parametrize("env_id", ["RowBot/FigureEight-v0", "RowBot/RowCrop-v0"])
+@pytest.mark.parametrize("state, match", [
+    ([1e200, 0.0, 0.0, 0.0, 0.0], r"\[0\] \(x\) must be within \+-1e\+06 m, got 1e\+200"),
+    ([0.0, -2e6, 0.0, 0.0, 0.0], r"\[1\] \(y\) must be within \+-1e\+06 m, got -2000000.0"),
+    ([0.0, 0.0, 1e200, 0.0, 0.0], r"\[2\] \(psi\) must be within \+-1e\+06 rad"),
+    ([0.0, 0.0, 0.0, 1e3, 0.0], r"\[3\] \(u\) must be within \+-100 m/s, got 1000.0"),
+    ([0.0, 0.0, 0.0, 0.0, -1e4], r"\[4\] \(omega\) must be within \+-1000 rad/s"),
+])
+def test_a_reset_state_past_the_runaway_limits_is_refused(env_id, state, match):
+    """Issue 19, 4: a reset state of 1e200 was accepted and diverged at step 0."""
+    env = gym.make(env_id)
+    with pytest.raises(ValueError, match=r"options\['state'\]" + match):
+        env.reset(seed=0, options={"state": state})
+    venv = gym.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point")
+    with pytest.raises(ValueError, match=r"options\['state'\]\[1\]" + match):
+        venv.reset(seed=0, options={"state": [[0.0] * 5, state]})
+    # A fresh env: Gymnasium 1.4.0's PassiveEnvChecker keeps no data of a first reset that
+    # raised, and its first step then fails unpacking None (its bug, any environment).
+    env = gym.make(env_id)
+    obs, _ = env.reset(seed=0, options={"state": [1.0, -1.0, 1e3, 1.0, 2.0]})  # inside: runs
+    assert np.all(np.isfinite(obs)) and not env.step(np.zeros(2, np.float32))[4]["diverged"]
+
+
+def _user_trajectory(kind: str):
+    from rowbot_env import Circle, Trajectory
+
+    class Broken(Trajectory):
+        period_s = 10.0
+
+        def evaluate(self, t):
+            if kind == "raises":
+                return 1.0 / 0.0
+            if kind == "short":
+                return t, t, t
+            if kind == "strings":
+                return ("x",) * 6
+            return Circle().evaluate(t)
+
+    traj = Broken()
+    if kind in ("negative period", "string period", "infinite period"):
+        traj.period_s = {"negative period": -5.0, "string period": "10",
+                         "infinite period": math.inf}[kind]
+    return traj
+
+
+@pytest.mark.parametrize("kind, match", [
+    ("raises", "its evaluate\\(t\\) on 257 times raised ZeroDivisionError: float division by "
+               "zero"),
+    ("short", "its evaluate\\(t\\) on 257 times must return 6 values \\(x, y, vx, vy, ax, "
+              "ay\\), got 3"),
+    ("strings", "value 0 of evaluate\\(t\\) must be real numbers"),
+    ("negative period", "its period_s must be None or a finite number of seconds > 0, got "
+                        "-5.0"),
+    ("string period", "its period_s must be None or a finite number of seconds > 0, got '10'"),
+    ("infinite period", "its period_s must be None or a finite number of seconds > 0, got inf"),
+])
+@pytest.mark.parametrize("vector", [False, True])
+def test_a_failing_user_trajectory_is_named_in_the_error(kind, match, vector):
+    """Issue 19, 4 and 5: a negative period of a user's trajectory gave one-step episodes; a
+    trajectory that raises, returns the wrong number of values or has a string period gave
+    the inner error (division by zero, not enough values to unpack) without saying it came
+    from the user's trajectory."""
+    from rowbot_env.simulation.trajectories import TrajectoryError
+
+    traj = _user_trajectory(kind)
+    with pytest.raises(TrajectoryError, match="trajectory Broken\\(.*" + match):
+        if vector:
+            gym.make_vec("RowBot/FigureEight-v0", num_envs=2,
+                         vectorization_mode="vector_entry_point", trajectory=traj)
+        else:
+            gym.make("RowBot/FigureEight-v0", trajectory=traj)
+    good = gym.make("RowBot/FigureEight-v0", trajectory=_user_trajectory("fine"))
+    assert good.unwrapped.task.episode_steps == 400  # two laps of its 10 s period
+
+
+# ------------------------------------------- 5. copies of wrapped training environments
+def _wrapped(name: str, env_id: str):
+    import gymnasium.wrappers as W
+    import gymnasium.wrappers.vector as VW
+
+    from rowbot_agents.plants import RandomPlant
+
+    def vec():
+        return gym.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point")
+
+    return {
+        "RescaleAction": lambda: W.RescaleAction(gym.make(env_id), -1.0, 1.0),
+        "ClipAction": lambda: W.ClipAction(gym.make(env_id)),
+        "ClipReward": lambda: W.ClipReward(gym.make(env_id), -1.0, 1.0),
+        "DtypeObservation": lambda: W.DtypeObservation(gym.make(env_id), np.float64),
+        "FlattenObservation": lambda: W.FlattenObservation(gym.make(env_id)),
+        "ReshapeObservation": lambda: W.ReshapeObservation(
+            gym.make(env_id), (1, gym.make(env_id).observation_space.shape[0])),
+        "RandomPlant": lambda: RandomPlant(gym.make(env_id)),
+        "RescaleAction(RandomPlant)": lambda: W.RescaleAction(
+            RandomPlant(gym.make(env_id, episode_steps=6)), -1.0, 1.0),
+        "vector RescaleAction": lambda: VW.RescaleAction(vec(), -1.0, 1.0),
+        "vector ClipAction": lambda: VW.ClipAction(vec()),
+    }[name]()
+
+
+WRAPPED = ["RescaleAction", "ClipAction", "ClipReward", "DtypeObservation",
+           "FlattenObservation", "ReshapeObservation", "RandomPlant",
+           "RescaleAction(RandomPlant)", "vector RescaleAction", "vector ClipAction"]
+
+
+def _run(env, steps: int, seed: int) -> list:
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(steps):
+        result = env.step(rng.uniform(-0.5, 0.5, env.action_space.shape).astype(np.float32))
+        out.append(result[:2])
+        if np.ndim(result[2]) == 0 and (result[2] or result[3]):
+            out.append(env.reset()[0])  # unseeded: the copied generators (and plants) go on
+    return out
+
+
+@pytest.mark.parametrize("how", ["pickle", "cloudpickle"])
+@pytest.mark.parametrize("env_id", ["RowBot/FigureEight-v0", "RowBot/RowCrop-v0"])
+@pytest.mark.parametrize("name", WRAPPED)
+def test_wrapped_training_envs_pickle_and_continue_bit_for_bit(name, env_id, how):
+    """Issue 19, 5: environments in RescaleAction (the shipped PPO agents train in it) and
+    rowbot_agents.plants.RandomPlant did not pickle: Can't pickle local object. The other
+    Gymnasium wrappers of rowbot_env.envs.wrapper_pickling had the same closure."""
+    import pickle
+
+    import cloudpickle
+
+    env = _wrapped(name, env_id)
+    env.reset(seed=4)
+    _run(env, 3, seed=0)
+    twin = pickle.loads((pickle if how == "pickle" else cloudpickle).dumps(env))
+    assert type(twin) is type(env) and twin.unwrapped is not env.unwrapped
+    first, second = _run(env, 12, seed=1), _run(twin, 12, seed=1)
+    for a, b in zip(first, second, strict=True):
+        for x, y in zip(a if isinstance(a, tuple) else (a,), b if isinstance(b, tuple) else (b,)):
+            assert np.array_equal(x, y)
+
+
+def test_subproc_vec_env_with_spawn_takes_a_pickled_rescaled_random_plant_env():
+    """Issue 19, 5: SubprocVecEnv with spawn, and any copy of a training env, needs the
+    RescaleAction and RandomPlant wrappers to pickle: the env itself crosses the process
+    boundary here (plain pickle) and steps as its local copy does."""
+    import functools
+    import pickle
+
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    env = _wrapped("RescaleAction(RandomPlant)", "RowBot/FigureEight-v0")
+    blob = pickle.dumps(env)
+    venv = SubprocVecEnv([functools.partial(pickle.loads, blob)] * 2, start_method="spawn")
+    local = [pickle.loads(blob) for _ in range(2)]
+    try:
+        venv.seed(7)
+        obs = venv.reset()
+        expected = [e.reset(seed=7 + i)[0] for i, e in enumerate(local)]
+        np.testing.assert_array_equal(obs, np.stack(expected))
+        ended = 0
+        for k in range(10):  # episodes of 6 steps: an autoreset draws the next plant
+            action = np.full((2, 2), 0.1 * (-1) ** k, np.float32)
+            obs, _, done, infos = venv.step(action)
+            for i, e in enumerate(local):
+                o, _, term, trunc, _ = e.step(action[i])
+                want = e.reset()[0] if term or trunc else o
+                np.testing.assert_array_equal(obs[i], want)
+                assert bool(done[i]) == (term or trunc)
+            ended += int(np.sum(done))
+        assert ended == 2  # both went through a reset, and on as their local copies
+    finally:
+        venv.close()

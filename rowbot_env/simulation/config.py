@@ -14,8 +14,13 @@ import numpy as np
 
 from rowbot_env.simulation.model import RobotModel, resolve_theta
 from rowbot_env.simulation.randomization import PlantDistribution, plant_distribution
-from rowbot_env.simulation.trajectories import Trajectory, make_trajectory
-from rowbot_env.validation import choice, float_vector, integer, positive_float
+from rowbot_env.simulation.trajectories import (
+    Trajectory,
+    describe,
+    evaluate_checked,
+    make_trajectory,
+)
+from rowbot_env.validation import choice, float_vector, in_range, integer, positive_float
 
 MAX_PREVIEW_STEPS = 1000
 """Most preview points the observation may carry."""
@@ -25,6 +30,12 @@ MAX_EPISODE_STEPS = 10**9
 """Longest episode [control steps]."""
 MIN_COMMAND_LIMIT = 1e-6
 """Smallest command limit [m/s or rad/s] (the reward divides the effort by its square)."""
+MAX_START_POSITION_STD_M = 100.0
+"""[m] widest spread of the start around the reference (issue 19: a huge
+``start_position_std`` was accepted and diverged at step 0)."""
+MAX_START_HEADING_STD_RAD = math.pi
+"""[rad] widest spread of the start heading (pi already covers the circle nearly
+uniformly; a larger one only loses the heading's precision)."""
 
 DYNAMICS_PRESETS: dict[str, tuple[float, float] | None] = {
     # The paper's simulation (sec. IV): no acceleration saturation.
@@ -192,7 +203,8 @@ def resolve_config(defaults: dict[str, Any], overrides: dict[str, Any]) -> TaskC
                 f"is {float(episode_steps):.3g} steps, more than {MAX_EPISODE_STEPS}: pass "
                 f"episode_steps=, a shorter trajectory or a longer dt")
     episode_steps = integer("episode_steps", episode_steps, 1, MAX_EPISODE_STEPS)
-    check_reference(trajectory, episode_steps * dt)
+    preview_dt = positive_float("preview_dt", cfg["preview_dt"])
+    check_reference(trajectory, episode_steps * dt, preview_steps * preview_dt)
     plants = plant_distribution(
         model, dynamics=dynamics, dt=dt, theta_choices=cfg["theta_choices"],
         theta_spread=cfg["theta_spread"], dynamics_choices=cfg["dynamics_choices"],
@@ -207,12 +219,12 @@ def resolve_config(defaults: dict[str, Any], overrides: dict[str, Any]) -> TaskC
         max_error=max_error,
         episode_steps=episode_steps,
         plants=plants,
-        start_position_std=positive_float("start_position_std", cfg["start_position_std"],
-                                          allow_zero=True),
-        start_heading_std=positive_float("start_heading_std", cfg["start_heading_std"],
-                                         allow_zero=True),
+        start_position_std=in_range("start_position_std", cfg["start_position_std"], 0.0,
+                                    MAX_START_POSITION_STD_M, " m"),
+        start_heading_std=in_range("start_heading_std", cfg["start_heading_std"], 0.0,
+                                   MAX_START_HEADING_STD_RAD, " rad"),
         preview_steps=preview_steps,
-        preview_dt=positive_float("preview_dt", cfg["preview_dt"]),
+        preview_dt=preview_dt,
         reward_error_scale=positive_float("reward_error_scale", cfg["reward_error_scale"]),
         reward_effort_weight=positive_float("reward_effort_weight", cfg["reward_effort_weight"],
                                             allow_zero=True),
@@ -247,13 +259,26 @@ MAX_REFERENCE_M = 1e5
 have: beyond it the float32 observation loses all precision (and overflows at 3e38)."""
 
 
-def check_reference(trajectory: Trajectory, seconds: float, samples: int = 257) -> None:
+def check_reference(trajectory: Trajectory, seconds: float, horizon: float = 0.0,
+                    samples: int = 257) -> None:
     """``ValueError`` naming ``trajectory`` if its reference is non-finite or beyond
-    :data:`MAX_REFERENCE_M` at any of ``samples`` times over the episode's ``seconds``."""
-    t = np.linspace(0.0, seconds, samples)
-    values = np.array([np.broadcast_to(v, t.shape) for v in trajectory.evaluate(t)])
-    worst = np.max(np.abs(values)) if np.all(np.isfinite(values)) else math.inf
-    if not worst <= MAX_REFERENCE_M:
-        raise ValueError(f"trajectory {trajectory!r} reaches {worst:.3g} (position m, velocity "
-                         f"m/s or acceleration m/s^2) within the episode's {seconds:.4g} s: "
-                         f"the reference must stay finite and within {MAX_REFERENCE_M:g}")
+    :data:`MAX_REFERENCE_M` at any of ``samples`` times over the episode's ``seconds``, or
+    over the episode and the preview ``horizon`` [s] beyond it that the observation's
+    preview points reach (issue 19: ``preview_dt=1e40`` on the line gave infinite
+    preview points); :class:`rowbot_env.simulation.trajectories.TrajectoryError` if the
+    trajectory fails to evaluate or gives other than its 6 values."""
+    windows = [np.linspace(0.0, seconds, samples)]
+    if horizon > 0.0:
+        windows.append(np.linspace(0.0, seconds + horizon, samples))
+    for t in windows:
+        values = evaluate_checked(trajectory, t)
+        worst = np.max(np.abs(values)) if np.all(np.isfinite(values)) else math.inf
+        if not worst <= MAX_REFERENCE_M:
+            span = (f"the episode's {seconds:.4g} s" if t[-1] == seconds else
+                    f"the episode's {seconds:.4g} s and the preview horizon (preview_steps x "
+                    f"preview_dt = {horizon:.4g} s) beyond it")
+            raise ValueError(f"trajectory {describe(trajectory)} reaches {worst:.3g} (position "
+                             f"m, velocity m/s or acceleration m/s^2) within {span}: the "
+                             f"reference must stay finite and within {MAX_REFERENCE_M:g}"
+                             + ("" if t[-1] == seconds else
+                                "; pass a smaller preview_dt or preview_steps"))

@@ -54,7 +54,7 @@ from rowbot_env.simulation.observation import ObservationLayout
 from rowbot_env.simulation.tracking_outputs import reward as reward_of
 from rowbot_env.simulation.tracking_outputs import tracking_outputs
 from rowbot_env.simulation.trajectories import Trajectory
-from rowbot_env.validation import float_vector, real_array
+from rowbot_env.validation import bounded_vector, real_array
 
 TABLE_MAX_STEPS = 1 << 16
 """Longest tabulated reference of a batch [control steps]: 65536 rows of 6 + 2 K float64
@@ -141,6 +141,14 @@ RUNAWAY_LIMITS = {"position_m": RUNAWAY_POSITION_M, "speed_m_s": RUNAWAY_SPEED_M
 """A state past any of these (|x| or |y|, |u|, |omega|) or a non-finite one has diverged
 (:func:`rowbot_env.simulation.dynamics.healthy`): its episode terminates with ``info["diverged"] =
 True``."""
+MAX_START_HEADING_RAD = 1e6
+"""[rad] largest |psi| of a given start (an unwrapped heading; float64 keeps it to 1e-10
+rad)."""
+START_BOUNDS = (("x", RUNAWAY_POSITION_M, " m"), ("y", RUNAWAY_POSITION_M, " m"),
+                ("psi", MAX_START_HEADING_RAD, " rad"), ("u", RUNAWAY_SPEED_M_S, " m/s"),
+                ("omega", RUNAWAY_YAW_RATE_RAD_S, " rad/s"))
+"""Bounds of a start given to :meth:`TrackingCore.reset`: a start past the runaway limits
+would have diverged before its first step (issue 19: a reset state of 1e200)."""
 SAFE_STATE = 1e6
 """The bound of a diverged robot's state as its outputs see it (NaN as 0,
 :func:`rowbot_env.simulation.dynamics.bounded`)."""
@@ -323,7 +331,8 @@ class TrackingCore:
         """Put robots at exact ``starts`` (one 5-vector each) at t = 0 with zero last
         command; ``index`` selects which robots in a batch (default all). Only the reset
         robots are evaluated again. ``ValueError`` naming ``name`` for a bad start."""
-        rows = [float_vector(name, s, 5) for s in starts]
+        rows = [bounded_vector(name if len(starts) == 1 else f"{name}[{k}]", s, START_BOUNDS)
+                for k, s in enumerate(starts)]
         count = self.num_envs if index is None else len(np.atleast_1d(index))
         if len(rows) != count:
             raise ValueError(f"{name} must hold one start per reset robot ({count}), "

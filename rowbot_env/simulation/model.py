@@ -45,12 +45,16 @@ from rowbot_env.simulation.dynamics import (
     substeps_for,
     theta_checked,
 )
-from rowbot_env.validation import float_vector, positive_float
+from rowbot_env.validation import float_vector, in_range, positive_float
 
 STATE_NAMES: tuple[str, ...] = ("x", "y", "psi", "u", "omega")
 """Names of the five state components, in order (SI units: m, m, rad, m/s, rad/s)."""
 COMMAND_NAMES: tuple[str, ...] = ("u_ref", "omega_ref")
 """Names of the two command components, in order (m/s, rad/s)."""
+MAX_A_M = 10.0
+"""[m] the largest distance ``a`` from the wheel axle to h (the paper's robot: 0.1 m; a
+large field robot: a metre or two). Issue 19: ``a = 1e30`` was accepted and diverged at
+step 0."""
 
 # Published parameter sets (each line names its publication). Units: theta1 [s], theta2 [s],
 # theta3 [s m/rad^2], theta4 [-], theta5 [s/m], theta6 [-].
@@ -145,7 +149,8 @@ class RobotModel:
 
     Arguments:
         theta: theta1..theta6 of eq. 1 (use :func:`resolve_theta` for presets).
-        a: distance from the wheel axle to the controlled point h [m], >= 0.
+        a: distance from the wheel axle to the controlled point h [m], from 0 to
+            :data:`MAX_A_M`.
         accel_limit: ``(u_dot_max [m/s^2], omega_dot_max [rad/s^2])`` applied by the motor
             controller, or ``None`` for no saturation.
         disturbance: constant ``delta`` of eq. 3, ``(delta_x [m/s], delta_y [m/s], 0,
@@ -159,7 +164,7 @@ class RobotModel:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "theta", resolve_theta(self.theta))
-        object.__setattr__(self, "a", positive_float("a", self.a, allow_zero=True))
+        object.__setattr__(self, "a", in_range("a", self.a, 0.0, MAX_A_M, " m"))
         if self.accel_limit is not None:
             limits = float_vector("accel_limit", self.accel_limit, 2)
             for i, v in enumerate(limits):

@@ -241,6 +241,71 @@ class Waypoints(Trajectory):
         return f"Waypoints(points={self.points.tolist()!r}, times={self.knots.tolist()!r})"
 
 
+class TrajectoryError(ValueError):
+    """A trajectory (usually a user's :class:`Trajectory` subclass) that cannot serve as a
+    reference: the message names the trajectory and what of it failed."""
+
+
+def describe(trajectory: object, width: int = 160) -> str:
+    """``repr(trajectory)`` cut to ``width`` characters (a user's repr that raises gives
+    its class name)."""
+    try:
+        text = repr(trajectory)
+    except Exception:  # a user's __repr__: the message must still name the object
+        text = f"<{type(trajectory).__name__} object>"
+    return text if len(text) <= width else text[:width - 3] + "..."
+
+
+def check_timing(trajectory: Trajectory) -> None:
+    """:class:`TrajectoryError` unless ``period_s`` (and ``duration_s``, if set) is
+    ``None`` or a finite number of seconds > 0 (issue 19: a negative period of a user's
+    trajectory gave one-step episodes, a string one a ``TypeError`` from inside)."""
+    for attr in ("period_s", "duration_s"):
+        value = getattr(trajectory, attr, None)
+        if value is None:
+            continue
+        number = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(
+            value, (bool, np.bool_))
+        if not (number and math.isfinite(value) and value > 0):
+            raise TrajectoryError(f"trajectory {describe(trajectory)}: its {attr} must be None "
+                                  f"or a finite number of seconds > 0, got {value!r}")
+
+
+def _six_values(name: str, call: str, evaluate: Any) -> tuple[Any, ...]:
+    """The 6 values ``evaluate()`` returns, or :class:`TrajectoryError` naming the
+    trajectory ``name`` and its ``call`` if it raises or returns another number of values."""
+    try:
+        values = tuple(evaluate())
+    except Exception as why:
+        raise TrajectoryError(f"trajectory {name}: its {call} raised {type(why).__name__}: "
+                              f"{why}") from why
+    if len(values) != 6:
+        raise TrajectoryError(f"trajectory {name}: its {call} must return 6 values (x, y, vx, "
+                              f"vy, ax, ay), got {len(values)} values")
+    return values
+
+
+def evaluate_checked(trajectory: Trajectory, t: FloatArray) -> FloatArray:
+    """``trajectory.evaluate(t)`` as a ``(6,) + t.shape`` float64 array (and
+    ``evaluate_scalar`` at ``t``'s first and last times), or :class:`TrajectoryError`
+    naming the trajectory if either raises, returns other than 6 real values shaped like
+    ``t`` (or broadcastable to it) or 6 floats."""
+    name = describe(trajectory)
+    rows = _six_values(name, f"evaluate(t) on {t.shape[0]} times",
+                       lambda: trajectory.evaluate(t))
+    out = np.empty((6, *t.shape))
+    for i, row in enumerate(rows):
+        try:
+            out[i] = np.broadcast_to(real_array(f"value {i}", row, "real numbers"), t.shape)
+        except ValueError as why:
+            raise TrajectoryError(f"trajectory {name}: value {i} of evaluate(t) must be real "
+                                  f"numbers shaped like t {t.shape}: {why}") from None
+    for time in (float(t.flat[0]), float(t.flat[-1])):
+        _six_values(name, f"evaluate_scalar({time!r})",
+                    lambda: [float(v) for v in trajectory.evaluate_scalar(time)])
+    return out
+
+
 TRAJECTORIES: dict[str, type[Trajectory]] = {
     "figure_eight": FigureEight,
     "circle": Circle,
@@ -257,6 +322,7 @@ def make_trajectory(spec: str | Trajectory, kwargs: dict[str, Any] | None = None
         if kwargs:
             raise ValueError(f"trajectory_kwargs {kwargs!r} given with a trajectory object; "
                              "pass the arguments to the object instead")
+        check_timing(spec)
         return spec
     if not isinstance(spec, str) or spec not in TRAJECTORIES:
         raise ValueError(f"trajectory must be a Trajectory instance or one of "

@@ -159,6 +159,9 @@ RANGES = {
     "gnss_heading_std": (0.0, 1.0),  # [rad]
 }
 """Accepted ranges of row-crop keywords whose larger values are not a field robot."""
+MIN_TANK_KG = 1e-3
+"""[kg] smallest tank but none (``tank_kg = 0``): issue 19, a tank of 1e-300 kg ran as if
+there were none; a gram already changes the robot's mass by less than 1e-5."""
 
 
 @dataclass(frozen=True)
@@ -191,6 +194,9 @@ def build_spec(cfg: dict[str, Any], limits: Any) -> RowCropSpec:
     for key, (low, high) in RANGES.items():  # issue 19: physically meaningful values only
         if not low <= values[key] <= high:
             raise ValueError(f"{key} must be from {low:g} to {high:g}, got {values[key]!r}")
+    if 0.0 < values["tank_kg"] < MIN_TANK_KG:
+        raise ValueError(f"tank_kg must be 0 (no tank) or from {MIN_TANK_KG:g} kg to below "
+                         f"mass_full_kg, got {values['tank_kg']!r}")
     if values["tank_kg"] >= values["mass_full_kg"]:
         raise ValueError(f"tank_kg must be below mass_full_kg = {values['mass_full_kg']} kg, "
                          f"got {values['tank_kg']!r}")
