@@ -541,6 +541,7 @@ def test_num_envs_is_bounded_before_anything_is_allocated():
     ("slope_rad", 1.5, "slope_rad must be from 0 to 0.35, got 1.5"),
     ("track_width", 1e6, "track_width must be from 0.1 to 5, got 1000000.0"),
     ("gnss_position_std", 1e300, "gnss_position_std must be from 0 to 10"),
+    ("slip_std", 1e30, "slip_std must be from 0 to 1, got 1e\\+30"),  # diverged at step 0
 ])
 def test_row_crop_values_outside_a_physical_range_are_refused(key, value, match):
     """Issue 19, 3 and 4: a weed density that fills the memory, a huge slope, track width
@@ -601,6 +602,19 @@ def test_the_tracking_ranges_bounds_themselves_are_valid():
         assert np.all(np.isfinite(obs))
     with pytest.raises(ValueError, match="a must be from 0 to 10 m"):
         RobotModel((1.0, 0.4, 0.2, 1.1, 0.2, 0.9), a=11.0)  # the model used directly too
+
+
+@pytest.mark.parametrize("speed", [5e-324, 1e-300, 0.0099])
+def test_a_working_speed_of_almost_nothing_is_refused_at_once(speed):
+    """Issue 19, 3: a working speed of 5e-324 m/s raised OverflowError (an infinite
+    route), 1e-300 m/s ran past a minute; 0.05 m/s works (the wide-rows tests above)."""
+    import time
+
+    started = time.perf_counter()
+    with pytest.raises(ValueError, match=f"working_speed must be at least 0.01 m/s, got "
+                                         f"{re.escape(repr(speed))}"):
+        gym.make("RowBot/RowCrop-v0", working_speed=speed)
+    assert time.perf_counter() - started < 5.0
 
 
 def test_a_tank_of_almost_nothing_is_refused():

@@ -157,8 +157,12 @@ RANGES = {
     "mass_full_kg": (1.0, 10_000.0),  # [kg]
     "gnss_position_std": (0.0, 10.0),  # [m] (an uncorrected GNSS is about 3 m)
     "gnss_heading_std": (0.0, 1.0),  # [rad]
+    "slip_std": (0.0, 1.0),  # [m/s] lateral slip: at 1 m/s the robot slides as it drives
 }
 """Accepted ranges of row-crop keywords whose larger values are not a field robot."""
+MIN_WORKING_SPEED = 0.01
+"""[m/s] slowest working speed (issue 19: 5e-324 m/s gave an infinite route, 1e-300 m/s
+took minutes; 0.05 m/s, the slowest real one, works)."""
 MIN_TANK_KG = 1e-3
 """[kg] smallest tank but none (``tank_kg = 0``): issue 19, a tank of 1e-300 kg ran as if
 there were none; a gram already changes the robot's mass by less than 1e-5."""
@@ -194,6 +198,9 @@ def build_spec(cfg: dict[str, Any], limits: Any) -> RowCropSpec:
     for key, (low, high) in RANGES.items():  # issue 19: physically meaningful values only
         if not low <= values[key] <= high:
             raise ValueError(f"{key} must be from {low:g} to {high:g}, got {values[key]!r}")
+    if values["working_speed"] < MIN_WORKING_SPEED:
+        raise ValueError(f"working_speed must be at least {MIN_WORKING_SPEED:g} m/s, got "
+                         f"{values['working_speed']!r}")
     if 0.0 < values["tank_kg"] < MIN_TANK_KG:
         raise ValueError(f"tank_kg must be 0 (no tank) or from {MIN_TANK_KG:g} kg to below "
                          f"mass_full_kg, got {values['tank_kg']!r}")
