@@ -20,6 +20,19 @@ RUNAWAY = {"theta": [1.0, 0.015, -0.4, 0.53, 0.38, 0.76], "dynamics": "paper", "
 RUNAWAY_ACTION = [-1.0, 2.6]
 
 
+@pytest.fixture(autouse=True)
+def runaway_starts_allowed(monkeypatch):
+    """These tests start robots past the runaway limits to drive the divergence handling.
+    ``reset(options={"state": ...})`` refuses such a start (issue 19: a reset state of 1e200
+    was accepted and diverged at step 0; tests/test_reliability.py), so the bounds of the
+    given starts are lifted here; the handling itself is what a state that runs away
+    during an episode goes through."""
+    from rowbot_env.simulation import core
+
+    monkeypatch.setattr(core, "START_BOUNDS", tuple(
+        (name, float("inf"), unit) for name, _, unit in core.START_BOUNDS))
+
+
 def assert_finite_outputs(obs, reward):
     assert np.all(np.isfinite(obs)), obs
     assert np.all(np.isfinite(reward)), reward
