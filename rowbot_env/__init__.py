@@ -32,6 +32,7 @@ from rowbot_env.registration import (
     ROW_CROP_V1_ID,
     register_envs,
 )
+from rowbot_env.envs.wrapper_pickling import register as register_wrapper_pickling
 from rowbot_env.tasks.row_crop.route import RowRoute
 from rowbot_env.simulation.trajectories import (
     TRAJECTORIES,
@@ -46,6 +47,7 @@ from rowbot_env.simulation.trajectories import (
 __version__ = "0.1.0"
 
 register_envs()
+register_wrapper_pickling()  # Gymnasium's RescaleAction & co. pickle (envs.wrapper_pickling)
 
 __all__ = [
     "COMMAND_NAMES",
