@@ -599,10 +599,36 @@ def build_parser() -> argparse.ArgumentParser:
                    help="override config keys, e.g. -params n_envs:4 learning_rate:0.001")
     p.add_argument("-f", "--log-folder", default="logs")
     p.add_argument("--run-name", default=None, help="run folder suffix (default seed<seed>)")
-    p.add_argument("--eval-freq", type=int, default=10_000, help="steps between validations")
-    p.add_argument("--save-freq", type=int, default=10_000, help="steps between checkpoints")
+    p.add_argument("--eval-freq", type=int, default=None,
+                   help="steps between validations (default 10000)")
+    p.add_argument("--save-freq", type=int, default=None,
+                   help="steps between checkpoints (default 10000)")
     p.add_argument("--no-resume", action="store_true",
                    help="fail instead of resuming a run folder that holds checkpoints")
+    opt = p.add_argument_group(
+        "hyperparameter search (rowbot_agents.optimize: Optuna with RL Zoo's samplers, "
+        "scored on the validation plants)")
+    opt.add_argument("--optimize", "-optimize", action="store_true",
+                     help="run Optuna trials of --study-name in --storage instead of one run")
+    opt.add_argument("--storage", default=None, metavar="URL",
+                     help="a journal file PATH.log (one machine, or a shared file system) or a "
+                          "database URL (sqlite:///study.db, postgresql://..., mysql://...)")
+    opt.add_argument("--study-name", default=None, help="workers with the same name share a study")
+    opt.add_argument("--n-trials", type=int, default=None,
+                     help="trials of this worker (default 10)")
+    opt.add_argument("--max-total-trials", type=int, default=None,
+                     help="stop once the study holds that many trials over all workers")
+    opt.add_argument("--n-evaluations", type=int, default=None,
+                     help="validations per trial (default: one per 100000 steps)")
+    opt.add_argument("--sampler", default=None, choices=OPT_SAMPLERS, help="default tpe")
+    opt.add_argument("--sampler-seed", type=int, default=None,
+                     help="seed of the sampler (default: fresh entropy, so that workers differ)")
+    opt.add_argument("--pruner", default=None, choices=OPT_PRUNERS, help="default median")
+    opt.add_argument("--n-startup-trials", type=int, default=None,
+                     help="random trials before TPE and the pruner act (default 10)")
+    opt.add_argument("--fixed-params", nargs="+", default=None, metavar="KEY:VALUE",
+                     help="sampler parameters held fixed, by RL Zoo's names "
+                          "(e.g. n_steps_pow:5 n_epochs:1)")
     p.add_argument("--progress", action="store_true", help="SB3's progress bar")
     p.add_argument("--tensorboard", action="store_true", help="TensorBoard logs in <run>/tb")
     p.add_argument("--torch-threads", type=int, default=1)
@@ -615,6 +641,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     # a kill (SIGTERM) unwinds like Ctrl-C, so the run's wall time is still recorded
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(128 + signal.SIGTERM))
+    if args.optimize:
+        return _optimize(parser, args)
+    given = [f"--{k.replace('_', '-')}" for k in OPTIMIZE_ONLY if getattr(args, k) is not None]
+    if given:
+        parser.error(f"{', '.join(given)} apply only with --optimize")
+    args.eval_freq = 10_000 if args.eval_freq is None else args.eval_freq
+    args.save_freq = 10_000 if args.save_freq is None else args.save_freq
     try:
         overrides = dict(parse_override(item) for item in args.hyperparams)
         result = train(args.algo, args.env, conf_file=args.conf_file, overrides=overrides,
@@ -630,6 +663,47 @@ def main(argv: Sequence[str] | None = None) -> int:
           f"({'resumed from ' + str(result.resumed_from) if result.resumed_from else 'fresh'}); "
           f"run folder {result.run_dir}")
     return 0 if math.isfinite(result.wall_seconds) else 1
+
+
+OPT_SAMPLERS = ("tpe", "random", "cmaes")
+OPT_PRUNERS = ("median", "halving", "none")
+OPTIMIZE_ONLY = ("storage", "study_name", "n_trials", "max_total_trials", "n_evaluations",
+                 "sampler", "sampler_seed", "pruner", "n_startup_trials", "fixed_params")
+"""Options that mean something only with ``--optimize`` (refused without it)."""
+
+
+def _optimize(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    """``rowbot-train --optimize``: this process is one worker of the study."""
+    from . import optimize as O
+
+    refused = [name for name, given in (("--run-name", args.run_name is not None),
+                                        ("--eval-freq", args.eval_freq is not None),
+                                        ("--save-freq", args.save_freq is not None),
+                                        ("--no-resume", args.no_resume)) if given]
+    if refused:
+        parser.error(f"{', '.join(refused)} do not apply with --optimize (each trial trains "
+                     f"afresh into <log-folder>/<algo>/<task>_<study>_trial<N> without "
+                     f"checkpoints and is validated --n-evaluations times)")
+    if args.storage is None or args.study_name is None:
+        parser.error("--optimize needs --storage (PATH.log or a database URL) and "
+                     "--study-name, so that workers can join the study")
+    try:
+        study = O.optimize(
+            args.algo, args.env, storage=args.storage, study_name=args.study_name,
+            n_trials=10 if args.n_trials is None else args.n_trials,
+            max_total_trials=args.max_total_trials, conf_file=args.conf_file,
+            overrides=dict(parse_override(item) for item in args.hyperparams),
+            n_timesteps=args.n_timesteps, seed=args.seed, log_folder=args.log_folder,
+            n_evaluations=args.n_evaluations, sampler=args.sampler or "tpe",
+            sampler_seed=args.sampler_seed, pruner=args.pruner or "median",
+            n_startup_trials=10 if args.n_startup_trials is None else args.n_startup_trials,
+            fixed_params=O.fixed_params_of(args.fixed_params or []),
+            progress=args.progress, tensorboard=args.tensorboard,
+            torch_threads=args.torch_threads, verbose=args.verbose)
+    except ValueError as err:
+        parser.error(str(err))
+    print(O.summary(study))
+    return 0
 
 
 if __name__ == "__main__":

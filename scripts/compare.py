@@ -44,6 +44,7 @@ import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -61,13 +62,13 @@ from rowbot_agents.evaluation import (
     aggregate,
     available_tasks,
     check_dynamics,
-    evaluate,
     resolve_task,
+    run_episode,
 )
 from rowbot_env import metrics as M
 from .outputs import partial_note, publish, replaceable_dir, stale_partials, staged_dir
-from .agent_study import PLANT_CHOICES, learning_curves, plant_records, plant_table, \
-    user_agents
+from .agent_study import PLANT_CHOICES, learning_curves, plant_table, user_agents
+from .parallel import RunsFailed, map_runs
 
 # ------------------------------------------------------------------- controllers
 MRAC_GAINS = ("k_u", "l_u", "k_omega", "l_omega")
@@ -286,6 +287,14 @@ def build_parser(controllers: Sequence[str], tasks: Sequence[str]) -> argparse.A
                              "set of randomised plants (held_out: 60, the test set)")
     parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    parser.add_argument("--workers", type=int, default=None, metavar="N",
+                        help="run the study's runs in N local processes (default 1: this "
+                             "one); with --ray and no address, the CPUs of the local Ray. "
+                             "The tables are the same byte for byte")
+    parser.add_argument("--ray", nargs="?", const="", default=None, metavar="ADDRESS",
+                        help="run the study's runs as Ray tasks: on the cluster at ADDRESS "
+                             "('auto', ray://HOST:10001), or on a local Ray when no address "
+                             "is given (pip install 'rowbot-env[distributed]')")
     return parser
 
 
@@ -367,6 +376,17 @@ def parse_settings(argv: Sequence[str] | None, controllers: Mapping[str, Control
     if not 0 <= args.delay <= MAX_DELAY_PERIODS:
         parser.error(f"--delay must be an integer from 0 to {MAX_DELAY_PERIODS} control "
                      f"periods (0 to 2 s at the 0.05 s period), got {args.delay!r}")
+    if args.workers is not None and args.workers < 1:
+        parser.error(f"--workers must be an integer >= 1, got {args.workers}")
+    if args.workers is not None and args.ray:
+        parser.error(f"--workers applies to local processes or a local Ray; the Ray cluster at "
+                     f"--ray {args.ray} has its own CPUs: drop --workers")
+    if args.ray is not None:
+        import importlib.util
+
+        if importlib.util.find_spec("ray") is None:
+            parser.error("--ray needs Ray, which is not installed: pip install "
+                         "'rowbot-env[distributed]'")
     try:  # before the run: never replace a file or a user's folder (issue 19)
         replaceable_dir(args.out, MARKER, "--out", "rowbot-compare")
     except ValueError as err:
@@ -406,6 +426,89 @@ def parse_settings(argv: Sequence[str] | None, controllers: Mapping[str, Control
         plans=plans,
     )
     return settings, args
+
+
+# -------------------------------------------------------------------------- runs
+@dataclass(frozen=True)
+class Run:
+    """One run of the study, in the order of the tables: task, dynamics, policy, seed for
+    the nominal plant (:func:`rowbot_agents.evaluation.evaluate`'s order), task, policy,
+    plant for a plant set (:func:`rowbot_agents.plants.evaluate_plants`'). Picklable: a
+    worker process or a Ray task rebuilds the policy from its name."""
+
+    task: str
+    policy: str
+    seed: int
+    dynamics: str | None = None
+    duration: float | None = None
+    env_kwargs: Mapping[str, Any] = field(default_factory=dict)
+    plant: int | None = None  # its index in the plant set; None: the nominal plant
+
+    def describe(self) -> str:
+        where = f"plant {self.plant}" if self.plant is not None else f"{self.dynamics} dynamics"
+        return f"{self.task}/{self.policy} seed {self.seed} ({where})"
+
+
+@dataclass(frozen=True)
+class RunContext:
+    """What every run of a study shares: the ``--agent`` files (a worker loads them
+    itself), the tolerance band and the actuator delay of the nominal runs."""
+
+    agents: tuple[str, ...] = ()
+    tolerance: float = M.DEFAULT_TOLERANCE_M
+    delay: int = 0
+
+
+def study_runs(settings: StudySettings, plants: str,
+               task_policies: Callable[[str], Mapping[str, Any]]) -> list[Run]:
+    """Every run of the study of ``settings`` (``plants``: ``nominal`` or a plant set)."""
+    runs = []
+    if plants == "nominal":
+        for task in settings.tasks:
+            plan = settings.plan(task)
+            for dynamics in plan.dynamics:
+                for name in task_policies(task):
+                    runs += [Run(task, name, int(seed), check_dynamics(dynamics), plan.duration,
+                                 settings.env_kwargs(task)) for seed in plan.seeds]
+    else:
+        from rowbot_agents.plants import plant_set
+
+        chosen = plant_set(plants)
+        for task in settings.tasks:
+            for name in task_policies(task):
+                runs += [Run(task, name, case.seed, None, settings.duration, case.env_kwargs(), k)
+                         for k, case in enumerate(chosen)]
+    return runs
+
+
+_CONTROLLERS: dict[tuple[str, ...], dict[str, Controller]] = {}
+"""The controllers of a process, by ``--agent`` files (built once per worker)."""
+
+
+def study_controllers(agent_files: Sequence[str]) -> dict[str, Controller]:
+    """The paper's baselines, the shipped agents and the ``--agent`` files, by name."""
+    key = tuple(agent_files)
+    if key not in _CONTROLLERS:
+        users = {n: Controller(n, n, f) for n, f in user_agents(list(key)).items()}
+        _CONTROLLERS[key] = {**BASELINES, **learned_agents()[0], **users}
+    return _CONTROLLERS[key]
+
+
+def run_study_run(context: RunContext, run: Run) -> EpisodeRecord:
+    """The record of ``run`` (in this process, a worker process or a Ray task)."""
+    spec = study_controllers(context.agents)[run.policy].spec()
+    wrappers = []
+    if context.delay and run.plant is None:  # as StudySettings.wrappers
+        from rowbot_agents.wrappers import ActionDelay
+
+        wrappers = [lambda env: ActionDelay(env, context.delay)]
+    record = run_episode(spec.policy, run.task, seed=run.seed, dynamics=run.dynamics,
+                         duration=run.duration, env_kwargs=run.env_kwargs,
+                         recorders=spec.recorders, name=spec.name, tolerance=context.tolerance,
+                         wrappers=wrappers)
+    if run.plant is not None:
+        record.config["plant"] = run.plant
+    return record
 
 
 # ------------------------------------------------------------------------ tables
@@ -665,6 +768,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         report, written, n_runs = _run_and_write(settings, args, controllers, agents,
                                                  agents_note, labels, out)
+    except RunsFailed as err:  # each was reported as it failed; no table of a partial study
+        print(f"rowbot-compare: {err}\nrowbot-compare: {partial_note(out, final)}",
+              file=sys.stderr)
+        return 1
     except BaseException:  # interrupted or failed: say where the partial output is
         print(f"rowbot-compare: {partial_note(out, final)}", file=sys.stderr)
         raise
@@ -698,25 +805,18 @@ def _run_and_write(settings: StudySettings, args: argparse.Namespace,
                                 refresh=False)
             bar.update(1)
 
-        if args.plants == "nominal":
-            records = []
-            for task in settings.tasks:
-                plan = settings.plan(task)
-                records += evaluate(task_policies(task), [task], plan.dynamics, plan.seeds,
-                                    plan.duration,
-                                    env_kwargs=settings.env_kwargs(task),
-                                    tolerance=settings.tolerance, progress=progress,
-                                    wrappers=settings.wrappers())
-        else:  # one run per plant of the set; --seeds and --dynamics do not apply
-            from rowbot_agents.plants import plant_set
-
-            n_runs = sum(len(task_policies(t)) for t in settings.tasks) * len(
-                plant_set(args.plants))
+        runs = study_runs(settings, args.plants, task_policies)
+        if len(runs) != n_runs:  # a plant set: one run per plant; --seeds/--dynamics do not apply
+            n_runs = len(runs)
             bar.reset(total=n_runs)
-            records = []
-            for task in settings.tasks:
-                records += plant_records(task_policies(task), [task], args.plants,
-                                         settings.duration, settings.tolerance, progress)
+
+        def failure(run: Run, message: str) -> None:
+            bar.write(f"rowbot-compare: run {run.describe()} failed: {message}", file=sys.stderr)
+
+        records = map_runs(partial(run_study_run, RunContext(
+            tuple(args.agent), settings.tolerance, settings.delay)), runs,
+            workers=args.workers or 1, ray=args.ray, on_result=lambda _, r: progress(r),
+            on_failure=failure, describe=Run.describe)
     for r in records:
         add_theta_metrics(r)
     rows = aggregate(records)
