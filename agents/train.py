@@ -24,10 +24,15 @@ SB3 does the rest: ``EvalCallback`` (subclassed), ``CheckpointCallback`` (subcla
 ``VecNormalize`` statistics and the replay buffer), ``ProgressBarCallback``
 (``--progress``) and TensorBoard (``--tensorboard``).
 
+``--optimize`` runs Optuna trials instead of one run (:mod:`rowbot_agents.optimize`: RL
+Zoo's samplers, each trial scored on the validation plants, a study in ``--storage`` that
+workers on several machines share; ``docs/distributed.md``).
+
 Usage::
 
     rowbot-train --algo sac --seed 0 -n 100000 --run-name ship
     rowbot-train --algo ppo -params n_envs:4 learning_rate:0.001 --log-folder /tmp/logs
+    rowbot-train --algo ppo --optimize --storage logs/study.log --study-name ppo8 --n-trials 10
 """
 
 from __future__ import annotations

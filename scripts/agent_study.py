@@ -5,9 +5,9 @@ Used by ``rowbot-compare`` (:mod:`rowbot_scripts.compare`):
 * :func:`user_agents`: ``--agent PATH.zip`` (repeatable) as controllers, loaded with
   ``rowbot_agents.load(path, trust=True)``: naming the file on the command line is the user's
   explicit choice to trust it;
-* :func:`plant_records` and :func:`plant_table`: ``--plants held_out`` (or
-  ``validation``) runs every controller on a fixed set of randomised plants
-  (:mod:`rowbot_agents.plants`) instead of the nominal robot, and tabulates per policy and
+* :func:`plant_table`: ``--plants held_out`` (or ``validation``) runs every controller on a
+  fixed set of randomised plants (:mod:`rowbot_agents.plants`; the runs:
+  :func:`rowbot_scripts.compare.study_runs`) instead of the nominal robot, and tabulates per policy and
   dynamics the median settled error, the time in the band, the runaways and the command
   total variation;
 * :func:`learning_curve`: one figure per shipped agent, the median settled error on the
@@ -33,7 +33,7 @@ if __package__ in (None, ""):  # run as a file (python scripts/agent_study.py): 
 
 import numpy as np
 
-from rowbot_agents.plants import PLANT_SETS, evaluate_plants, plant_summary
+from rowbot_agents.plants import PLANT_SETS, plant_summary
 from rowbot_agents.ship import baseline_levels
 
 PLANT_CHOICES = ("nominal", *PLANT_SETS)
@@ -54,16 +54,6 @@ def user_agents(paths: Sequence[str]) -> dict[str, Callable[[Any], Any]]:
             raise ValueError(f"two --agent files are named {p.stem!r}; rename one")
         found[name] = lambda env, p=p: rowbot_agents.load(str(p), env, trust=True)
     return found
-
-
-def plant_records(policies: Mapping[str, Any], tasks: Sequence[str], plants: str,
-                  duration: float | None, tolerance: float,
-                  progress: Callable[[Any], None] | None = None) -> list[Any]:
-    """Every policy on every plant of the set ``plants``, for each task."""
-    records = []
-    for task in tasks:
-        records += evaluate_plants(policies, plants, task, duration, tolerance, progress)
-    return records
 
 
 def plant_table(records: Sequence[Any], labels: Mapping[str, str]) -> str:

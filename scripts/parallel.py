@@ -83,8 +83,9 @@ def map_runs(function: Callable[[Any], Any], items: Sequence[Any], *, workers: i
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
-        with ProcessPoolExecutor(max_workers=min(workers, max(len(items), 1)),
-                                 mp_context=multiprocessing.get_context("spawn")) as pool:
+        pool = ProcessPoolExecutor(max_workers=min(workers, max(len(items), 1)),
+                                   mp_context=multiprocessing.get_context("spawn"))
+        try:
             futures = {pool.submit(_call, function, item): i for i, item in enumerate(items)}
             for future in as_completed(futures):
                 why = future.exception()
@@ -92,6 +93,10 @@ def map_runs(function: Callable[[Any], Any], items: Sequence[Any], *, workers: i
                     failed(futures[future], why)
                 else:
                     done(futures[future], future.result())
+        except BaseException:  # Ctrl-C, a dead worker: drop the runs not started yet
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+        pool.shutdown()
     if failures:
         raise RunsFailed([(items[i], m) for i, m in sorted(failures)], describe)
     return [results[i] for i in range(len(items))]
