@@ -172,7 +172,7 @@ def _merged(params: Mapping[str, Any], sampled: Mapping[str, Any]) -> dict[str, 
     return out
 
 
-def optimize(algo: str, env_id: str, *, storage: str, study_name: str, n_trials: int,
+def optimize(algo: str, env_id: str, *, storage: str, study_name: str, n_trials: int | None,
              max_total_trials: int | None = None, conf_file: str | Path | None = None,
              overrides: Mapping[str, Any] | None = None, n_timesteps: int | None = None,
              seed: int = 0, log_folder: str | Path = "logs", n_evaluations: int | None = None,
@@ -189,7 +189,8 @@ def optimize(algo: str, env_id: str, *, storage: str, study_name: str, n_trials:
             (``n_timesteps``: the budget of each trial, default the config's).
         storage: a journal file ``*.log`` or a database URL (:func:`storage_of`).
         study_name: the study's name; workers with the same storage and name share it.
-        n_trials: trials this worker runs (RL Zoo's ``--n-trials``).
+        n_trials: trials this worker runs (RL Zoo's ``--n-trials``); ``None``: as many as
+            ``max_total_trials`` lets it.
         max_total_trials: stop this worker once the study holds that many trials
             (complete, running or pruned) over all workers (RL Zoo's ``--max-total-trials``).
         n_evaluations: validations per trial, evenly spaced (default: one per 100 000
@@ -208,7 +209,10 @@ def optimize(algo: str, env_id: str, *, storage: str, study_name: str, n_trials:
                         train)
 
     algo_class(algo)  # a clear error for an unknown algorithm
-    for name, value, low in (("n_trials", n_trials, 1), ("n_startup_trials", n_startup_trials, 0)):
+    if n_trials is None and max_total_trials is None:
+        raise ValueError("optimize() needs n_trials or max_total_trials (or both)")
+    for name, value, low in (("n_trials", 1 if n_trials is None else n_trials, 1),
+                             ("n_startup_trials", n_startup_trials, 0)):
         if isinstance(value, bool) or not isinstance(value, int) or value < low:
             raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
     if max_total_trials is not None and (isinstance(max_total_trials, bool) or not isinstance(

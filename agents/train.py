@@ -620,7 +620,8 @@ def build_parser() -> argparse.ArgumentParser:
                           "database URL (sqlite:///study.db, postgresql://..., mysql://...)")
     opt.add_argument("--study-name", default=None, help="workers with the same name share a study")
     opt.add_argument("--n-trials", type=int, default=None,
-                     help="trials of this worker (default 10)")
+                     help="trials of this worker (default 10; with --max-total-trials: "
+                          "until the study holds that many)")
     opt.add_argument("--max-total-trials", type=int, default=None,
                      help="stop once the study holds that many trials over all workers")
     opt.add_argument("--n-evaluations", type=int, default=None,
@@ -695,7 +696,8 @@ def _optimize(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     try:
         study = O.optimize(
             args.algo, args.env, storage=args.storage, study_name=args.study_name,
-            n_trials=10 if args.n_trials is None else args.n_trials,
+            n_trials=args.n_trials if args.n_trials is not None else
+            None if args.max_total_trials is not None else 10,
             max_total_trials=args.max_total_trials, conf_file=args.conf_file,
             overrides=dict(parse_override(item) for item in args.hyperparams),
             n_timesteps=args.n_timesteps, seed=args.seed, log_folder=args.log_folder,

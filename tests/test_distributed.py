@@ -65,6 +65,18 @@ def test_two_workers_share_one_study_and_its_best_trial_reloads(tmp_path):
     assert action.shape == (2,)
 
 
+def test_max_total_trials_caps_the_study_over_workers(tmp_path):
+    kw = dict(storage=str(tmp_path / "cap.log"), study_name="cap", n_trials=None,
+              max_total_trials=2, n_timesteps=256, log_folder=tmp_path, sampler="random",
+              overrides={"env_kwargs": {"max_episode_steps": 40}},
+              fixed_params={"n_steps_pow": 5, "batch_size_pow": 5, "n_epochs": 1,
+                            "net_arch": "tiny"})
+    assert len(O.optimize("ppo", rowbot_env.FIGURE_EIGHT_ID, **kw).trials) == 2
+    assert len(O.optimize("ppo", rowbot_env.FIGURE_EIGHT_ID, **kw).trials) == 2  # full: none
+    with pytest.raises(ValueError, match="is of ppo on RowBot/FigureEight-v0, not sac"):
+        O.optimize("sac", rowbot_env.FIGURE_EIGHT_ID, **{**kw, "fixed_params": None})
+
+
 def test_validation_score_orders_like_the_checkpoint_selection():
     keys = [(0, 0.01), (0, 0.5), (0, 30.0), (1, 0.0), (1, 0.02), (3, 0.001)]
     scores = [O.validation_score(*k) for k in keys]
@@ -122,7 +134,8 @@ def test_compare_workers_and_ray_give_the_serial_tables_byte_for_byte(tmp_path):
 
 
 def test_compare_plant_sets_map_alike(tmp_path):
-    args = ["--plants", "validation", "--duration", "2", "--controllers", "kinematic", "mrac"]
+    args = ["--plants", "validation", "--duration", "2", "--tasks", "figure_eight",
+            "--controllers", "kinematic", "mrac"]
     assert _compare(tmp_path / "a", *args) == _compare(tmp_path / "b", *args, "--workers", "2")
 
 
