@@ -248,14 +248,14 @@ def optimize(algo: str, env_id: str, *, storage: str, study_name: str, n_trials:
     if study.direction != optuna.study.StudyDirection.MINIMIZE:
         raise ValueError(f"study {study_name!r} in {storage} maximises; rowbot-train "
                          f"--optimize minimises the validation score: choose another name")
-    if "algo" not in study.user_attrs:
-        for key, value in (("algo", algo), ("env_id", env_id), ("conf_file", str(conf)),
-                           ("n_timesteps", total), ("objective", "validation_score")):
-            study.set_user_attr(key, value)
-    elif (study.user_attrs["algo"], study.user_attrs["env_id"]) != (algo, env_id):
-        raise ValueError(f"study {study_name!r} in {storage} is of {study.user_attrs['algo']} on "
-                         f"{study.user_attrs['env_id']}, not {algo} on {env_id}: choose another "
-                         f"name")
+    ours = {"algo": algo, "env_id": env_id, "conf_file": str(conf), "n_timesteps": total,
+            "objective": "validation_score"}
+    theirs = study.user_attrs.get("settings")  # one attribute: written at once by a worker
+    if theirs is None:
+        study.set_user_attr("settings", ours)
+    elif (theirs["algo"], theirs["env_id"]) != (algo, env_id):
+        raise ValueError(f"study {study_name!r} in {storage} is of {theirs['algo']} on "
+                         f"{theirs['env_id']}, not {algo} on {env_id}: choose another name")
 
     def objective(trial: optuna.Trial) -> float:
         sampled = sample_hyperparams(trial, algo, recipe.n_envs)
@@ -311,7 +311,8 @@ def best_run(storage: str, study_name: str) -> tuple[Path, dict[str, Any]]:
 
     study = optuna.load_study(storage=storage_of(storage), study_name=study_name)
     trial = study.best_trial
-    return Path(trial.user_attrs["run_dir"]), trial_hyperparams(trial, study.user_attrs["algo"])
+    algo = study.user_attrs["settings"]["algo"]
+    return Path(trial.user_attrs["run_dir"]), trial_hyperparams(trial, algo)
 
 
 def summary(study: Any, top: int = 5) -> str:
