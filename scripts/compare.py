@@ -805,6 +805,8 @@ def _run_and_write(settings: StudySettings, args: argparse.Namespace,
                                 refresh=False)
             bar.update(1)
 
+        # this process runs with the controllers it has; a worker process builds its own
+        _CONTROLLERS[tuple(args.agent)] = dict(controllers)
         runs = study_runs(settings, args.plants, task_policies)
         if len(runs) != n_runs:  # a plant set: one run per plant; --seeds/--dynamics do not apply
             n_runs = len(runs)

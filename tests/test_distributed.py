@@ -4,6 +4,7 @@ the RLlib env creator. Budgets are tiny: seconds of training per trial."""
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import re
@@ -29,10 +30,13 @@ TINY = ["-n", "256", "-params", "env_kwargs:{max_episode_steps: 40}",
 """A trial of 256 steps (8 envs x 32), 40-step episodes (quick validations), a tiny net."""
 
 
-def _worker(storage: Path, log_folder: Path, n_trials: int) -> subprocess.Popen:
-    cmd = [sys.executable, "-m", "rowbot_agents.train", "--algo", "ppo", "--optimize",
-           "--storage", str(storage), "--study-name", "shared", "--n-trials", str(n_trials),
-           "-f", str(log_folder), *TINY]
+def _worker(storage: Path, log_folder: Path, n_trials: int, extra: list[str] | None = None,
+            algo: str = "ppo") -> subprocess.Popen:
+    tiny = TINY if algo == "ppo" else TINY[:4]
+    cmd = [sys.executable, "-m", "rowbot_agents.train", "--algo", algo, "--optimize",
+           "--storage", str(storage), "--study-name", "shared",
+           *(["--n-trials", str(n_trials)] if n_trials else []), "-f", str(log_folder),
+           *tiny, *(extra or [])]
     return subprocess.Popen(cmd, cwd=log_folder, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
 
@@ -56,7 +60,12 @@ def test_two_workers_share_one_study_and_its_best_trial_reloads(tmp_path):
     assert len({t.user_attrs["run_dir"] for t in trials}) == 4
     assert len({t.user_attrs["seed"] for t in trials}) == 4
     assert study.best_value == min(t.value for t in trials)
-    run_dir, hyperparams = O.best_run(str(storage), "shared")
+    probe = ("import json, sys; from rowbot_agents.optimize import best_run; "
+             "d, h = best_run(sys.argv[1], 'shared'); print(json.dumps([str(d), h], default=str))")
+    done = subprocess.run([sys.executable, "-c", probe, str(storage)], capture_output=True,
+                          text=True, check=True)  # RL Zoo's converter: in a subprocess
+    run_dir, hyperparams = json.loads(done.stdout.strip().splitlines()[-1])
+    run_dir = Path(run_dir)
     assert run_dir == Path(study.best_trial.user_attrs["run_dir"])
     model = PPO.load(run_dir / "best_model.zip", device="cpu")
     assert model.n_steps == 32 and model.batch_size == 32 and model.n_epochs == 1
@@ -66,15 +75,18 @@ def test_two_workers_share_one_study_and_its_best_trial_reloads(tmp_path):
 
 
 def test_max_total_trials_caps_the_study_over_workers(tmp_path):
-    kw = dict(storage=str(tmp_path / "cap.log"), study_name="cap", n_trials=None,
-              max_total_trials=2, n_timesteps=256, log_folder=tmp_path, sampler="random",
-              overrides={"env_kwargs": {"max_episode_steps": 40}},
-              fixed_params={"n_steps_pow": 5, "batch_size_pow": 5, "n_epochs": 1,
-                            "net_arch": "tiny"})
-    assert len(O.optimize("ppo", rowbot_env.FIGURE_EIGHT_ID, **kw).trials) == 2
-    assert len(O.optimize("ppo", rowbot_env.FIGURE_EIGHT_ID, **kw).trials) == 2  # full: none
-    with pytest.raises(ValueError, match="is of ppo on RowBot/FigureEight-v0, not sac"):
-        O.optimize("sac", rowbot_env.FIGURE_EIGHT_ID, **{**kw, "fixed_params": None})
+    # subprocesses: RL Zoo (its samplers) patches gymnasium's TimeLimit when imported
+    storage = tmp_path / "cap.log"
+    for _ in range(2):  # the second finds the study full and runs none
+        w = _worker(storage, tmp_path, 0, ["--max-total-trials", "2"])
+        log = w.communicate(timeout=600)[0]
+        assert w.returncode == 0, log[-3000:]
+    study = optuna.load_study(storage=O.storage_of(str(storage)), study_name="shared")
+    assert len(study.trials) == 2
+    w = _worker(storage, tmp_path, 1, ["--fixed-params", "batch_size:64"])
+    assert "fixed_params ['batch_size'] are not" in w.communicate(timeout=600)[0]
+    w = _worker(storage, tmp_path, 1, [], algo="sac")
+    assert w.communicate(timeout=600)[0].count("is of ppo on RowBot/FigureEight-v0, not sac")
 
 
 def test_validation_score_orders_like_the_checkpoint_selection():
@@ -93,8 +105,6 @@ def test_optimize_options_are_honoured_or_refused(tmp_path, capsys):
         (["--optimize", "--storage", str(tmp_path / "s.log"), "--study-name", "a",
           "--run-name", "r"], "do not apply with --optimize"),
         (["--optimize", "--storage", "study.db", "--study-name", "a"], "database URL"),
-        (["--optimize", "--storage", str(tmp_path / "s.log"), "--study-name", "a",
-          "--fixed-params", "batch_size:64"], r"fixed_params \['batch_size'\] are not"),
     ]:
         with pytest.raises(SystemExit):
             main(["--algo", "ppo", *argv])

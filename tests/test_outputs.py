@@ -17,7 +17,7 @@ def not_a_folder(tmp_path):
 
 def test_unwritable_out_fails_before_the_run_with_one_line(not_a_folder, monkeypatch):
     ran = []
-    monkeypatch.setattr(compare, "evaluate", lambda *a, **k: ran.append(1))
+    monkeypatch.setattr(compare, "run_episode", lambda *a, **k: ran.append(1))
     with pytest.raises(SystemExit) as err:
         compare.main(["--quick", "--out", str(not_a_folder), "--no-progress"])
     assert "--out" in str(err.value.code) and str(not_a_folder) in str(err.value.code)

@@ -23,7 +23,7 @@ QUICK = ["--quick", "--no-progress", "--no-figures", "--controllers", "kinematic
 def no_run(monkeypatch):
     """Fail the test if the study starts a run."""
     ran: list[int] = []
-    monkeypatch.setattr(compare, "evaluate", lambda *a, **k: ran.append(1) or [])
+    monkeypatch.setattr(compare, "run_episode", lambda *a, **k: ran.append(1))
     return ran
 
 
