@@ -22,6 +22,7 @@ nav:
   - Study details: comparison.md
   - Learned agents: learned_agents.md
   - Vector env and SB3: vector.md
+  - Distributed runs: distributed.md
   - Throughput: throughput.md
   - Development: development.md
   - API:
