@@ -130,7 +130,7 @@ def test_row_crop_frames_fill_the_frame_with_visible_weeds_and_a_clear_scale_bar
 def test_row_crop_frame_draws_missed_treated_and_ahead_weeds_apart():
     frames, env = drive(ROW_CROP_ID, (40,), field=SMALL)
     u = env.unwrapped
-    spec = u._vector.field_spec
+    spec = u.field_spec
     weeds = np.array([[0.5, 0.0], [1.0, 0.0], [1.5, 0.0]])
     frame = F.draw_field_scene(spec.field, spec.route.polyline(), [], [0.0, 0.0, 0.0],
                                u.task.a, spec.track_width, spec.nozzle_width, weeds,

@@ -1,31 +1,26 @@
-"""Single-robot tracking environments on the shared core (:mod:`rowbot_env.simulation.core`)."""
+"""The single environment of every task: one robot, the task object's one-robot path
+(:mod:`rowbot_env.envs.tracking_task`)."""
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 
-from rowbot_env.simulation.config import TaskConfig, resolve_config, route_steps
-from rowbot_env.simulation.core import (
-    RUNAWAY_LIMITS,
-    OneRobotCore,
-    TrackingCore,
-    check_scalar_action,
+from rowbot_env.envs.tracking_task import (
+    TrackingTask,
+    command_space,
+    episode_steps,
+    render_frame,
 )
-from rowbot_env.rendering.frames import draw_scene
+from rowbot_env.simulation.config import TaskConfig
+
+__all__ = ["RESET_OPTIONS", "TaskAttributes", "TrackingEnv", "check_render_mode",
+           "check_reset_options", "command_space", "episode_steps", "render_frame"]
 
 RESET_OPTIONS = ("state",)
 """Keys accepted in ``reset(options=...)``."""
-
-
-def episode_steps(task: TaskConfig, laps: float = 2.0) -> int | float:
-    """Control steps for ``laps`` laps of the task's trajectory (its duration for a path
-    that ends, 30 s for an open path): :func:`rowbot_env.simulation.config.route_steps`."""
-    return route_steps(task.trajectory, task.dt, laps)
 
 
 def check_render_mode(render_mode: str | None, valid: list[str]) -> str | None:
@@ -52,42 +47,23 @@ def check_reset_options(options: dict[str, Any] | None, valid: tuple[str, ...]) 
     return options
 
 
-def command_space(task: TaskConfig) -> spaces.Box:
-    """The action space of one robot: the command box ``[-limit, limit]``."""
-    u_max, omega_max = task.command_limit
-    return spaces.Box(
-        low=np.array([-u_max, -omega_max], dtype=np.float32),
-        high=np.array([u_max, omega_max], dtype=np.float32),
-        dtype=np.float32,
-    )
-
-
-def render_frame(task: TaskConfig, path: Any, state: Any, target: Any) -> np.ndarray:
-    """One ``rgb_array`` frame: the reference path, the travelled ``path`` of h, the robot
-    at ``state`` and the current reference point ``target``."""
-    period = task.trajectory.period_s
-    horizon = period if period is not None else 30.0
-    ref_path = task.trajectory.sample(np.linspace(0.0, horizon, 400))[:, 0, :]
-    travelled = np.asarray(path, dtype=np.float64).reshape(-1, 2)
-    # A diverged robot (non-finite or runaway, rowbot_env.simulation.core.RUNAWAY_LIMITS) is not
-    # drawn, nor the points of its path past the limits.
-    limit = RUNAWAY_LIMITS["position_m"]
-    travelled = travelled[np.all(np.abs(travelled) <= limit, axis=1)]
-    if not (np.all(np.abs(np.asarray(state[:2], dtype=np.float64)) <= limit)
-            and math.isfinite(state[2])):
-        state = None
-    everything = np.vstack([ref_path, travelled])
-    margin = 0.3
-    bounds = (everything[:, 0].min() - margin, everything[:, 0].max() + margin,
-              everything[:, 1].min() - margin, everything[:, 1].max() + margin)
-    return draw_scene(ref_path, travelled, state, target, task.a, bounds)
-
 
 class TaskAttributes:
-    """The configuration a tracking environment declares (single or vector): baseline
-    controllers read ``dt``, ``a``, ``command_limit`` and ``observation_layout``."""
+    """What a tracking environment (single or vector) declares, read from the task
+    object it composes (:attr:`tracking_task`): baseline controllers read ``dt``, ``a``,
+    ``command_limit`` and ``observation_layout``."""
 
-    task: TaskConfig
+    tracking_task: TrackingTask
+
+    @property
+    def task(self) -> TaskConfig:
+        """The resolved configuration (:class:`rowbot_env.simulation.config.TaskConfig`)."""
+        return self.tracking_task.task
+
+    @property
+    def core(self) -> Any:
+        """The robots (:class:`rowbot_env.simulation.core.TrackingCore`)."""
+        return self.tracking_task.core
 
     @property
     def dt(self) -> float:
@@ -106,8 +82,8 @@ class TaskAttributes:
 
     @property
     def config(self) -> dict[str, Any]:
-        """The whole resolved configuration as one dict."""
-        return self.task.as_dict()
+        """The whole resolved configuration as one dict, accepted back by ``gym.make``."""
+        return self.tracking_task.config
 
     @property
     def trajectory(self) -> Any:
@@ -117,30 +93,35 @@ class TaskAttributes:
 class TrackingEnv(TaskAttributes, gym.Env[np.ndarray, np.ndarray]):
     """Base class: one differential-drive robot (eq. 1) tracking a reference h_d(t).
 
-    Subclasses give their task's :meth:`default_config`. Every key of it is a keyword of
-    ``gym.make``; an unknown keyword raises ``TypeError``.
+    The one rule of every task's single environment: a subclass names its task's class
+    (:attr:`task_class`, a :class:`rowbot_env.envs.tracking_task.TrackingTask`) and
+    documents it; this class makes ``task_class(config, num_envs=1, single=True)``
+    (:attr:`tracking_task`) and runs its one-robot path. Every key of the task's
+    :meth:`default_config` is a keyword of ``gym.make``; an unknown keyword raises
+    ``TypeError``.
     """
 
+    task_class: type[TrackingTask] = TrackingTask
     metadata: dict[str, Any] = {  # noqa: RUF012  (Gymnasium's convention; instances copy it)
         "render_modes": ["human", "rgb_array"], "render_fps": 20}
 
-    @staticmethod
-    def default_config() -> dict[str, Any]:
-        raise NotImplementedError
+    @classmethod
+    def default_config(cls) -> dict[str, Any]:
+        """The task's keywords with their defaults (:attr:`task_class`'s)."""
+        return cls.task_class.default_config()
 
     def __init__(self, render_mode: str | None = None, **config: Any) -> None:
         self.render_mode = check_render_mode(render_mode, self.metadata["render_modes"])
-        self.task = resolve_config(self.default_config(), config)
-        self.core = OneRobotCore(self.task)
+        self.tracking_task = self.task_class(config, num_envs=1, single=True)
         self.metadata = {**self.metadata, "render_fps": max(1, round(1.0 / self.task.dt))}
         self.action_space = command_space(self.task)
-        self.observation_layout = self.core.layout
+        self.observation_layout = self.tracking_task.layout
         self.observation_space = self.observation_layout.space()
         self._path: list[tuple[float, float]] = []
         self._window: Any = None
+        self._needs_reset = True
 
-    CONFIGURED_PLANT_KEYWORDS = ("theta", "dynamics", "accel_limit", "disturbance",
-                                 "start_position_std", "start_heading_std")
+    CONFIGURED_PLANT_KEYWORDS = TrackingTask.CONFIGURED_PLANT_KEYWORDS
     """The ``gym.make`` keywords :meth:`configure_plant` takes."""
 
     def configure_plant(self, **keywords: Any) -> None:
@@ -153,24 +134,11 @@ class TrackingEnv(TaskAttributes, gym.Env[np.ndarray, np.ndarray]):
         :attr:`task` then say the new robot, which runs from the next step (call it
         between episodes: the next ``reset`` draws its start with the new spread); the
         domain randomisation keywords keep their values, and ``info`` carries ``plant``
-        exactly when it would in the environment ``gym.make`` builds.
+        exactly when it would in the environment ``gym.make`` builds. The task does the
+        work (:meth:`rowbot_env.envs.tracking_task.TrackingTask.configure_plant`; the row
+        crop's builds its route again when the acceleration limits change).
         (:class:`rowbot_agents.plants.RandomPlant` sets its plants through this.)"""
-        import dataclasses
-
-        unknown = sorted(set(keywords) - set(self.CONFIGURED_PLANT_KEYWORDS))
-        if unknown:
-            raise TypeError(f"configure_plant() takes {list(self.CONFIGURED_PLANT_KEYWORDS)}, "
-                            f"got {unknown}")
-        config = {**self.config, **keywords}
-        if "dynamics" in keywords and "accel_limit" not in keywords:
-            config["accel_limit"] = None
-        elif "accel_limit" in keywords and "dynamics" not in keywords:
-            config["dynamics"] = None
-        new = resolve_config(self.default_config(), config)
-        task = dataclasses.replace(self.task, **{
-            name: getattr(new, name) for name in TrackingCore.CONFIGURED_PLANT_FIELDS})
-        self.core.configure_plant(task)
-        self.task = task
+        self.tracking_task.configure_plant(**keywords)
 
     # --------------------------------------------------------------------- gym API
     def reset(
@@ -178,34 +146,35 @@ class TrackingEnv(TaskAttributes, gym.Env[np.ndarray, np.ndarray]):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
         options = check_reset_options(options, RESET_OPTIONS)
-        start = options.get("state")
-        if start is None:
-            start = self.core.initial_state(self.np_random)
-        self.core.reset([start])
-        if self.task.plants.enabled:
-            self.core.write_plant(self.task.plants.sample_block([self.np_random]))
-        self._path = [(self.core.state[0], self.core.state[1])]
-        if self.render_mode == "human":
-            self.render()
-        return self.core.observation(), self.core.info()
-
-    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        core = self.core
-        core.step(check_scalar_action(action))
+        obs, info = self.tracking_task.reset_one(self.np_random, options.get("state"))
+        self._needs_reset = False
         if self.render_mode is not None:
-            self._path.append((core.state[0], core.state[1]))
+            self._path = [self._position()]
             if self.render_mode == "human":
                 self.render()
-        return (core.observation(), float(core.reward), bool(core.terminated()),
-                core.steps >= self.task.episode_steps, core.info())
+        return obs, info
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        if self._needs_reset:
+            raise RuntimeError("call reset() before step()")
+        result = self.tracking_task.step_one(action)
+        if self.render_mode is not None:
+            self._path.append(self._position())
+            if self.render_mode == "human":
+                self.render()
+        return result
 
     # ------------------------------------------------------------------- rendering
+    def _position(self) -> tuple[float, float]:
+        x, y = self.tracking_task.positions()[0].tolist()
+        return x, y
+
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode; pass render_mode= to "
-                            "gym.make (valid: 'rgb_array', 'human')")
+                            f"gym.make (valid: {self.metadata['render_modes']})")
             return None
-        frame = render_frame(self.task, self._path, self.core.state, self.core.reference[:2])
+        frame = self.tracking_task.frame(0, self._path)
         if self.render_mode == "rgb_array":
             return frame
         import matplotlib.pyplot as plt  # only for human mode

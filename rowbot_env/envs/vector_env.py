@@ -20,17 +20,14 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from rowbot_env.simulation.config import resolve_config
-from rowbot_env.simulation.core import BatchCore, check_action, info_dict
 from rowbot_env.envs.tracking_env import (
     RESET_OPTIONS,
     TaskAttributes,
-    TrackingEnv,
     check_render_mode,
     check_reset_options,
-    command_space,
-    render_frame,
 )
+from rowbot_env.envs.tracking_task import TrackingTask, command_space
+from rowbot_env.simulation.core import check_action
 from rowbot_env.validation import integer
 
 VECTOR_RESET_OPTIONS = (*RESET_OPTIONS, "reset_mask")
@@ -73,8 +70,12 @@ def check_autoreset_mode(value: Any) -> AutoresetMode:
 class TrackingVectorEnv(TaskAttributes, VectorEnv):
     """N robots of one tracking task as a Gymnasium ``VectorEnv``.
 
-    Subclasses set :attr:`single_env_class`, whose ``default_config`` gives the task and
-    its keywords (an unknown keyword raises ``TypeError``, as ``gym.make`` does).
+    A subclass names its task's class (:attr:`task_class`, a
+    :class:`rowbot_env.envs.tracking_task.TrackingTask`, the one its single environment
+    runs); this class makes ``task_class(config, num_envs=N)`` (:attr:`tracking_task`)
+    and calls it for the starts, the step, the observation, the info and the frames. The
+    task's ``default_config`` gives its keywords (an unknown keyword raises
+    ``TypeError``, as ``gym.make`` does).
 
     Arguments:
         num_envs: number of robots N.
@@ -102,7 +103,7 @@ class TrackingVectorEnv(TaskAttributes, VectorEnv):
         **config: the task configuration, as for the single environment.
     """
 
-    single_env_class: type[TrackingEnv] = TrackingEnv
+    task_class: type[TrackingTask] = TrackingTask
     metadata: dict[str, Any] = {  # noqa: RUF012  (Gymnasium's convention; instances copy it)
         "render_modes": ["rgb_array"], "render_fps": 20,
         "autoreset_mode": AutoresetMode.SAME_STEP}
@@ -113,9 +114,8 @@ class TrackingVectorEnv(TaskAttributes, VectorEnv):
                  integrator: str = "auto", **config: Any) -> None:
         self.render_mode = check_render_mode(render_mode, self.metadata["render_modes"])
         self.autoreset_mode = check_autoreset_mode(autoreset_mode)
-        self.task = self._resolve(config)
-        self.core = BatchCore(self.task, num_envs=num_envs, integrator=integrator)
-        n = self.num_envs = self.core.num_envs
+        self.tracking_task = self.task_class(config, num_envs=num_envs, integrator=integrator)
+        n = self.num_envs = self.tracking_task.num_envs
         if max_episode_steps is not None:  # NumPy integers too, as episode_steps
             max_episode_steps = integer("max_episode_steps", max_episode_steps, 1, 10**9)
         self.max_episode_steps = max_episode_steps
@@ -125,7 +125,7 @@ class TrackingVectorEnv(TaskAttributes, VectorEnv):
                          "autoreset_mode": self.autoreset_mode}
         self.single_action_space = command_space(self.task)
         self.action_space = batch_space(self.single_action_space, n)
-        self.observation_layout = self.core.layout
+        self.observation_layout = self.tracking_task.layout
         self.single_observation_space = self.observation_layout.space()
         self.observation_space = batch_space(self.single_observation_space, n)
         self._rngs: list[np.random.Generator | None] = [None] * n
@@ -133,10 +133,6 @@ class TrackingVectorEnv(TaskAttributes, VectorEnv):
         self._paths: list[list[tuple[float, float]]] = [[] for _ in range(n)]
         self._needs_reset = True
         self._autoreset = np.zeros(n, dtype=bool)  # NEXT_STEP: reset at the next step
-
-    def _resolve(self, config: dict[str, Any]) -> Any:
-        """The checked task configuration from the keywords (a task may build more)."""
-        return resolve_config(self.single_env_class.default_config(), config)
 
     @property
     def integrator(self) -> str:
@@ -203,19 +199,18 @@ class TrackingVectorEnv(TaskAttributes, VectorEnv):
             if s is not None and mask[i]:
                 self._rngs[i], self._seeds[i] = seeding.np_random(s)
         index = np.flatnonzero(mask)
-        rngs = self._starting_rngs(index)
+        self._make_rngs(index)
+        task = self.tracking_task
         if options.get("state") is None:
-            starts = self.core.initial_states(rngs)
+            starts = task.draw_starts(index, self._rngs)
         else:
             starts = _check_starts(options["state"], n)[index]
-        self.core.reset(list(starts), None if mask.all() else index)
-        self._draw_plants(index)
-        self._task_reset(index)
+        task.reset(None if mask.all() else index, list(starts), self._rngs)
         self._needs_reset = False
         self._autoreset[index] = False
         self._record_paths(index, reset=True)
-        return (self._task_observation(self.core.observation()),
-                masked_info(self._task_info(self.core.info()), mask))
+        return (task.observation(),
+                masked_info(task.batch_info(self.core.info_columns()), mask))
 
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
                                           dict[str, Any]]:
@@ -223,10 +218,16 @@ class TrackingVectorEnv(TaskAttributes, VectorEnv):
         class)."""
         if self._needs_reset:
             raise RuntimeError("call reset() before step()")
-        core = self.core
+        task = self.tracking_task
+        core = task.core
         n = self.num_envs
-        obs, rewards, terminated, truncated, resets = self._advance(
-            check_action(actions, (n, 2), name="actions"))
+        commands = check_action(actions, (n, 2), name="actions")
+        # NEXT_STEP: the robots that finished last step start again instead of stepping
+        resets = (np.flatnonzero(self._autoreset)
+                  if self.autoreset_mode is AutoresetMode.NEXT_STEP and self._autoreset.any()
+                  else None)
+        obs, rewards, terminated, truncated = task.step(commands.T, resets,
+                                                        self._episode_steps)
         done = terminated | truncated
         all_envs = np.ones(n, dtype=bool)
         time, error, columns, diverged = core.info_columns()
@@ -237,7 +238,7 @@ class TrackingVectorEnv(TaskAttributes, VectorEnv):
             if resets is not None:
                 self._record_paths(resets, reset=True)
             return obs, rewards, terminated, truncated, masked_info(
-                self._task_info(info_dict(time, error, columns, diverged)), all_envs)
+                task.batch_info((time, error, columns, diverged)), all_envs)
         # SAME_STEP autoreset: keep the last observation and info of the finished robots,
         # reset them, and write their reset info over the step's.
         index = np.flatnonzero(done)
@@ -247,111 +248,39 @@ class TrackingVectorEnv(TaskAttributes, VectorEnv):
         final = (np.zeros(n), np.zeros(n), np.zeros_like(columns), np.zeros(n, dtype=bool))
         final[0][index], final[1][index], final[2][:, index], final[3][index] = (
             time[index], error[index], columns[:, index], diverged[index])
-        final_task = self._task_info(info_dict(*final))
+        final_task = task.batch_info(final)
         self._record_paths(None)
-        core.reset_unchecked(core.initial_states(self._starting_rngs(index)), index)
-        self._draw_plants(index)
-        self._task_reset(index)
+        task.reset(index, task.draw_starts(index, self._rngs), self._rngs, checked=False)
         time[index], error[index], columns[:, index], diverged[index] = core.info_columns(index)
         self._record_paths(index, reset=True)
-        infos = masked_info(self._task_info(info_dict(time, error, columns, diverged)), all_envs)
+        infos = masked_info(task.batch_info((time, error, columns, diverged)), all_envs)
         infos.update(final_obs=final_obs, _final_obs=done.copy(),
                      final_info=masked_info(_zero_outside(final_task, index), done,
                                             filled=True),
                      _final_info=done.copy())
-        return (self._task_observation(core.observation()), rewards, terminated, truncated,
-                infos)
+        return task.observation(), rewards, terminated, truncated, infos
 
-    def _advance(self, commands: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
-                                                      np.ndarray, np.ndarray | None]:
-        """The step of :meth:`step` without its info: the robots that finished last step
-        start again (``NEXT_STEP``), the others step under ``commands`` ``(N, 2)``;
-        ``(obs, rewards, terminated, truncated, resets)``, ``resets`` the robots that
-        started again (None: none)."""
-        core = self.core
-        pending = self.autoreset_mode is AutoresetMode.NEXT_STEP and self._autoreset.any()
-        # The robots that finished last step start again instead of stepping.
-        resets = self._step_robots(commands.T, self._autoreset if pending else None)
-        if resets is not None:
-            self._draw_plants(resets)
-            self._task_reset(resets)
-        rewards = core.reward
-        terminated = core.terminated()
-        task_reward, task_end = self._task_account(resets)
-        if task_reward is not None:
-            rewards = rewards + task_reward
-            terminated = terminated | task_end
-        obs = self._task_observation(core.observation())
-        truncated = core.steps >= self._episode_steps
-        if resets is not None:  # a reset step: reward 0, not ended (as SyncVectorEnv)
-            rewards[resets], terminated[resets], truncated[resets] = 0.0, False, False
-        return obs, rewards, terminated, truncated, resets
-
-    # ------------------------------------------------------------ task extensions
-    # A task with state beyond the tracking core (the row-crop task) overrides these;
-    # the figure eight uses them as they are (no cost).
-    def _starting_rngs(self, index: np.ndarray) -> list[np.random.Generator]:
-        """The generators of robots ``index``, which start an episode now (before any of
-        its draws: the start, the plant, the task's)."""
-        rngs = [self._rng(i) for i in index]
-        self._task_release(index, rngs)
-        return rngs
-
-    def _task_release(self, index: np.ndarray, rngs: list[np.random.Generator]) -> None:
-        """Robots ``index`` are about to start an episode with draws from ``rngs``."""
-
-    def _task_reset(self, index: np.ndarray) -> None:
-        """Robots ``index`` start an episode (starts and plants are written)."""
-
-    def _step_robots(self, command: np.ndarray, pending: np.ndarray | None) -> np.ndarray | None:
-        """Advance the core one period under ``command`` ``(2, N)``; the robots of the
-        boolean ``pending`` (None: none) start an episode instead (their starts drawn
-        now). Returns their indices (None: none)."""
-        if pending is None:
-            self.core.step(command)
-            return None
-        resets = np.flatnonzero(pending)
-        self.core.step(command, (resets, self.core.initial_states(self._starting_rngs(resets))))
-        return resets
-
-    def _task_account(self, resets: np.ndarray | None) -> tuple[Any, Any]:
-        """After the core stepped: ``(extra rewards (N,), extra terminations (N,))`` or
-        ``(None, None)``; robots ``resets`` were reset, not stepped."""
-        return None, None
-
-    def _task_observation(self, obs: np.ndarray) -> np.ndarray:
-        """The observation handed out, from the core's ``(N, D)`` one."""
-        return obs
-
-    def _task_info(self, info: dict[str, Any]) -> dict[str, Any]:
-        """The info handed out, from the core's (batched) one."""
-        return info
-
-    def _draw_plants(self, index: np.ndarray) -> None:
-        """Draw the plants of the robots ``index`` starting an episode (after their
-        starts, from their own generators), if the task randomises them."""
-        plants = self.task.plants
-        if plants.enabled and len(index):
-            self.core.write_plant(plants.sample_block([self._rng(i) for i in index]), index)
+    def _make_rngs(self, index: np.ndarray) -> None:
+        """Make the generators robots ``index`` lack (they start an episode now)."""
+        for i in index:
+            self._rng(i)
 
     # ------------------------------------------------------------------- rendering
     def _record_paths(self, index: np.ndarray | None, reset: bool = False) -> None:
         if self.render_mode is None:
             return
-        x, y = self.core.state[0], self.core.state[1]
+        positions = self.tracking_task.positions().tolist()
         for i in range(self.num_envs) if index is None else index:
             if reset:
                 self._paths[i] = []
-            self._paths[i].append((float(x[i]), float(y[i])))
+            self._paths[i].append(tuple(positions[i]))
 
     def render(self) -> tuple[np.ndarray, ...] | None:
-        """One ``rgb_array`` frame per robot (``None`` without a render mode)."""
+        """One ``rgb_array`` frame per robot (``None`` without a render mode), drawn by
+        the task (:meth:`rowbot_env.envs.tracking_task.TrackingTask.frame`)."""
         if self.render_mode is None:
             return None
-        state = self.core.state_array()
-        target = self.core.reference[:2].T
-        return tuple(render_frame(self.task, self._paths[i], state[i], target[i])
-                     for i in range(self.num_envs))
+        return tuple(self.tracking_task.frame(i, self._paths[i]) for i in range(self.num_envs))
 
     def __repr__(self) -> str:
         name = self.spec.id if self.spec is not None else type(self).__name__

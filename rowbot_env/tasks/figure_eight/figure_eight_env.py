@@ -1,14 +1,13 @@
 """``RowBot/FigureEight-v0`` and ``-v1``: the paper's figure-eight tracking task (eq. 57),
 as a single environment on the core's one-robot path and as a native vector
-environment."""
+environment, both running the task object
+(:class:`rowbot_env.tasks.figure_eight.figure_eight_task.FigureEightTask`)."""
 
 from __future__ import annotations
 
-from typing import Any
-
 from rowbot_env.envs.tracking_env import TrackingEnv
-from rowbot_env.simulation.config import figure_eight_config
 from rowbot_env.envs.vector_env import TrackingVectorEnv
+from rowbot_env.tasks.figure_eight.figure_eight_task import FigureEightTask
 
 
 class FigureEightEnv(TrackingEnv):
@@ -126,9 +125,7 @@ class FigureEightEnv(TrackingEnv):
       the shipped agents were trained on its observation and see only it.
     """
 
-    @staticmethod
-    def default_config() -> dict[str, Any]:
-        return figure_eight_config()
+    task_class = FigureEightTask
 
 
 class FigureEightVectorEnv(TrackingVectorEnv):
@@ -136,4 +133,4 @@ class FigureEightVectorEnv(TrackingVectorEnv):
     the task, the spaces, the reward and the keywords, and :class:`TrackingVectorEnv` for
     the vector API."""
 
-    single_env_class = FigureEightEnv
+    task_class = FigureEightTask

@@ -1,172 +1,58 @@
 """``RowBot/RowCrop-v0`` and ``-v1``: follow the crop rows, turn at the headland, put the nozzles on
-every weed. The vector environment holds the task for N robots on the one simulation
-core; the single environment is that vector environment with one robot, so the two
-share every line of the task (and the vector env equals N single envs)."""
+every weed. The task object (:class:`rowbot_env.tasks.row_crop.row_crop_task.RowCropTask`)
+holds the task for N robots on the one simulation core; the single and the vector
+environment both run it, by the one rule of every task (:mod:`rowbot_env.envs.tracking_task`),
+so the two share every line of the task (and the vector env equals N single envs)."""
 
 from __future__ import annotations
 
-import dataclasses
-import math
 from typing import Any
 
-import gymnasium as gym
-import numpy as np
-from gymnasium.vector import AutoresetMode
-from gymnasium.vector.utils import batch_space
-
-from rowbot_env.simulation.config import DYNAMICS_PRESETS, figure_eight_config, resolve_config
-from rowbot_env.simulation.core import SAFE_STATE, check_scalar_action, info_dict
-from rowbot_env.envs.tracking_env import TaskAttributes, check_render_mode, check_reset_options
+from rowbot_env.envs.tracking_env import TrackingEnv
 from rowbot_env.envs.vector_env import TrackingVectorEnv
-from rowbot_env.simulation.observation import Field, ObservationLayout
-from rowbot_env.rendering.frames import draw_field_scene
-from rowbot_env.tasks.row_crop.route import DriveLimits
-from rowbot_env.tasks.row_crop.realities import INFO_KEYS, RowCropState, build_spec, rowcrop_config
-from rowbot_env.validation import float_vector
-
-ROWCROP_FIELDS = (
-    Field("row_lateral_error", 1, "m",
-          "measured lateral offset of h from the centre line of the row it is in, left of "
-          "the driving direction positive (0 in the headland)"),
-    Field("spraying", 1, "-", "1 while the measured h is in a row (nozzles on), else 0"),
+from rowbot_env.tasks.row_crop.realities import RowCropSpec, RowCropState
+from rowbot_env.tasks.row_crop.row_crop_task import (
+    END_MARGIN_STEPS,
+    ROWCROP_FIELDS,
+    RowCropTask,
+    rowcrop_defaults,
 )
-"""The fields the row-crop observation adds after the tracking layout."""
-END_MARGIN_STEPS = 20
-"""Truncation this many steps after the route's end (the episode terminates at it)."""
-TRACKING_ONLY = ("trajectory", "trajectory_kwargs")
+
+__all__ = ["END_MARGIN_STEPS", "ROWCROP_FIELDS", "RowCropAttributes", "RowCropEnv",
+           "RowCropVectorEnv", "rowcrop_defaults"]
 
 
-def rowcrop_defaults() -> dict[str, Any]:
-    """Default configuration of ``RowBot/RowCrop-v0``: the tracking keywords (without
-    ``trajectory``: the route is the task's) and the row-crop keywords."""
-    tracking = {k: v for k, v in figure_eight_config().items() if k not in TRACKING_ONLY}
-    tracking.update({
-        "dynamics": "slow",  # the paper's robot with its motor controller's saturation
-        "start_position_std": 0.02,  # [m] the robot is placed at the row start
-        "start_heading_std": 0.03,  # [rad]
-        "max_error": 1.0,  # [m] from h_d(t), as the figure eight
-    })
-    return {**tracking, **rowcrop_config()}
+class RowCropAttributes:
+    """What the row-crop environments (single and vector) add to the tracking ones, read
+    from their task object."""
 
-
-class RowCropVectorEnv(TrackingVectorEnv):
-    """``RowBot/RowCrop-v0`` for N robots at once; see :class:`RowCropEnv` for the task
-    and :class:`rowbot_env.envs.vector_env.TrackingVectorEnv` for the vector API."""
-
-    def __init__(self, num_envs: int = 1, **kwargs: Any) -> None:
-        """The arguments of :class:`rowbot_env.envs.vector_env.TrackingVectorEnv`."""
-        super().__init__(num_envs, **kwargs)
-        self.observation_layout = ObservationLayout(self.task.preview_steps, ROWCROP_FIELDS,
-                                                    frame=self.task.observation_frame)
-        self.single_observation_space = self.observation_layout.space()
-        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
-        self.rowcrop = RowCropState(self.field_spec, self.num_envs, self.task.dt, self.task.a,
-                                    self.task.max_error, self.observation_layout.size)
-        self.core.report_plant = True  # theta changes within the episode (the tank)
-        self._nominal_plant = self.task.model.plant(1, self.task.dt).columns
-
-    def _resolve(self, config: dict[str, Any]) -> Any:
-        defaults = rowcrop_defaults()
-        unknown = sorted(set(config) - set(defaults))
-        if unknown:
-            hint = " (the route is the task's own)" if set(unknown) & set(TRACKING_ONLY) else ""
-            raise TypeError(f"unknown configuration keyword(s) {unknown}{hint}; valid "
-                            f"keywords: {sorted(defaults)}")
-        cfg = {**defaults, **config}
-        tracking = {k: v for k, v in cfg.items() if k in figure_eight_config()}
-        base = resolve_config(figure_eight_config(), tracking)
-        accel = base.model.accel_limit or DYNAMICS_PRESETS["slow"]
-        assert accel is not None  # the "slow" preset has limits
-        u_max, omega_max = base.command_limit
-        limits = DriveLimits(speed=u_max, yaw_rate=omega_max, accel=accel[0],
-                             yaw_accel=accel[1], a=base.a)
-        self.field_spec = build_spec(cfg, limits)
-        steps = cfg["episode_steps"]
-        if steps is None:
-            steps = math.ceil(self.field_spec.route.duration_s / base.dt - 1e-9) + END_MARGIN_STEPS
-        extra = {k: cfg[k] for k in rowcrop_config()}
-        return dataclasses.replace(base, trajectory=self.field_spec.route, episode_steps=steps,
-                                   extra=extra)
-
-    @property
-    def config(self) -> dict[str, Any]:
-        """The whole resolved configuration, accepted back by ``gym.make``."""
-        return {k: v for k, v in self.task.as_dict().items() if k not in TRACKING_ONLY}
+    tracking_task: RowCropTask
 
     @property
     def route(self) -> Any:
         """The route (:class:`rowbot_env.tasks.row_crop.route.RowRoute`)."""
-        return self.field_spec.route
+        return self.tracking_task.field_spec.route
 
-    # ------------------------------------------------------------ task extensions
-    def _start_episodes(self, index: np.ndarray, starts: np.ndarray) -> None:
-        """Robots ``index`` start an episode at ``starts`` ``(k, 5)``, their plants
-        drawn if the task randomises them: the tank refilled (the configured plant
-        again, else the drawn one), then the weeds and the GNSS error from their
-        generators (:meth:`rowbot_env.tasks.row_crop.realities.RowCropState.reset`)."""
-        core = self.core
-        if not self.task.plants.enabled:  # the tank refilled: the configured plant again
-            core.write_plant(np.repeat(self._nominal_plant, len(index), axis=1), index)
-        self.rowcrop.reset(index, self._rngs, starts, core.plant.columns)
+    @property
+    def field_spec(self) -> RowCropSpec:
+        """The checked row-crop keywords, the field and the route."""
+        return self.tracking_task.field_spec
 
-    def _task_reset(self, index: np.ndarray) -> None:
-        """After a reset of robots ``index`` outside a step (``reset()``, a ``SAME_STEP``
-        autoreset): their task state, observation and info."""
-        core = self.core
-        self._start_episodes(index, core.state_block[:, index].T)
-        rows, row_of = core.reference_rows(core.steps)
-        self.rowcrop.observe(index, core.state_block, np.vstack(core.command),
-                             core.diverged.astype(np.float64), rows, row_of, SAFE_STATE,
-                             self.task.observation_frame == "body")
-
-    def _advance(self, commands: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
-                                                      np.ndarray, np.ndarray | None]:
-        """The step of every robot in one compiled call
-        (:meth:`rowbot_env.tasks.row_crop.realities.RowCropState.step`: the plant of the
-        period, RK4 of eq. 1, the accounting, the measurement, the observation, reward
-        and ends); the robots that finished last step (``NEXT_STEP``) start an episode
-        instead, their starts, plants, weeds and GNSS errors drawn first (in that order,
-        from each robot's generator). ``(obs, rewards, terminated, truncated, resets)``
-        as :meth:`rowbot_env.envs.vector_env.TrackingVectorEnv._advance`."""
-        core = self.core
-        reset = resets = None
-        if self.autoreset_mode is AutoresetMode.NEXT_STEP and self._autoreset.any():
-            resets = np.flatnonzero(self._autoreset)
-            starts = core.initial_states(self._starting_rngs(resets))
-            self._draw_plants(resets)
-            self._start_episodes(resets, starts)
-            reset = (resets, starts)
-        obs, rewards, terminated, truncated = self.rowcrop.step(
-            core, commands.T, reset, self._episode_steps, self._rngs)
-        return obs, rewards, terminated, truncated, resets
-
-    def _task_observation(self, obs: np.ndarray) -> np.ndarray:
-        """The observation from the measured pose (the RTK-GNSS errors on h and psi:
-        position error, heading, preview points) with the row-crop fields appended,
-        as the last step or reset computed it."""
-        return self.rowcrop.obs
-
-    def _task_info(self, info: dict[str, Any]) -> dict[str, Any]:
-        return {**info, **self.rowcrop.info}
-
-    # ------------------------------------------------------------------- rendering
-    def render(self) -> tuple[np.ndarray, ...] | None:
-        """One ``rgb_array`` frame per robot: field, rows, weeds (orange ahead, dark green
-        treated, red missed), the route, the travelled path and the robot with its
-        wheels and nozzle array, a legend and a labelled 1 m scale bar
-        (:func:`rowbot_env.rendering.frames.draw_field_scene`)."""
-        if self.render_mode is None:
-            return None
-        state = self.core.state_array()
-        nozzles = self.rowcrop.nozzles
-        return tuple(draw_field_scene(
-            self.field_spec.field, self.field_spec.route.polyline(), self._paths[i], state[i], self.task.a,
-            self.field_spec.track_width, self.field_spec.nozzle_width, nozzles.xy[i][nozzles.valid[i]],
-            nozzles.treated[i][nozzles.valid[i]], nozzles.passed[i][nozzles.valid[i]])
-            for i in range(self.num_envs))
+    @property
+    def rowcrop(self) -> RowCropState:
+        """The task's state of the robots (weeds, nozzles, damage, realities)."""
+        return self.tracking_task.rowcrop
 
 
-class RowCropEnv(TaskAttributes, gym.Env[np.ndarray, np.ndarray]):
+class RowCropVectorEnv(RowCropAttributes, TrackingVectorEnv):
+    """``RowBot/RowCrop-v0`` for N robots at once; see :class:`RowCropEnv` for the task
+    and :class:`rowbot_env.envs.vector_env.TrackingVectorEnv` for the vector API (the
+    arguments, autoreset)."""
+
+    task_class = RowCropTask
+
+
+class RowCropEnv(RowCropAttributes, TrackingEnv):
     """
     ## Description
 
@@ -261,90 +147,4 @@ class RowCropEnv(TaskAttributes, gym.Env[np.ndarray, np.ndarray]):
     """
 
     metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 20}  # noqa: RUF012
-
-    @staticmethod
-    def default_config() -> dict[str, Any]:
-        return rowcrop_defaults()
-
-    def __init__(self, render_mode: str | None = None, **config: Any) -> None:
-        self.render_mode = check_render_mode(render_mode, self.metadata["render_modes"])
-        self._vector = RowCropVectorEnv(num_envs=1, render_mode=render_mode,
-                                        autoreset_mode=AutoresetMode.DISABLED, **config)
-        self.task = self._vector.task
-        self.core = self._vector.core
-        self.metadata = {**self.metadata, "render_fps": max(1, round(1.0 / self.task.dt))}
-        self.action_space = self._vector.single_action_space
-        self.observation_layout = self._vector.observation_layout
-        self.observation_space = self._vector.single_observation_space
-        self._command = np.zeros((2, 1))  # the step's command, written in place
-
-    @property
-    def np_random(self) -> np.random.Generator:
-        """The robot's generator (the inner one-robot vector env's)."""
-        return self._vector._rng(0)
-
-    @np_random.setter
-    def np_random(self, value: np.random.Generator) -> None:
-        self._vector._rngs[0] = self._np_random = value
-
-    @property
-    def config(self) -> dict[str, Any]:
-        return self._vector.config
-
-    @property
-    def route(self) -> Any:
-        return self._vector.route
-
-    @property
-    def rowcrop(self) -> RowCropState:
-        return self._vector.rowcrop
-
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
-              ) -> tuple[np.ndarray, dict[str, Any]]:
-        options = check_reset_options(options, ("state",))
-        if "state" in options:
-            # checked as the figure eight does: 5 finite numbers, not the inner (1, 5)
-            options = {"state": np.array([float_vector("options['state']", options["state"], 5)])}
-        obs, info = self._vector.reset(seed=None if seed is None else [seed], options=options)
-        self._np_random = self._vector._rng(0)  # the generator of this episode (gym.Env)
-        self._np_random_seed = self._vector._seeds[0]
-        return obs[0], _first(info)
-
-    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        vector = self._vector
-        if vector._needs_reset:
-            raise RuntimeError("call reset() before step()")
-        # checked as the figure eight does (shape (2,)), not as the inner (1, 2) batch;
-        # the one robot's step and info built directly (no batched masks to take apart)
-        command = self._command
-        command[0, 0], command[1, 0] = check_scalar_action(action)
-        task = vector.rowcrop
-        obs, reward, terminated, truncated = task.step(vector.core, command, None,
-                                                       vector._episode_steps, vector._rngs)
-        vector._record_paths(None)
-        time, error, columns, diverged = vector.core.info_columns()
-        info = info_dict(float(time[0]), float(error[0]), columns[:, 0], bool(diverged[0]))
-        info.update(zip(INFO_KEYS, task.task_info[:, 0].tolist()))
-        info["is_success"] = bool(task.success[0])
-        return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), info
-
-    def render(self) -> np.ndarray | None:
-        frames = self._vector.render()
-        return None if frames is None else frames[0]
-
-
-def _first(info: dict[str, Any]) -> dict[str, Any]:
-    """Robot 0's entries of a batched info, without the ``_key`` masks."""
-    out: dict[str, Any] = {}
-    for key, value in info.items():
-        if key.startswith("_"):
-            continue
-        if isinstance(value, dict):
-            out[key] = _first(value)
-        else:
-            item = value[0]
-            out[key] = item.item() if isinstance(item, np.generic) else item
-    return out
-
-
-RowCropVectorEnv.single_env_class = RowCropEnv  # type: ignore[assignment]
+    task_class = RowCropTask
