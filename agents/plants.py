@@ -16,14 +16,13 @@ Three disjoint uses, with disjoint seeds:
 
 :class:`RandomPlant` gives each plant to the environment it wraps at run time:
 ``env.unwrapped.configure_plant(theta=..., dynamics=..., start_position_std=...)``
-(:meth:`rowbot_env.envs.tracking_env.TrackingEnv.configure_plant`) sets the core's plant
-and start spread and makes the environment the one ``gym.make`` builds with those
-keywords, so an agent sees the same numbers as in that environment, and ``info`` carries
-``plant`` only at reset (from :class:`RandomPlant`), as there. An environment without
-``configure_plant`` (``RowBot/RowCrop-v0``, whose route depends on the acceleration
-limits and whose tank refills to the configured robot at every reset) is rebuilt under
-the wrapper chain with those ``gym.make`` keywords instead. The core's own
-randomisation keywords (``theta_spread``, ``theta_choices``, ...) draw from other
+(:meth:`rowbot_env.envs.tracking_env.TrackingEnv.configure_plant`, on every task's single
+environment) sets the core's plant and start spread and makes the environment the one
+``gym.make`` builds with those keywords, so an agent sees the same numbers as in that
+environment, and ``info`` carries ``plant`` only at reset (from :class:`RandomPlant`), as
+there. No environment is built per reset: the row crop's task builds its route again
+when the plant's acceleration limits change it (its tank refills to the configured robot
+at every reset). The core's own randomisation keywords (``theta_spread``, ``theta_choices``, ...) draw from other
 distributions; the plant sets here keep their fixed definitions, so every shipped
 agent's validation and held-out numbers stay comparable.
 """
@@ -143,17 +142,6 @@ def plant_set(name: str) -> list[PlantCase]:
 
 
 # ------------------------------------------------------------------------ wrapper
-def _replace_base_env(env: gym.Env, new_base: gym.Env) -> None:
-    """Put ``new_base`` in place of the innermost environment of the chain ``env``."""
-    link = env
-    while isinstance(getattr(link, "env", None), gym.Wrapper):
-        link = link.env
-    if not isinstance(link, gym.Wrapper):
-        raise TypeError(f"RandomPlant needs a wrapped environment (from gym.make), got {env!r}")
-    link.env.close()
-    link.env = new_base
-
-
 class RandomPlant(gym.Wrapper):
     """A new plant at every episode (domain randomisation), or a fixed plant set in turn.
 
@@ -171,8 +159,8 @@ class RandomPlant(gym.Wrapper):
     The plant generator is seeded by the first ``reset(seed=s)``; each plant's start seed
     is drawn from it, so a run is determined by its seed. ``info["plant"]`` holds the
     plant at reset. The plant goes to the wrapped environment at run time
-    (``configure_plant``), or the environment is rebuilt if it has no such method (see
-    the module docstring).
+    (``env.unwrapped.configure_plant``, see the module docstring); ``TypeError`` for an
+    environment without it.
     """
 
     def __init__(self, env: gym.Env, spread: float = DEFAULT_SPREAD,
@@ -182,11 +170,9 @@ class RandomPlant(gym.Wrapper):
                  plants: str | Sequence[PlantCase] | None = None, index: int = 0,
                  stride: int = 1) -> None:
         super().__init__(env)
-        if env.spec is None:
-            raise TypeError("RandomPlant needs an environment made by gym.make (it has no spec)")
-        self._env_id = env.spec.id
-        self._kwargs = {k: v for k, v in (env.spec.kwargs or {}).items()
-                        if k not in ("theta", "dynamics", "accel_limit", "start_position_std")}
+        if not callable(getattr(env.unwrapped, "configure_plant", None)):
+            raise TypeError(f"RandomPlant needs an environment of a rowbot-env task, whose "
+                            f"unwrapped env has configure_plant(), got {env!r}")
         # The distribution as plain values, not a closure: the wrapper pickles (issue 19).
         self._distribution = (spread, bases, dynamics, start_position_std)
         self._sampler(np.random.default_rng(0))  # check the arguments now
@@ -217,12 +203,8 @@ class RandomPlant(gym.Wrapper):
             elif self._rng is None:
                 self._rng = np.random.default_rng()
             plant = self._sampler(self._rng)
-        base = self.env.unwrapped
-        if callable(getattr(base, "configure_plant", None)):
-            base.configure_plant(**plant.env_kwargs())  # the gym.make of these keywords
-        else:
-            _replace_base_env(self.env, gym.make(self._env_id, **self._kwargs,
-                                                 **plant.env_kwargs()).unwrapped)
+        # the environment gym.make builds with these keywords, without building it
+        self.env.unwrapped.configure_plant(**plant.env_kwargs())
         self.plant = plant
         obs, info = self.env.reset(seed=plant.seed, options=options)
         info["plant"] = plant.as_dict()

@@ -117,3 +117,60 @@ def test_core_configure_plant_refuses_other_fields():
     core = env.unwrapped.core
     with pytest.raises(ValueError, match="differs in.*dt"):
         core.configure_plant(dataclasses.replace(core.config, dt=0.1))
+
+
+def test_the_row_crop_is_not_rebuilt_and_its_route_follows_the_plant(monkeypatch):
+    """Issue 16, item 7: RandomPlant sets each plant on the row crop it wraps (no
+    ``gym.make`` per reset); a plant with other acceleration limits gets the route (and
+    the episode length) gym.make builds for them."""
+    env = plants.RandomPlant(gym.make(rowbot_env.ROW_CROP_ID))
+    base = env.unwrapped
+    made = []
+    real_make = gym.make
+    monkeypatch.setattr(gym, "make", lambda *a, **k: made.append(a) or real_make(*a, **k))
+    routes = {}
+    for seed in (0, None, None, None, None):
+        env.reset(seed=seed)
+        assert env.unwrapped is base
+        routes[env.plant.dynamics] = (base.route.duration_s, base.task.episode_steps)
+    assert made == []  # RandomPlant built no environment
+    monkeypatch.setattr(gym, "make", real_make)
+    assert set(routes) == {"slow", "fast"}  # the route changed between them ...
+    assert routes["slow"][0] != routes["fast"][0]
+    for dynamics, (duration, steps) in routes.items():  # ... to gym.make's
+        ref = gym.make(rowbot_env.ROW_CROP_ID, dynamics=dynamics).unwrapped
+        assert (ref.route.duration_s, ref.task.episode_steps) == (duration, steps)
+
+
+def test_row_crop_configure_plant_checks_as_gym_make_and_changes_nothing_on_an_error():
+    env = gym.make(rowbot_env.ROW_CROP_ID, episode_steps=300)
+    base = env.unwrapped
+    before, route = base.config, base.route
+    with pytest.raises(TypeError, match="configure_plant.*field"):
+        base.configure_plant(field={"n_rows": 2})
+    with pytest.raises(ValueError, match="start_heading_std"):
+        base.configure_plant(start_heading_std=-1.0)
+    with pytest.raises(ValueError, match="dynamics"):
+        base.configure_plant(dynamics="warp")
+    assert_same(base.config, before, "config")
+    assert base.route is route
+    base.configure_plant(theta="pioneer3dx", start_position_std=0.05)  # same limits
+    assert base.route is route and base.config["start_position_std"] == 0.05
+    base.configure_plant(accel_limit=(0.3, 1.0))  # other limits: gym.make's route
+    ref = gym.make(rowbot_env.ROW_CROP_ID, episode_steps=300, theta="pioneer3dx",
+                   start_position_std=0.05, dynamics=None, accel_limit=(0.3, 1.0)).unwrapped
+    assert base.route.duration_s == ref.route.duration_s != route.duration_s
+    assert_same(base.config, ref.config, "config")  # episode_steps=300 kept
+    obs, info = env.reset(seed=4)
+    ref_obs, ref_info = ref.reset(seed=4)
+    assert_same(obs, ref_obs, "reset obs")
+    assert_same(info, ref_info, "reset info")
+    for t in range(30):
+        got, want = (e.step(np.array([0.3, 0.1], np.float32)) for e in (env, ref))
+        for name, x, y in zip(("obs", "reward", "terminated", "truncated", "info"), got, want):
+            assert_same(x, y, f"step {t} {name}")
+
+
+def test_random_plant_refuses_an_env_without_configure_plant():
+    with pytest.raises(TypeError, match="configure_plant"):
+        plants.RandomPlant(gym.make("CartPole-v1"))
