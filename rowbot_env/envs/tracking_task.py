@@ -29,7 +29,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from gymnasium import spaces
@@ -144,7 +144,7 @@ class TrackingTask:
     def draw_starts(self, index: np.ndarray, rngs: Generators) -> np.ndarray:
         """Starts ``(k, 5)`` of robots ``index`` from their generators (``rngs``, by
         robot): :meth:`rowbot_env.simulation.core.TrackingCore.initial_states`."""
-        return self.core.initial_states([rngs[i] for i in index])  # type: ignore[misc]
+        return self.core.initial_states([rngs[i] for i in index])
 
     def draw_plants(self, index: np.ndarray | None) -> None:
         """Draw the plants of robots ``index`` (None: all) starting an episode (after
@@ -154,8 +154,8 @@ class TrackingTask:
             return
         every = range(self.num_envs) if index is None else index
         if len(every):
-            self.core.write_plant(plants.sample_block([self.rngs[i] for i in every]),
-                                  index)
+            rngs = cast("list[np.random.Generator]", [self.rngs[i] for i in every])
+            self.core.write_plant(plants.sample_block(rngs), index)
 
     def reset(self, index: np.ndarray | None, starts: Any, rngs: Generators,
               checked: bool = True) -> None:

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from rowbot_env.envs.tracking_env import TrackingEnv
+from rowbot_env.envs.tracking_env import TaskAttributes, TrackingEnv
 from rowbot_env.envs.vector_env import TrackingVectorEnv
 from rowbot_env.tasks.row_crop.realities import RowCropSpec, RowCropState
 from rowbot_env.tasks.row_crop.row_crop_task import (
@@ -22,7 +22,7 @@ __all__ = ["END_MARGIN_STEPS", "ROWCROP_FIELDS", "RowCropAttributes", "RowCropEn
            "RowCropVectorEnv", "rowcrop_defaults"]
 
 
-class RowCropAttributes:
+class RowCropAttributes(TaskAttributes):
     """What the row-crop environments (single and vector) add to the tracking ones, read
     from their task object."""
 
