@@ -56,6 +56,8 @@ from typing import Any
 
 import numpy as np
 
+from rowbot_env.simulation.core import INFO_ROWS, check_scalar_action, info_dict
+from rowbot_env.simulation.dynamics import STEP_ROWS
 from rowbot_env.tasks.row_crop.field import CropField
 from rowbot_env.simulation.model import theta_from_physical
 from rowbot_env.tasks.row_crop.route import RowRoute
@@ -367,13 +369,16 @@ class RowCropState:
         self._constants = np.array([float(constants[k]) for k in TASK_CONSTANTS])
         self._natives: Any = None  # numba.typed.List of the generators, by robot
         self._native_owners: list[np.random.Generator | None] = [None] * n
-        self._persistent: tuple[Any, ...] | None = None  # of the compiled step
+        self._persistent: Any = None  # of the compiled step (StepPersistent)
+        self._persistent_weeds: Any = None  # the weeds' array it holds
+        self._no_info = np.empty((0, n))  # no info columns from the vector step
+        self._command = np.zeros((2, 1))  # the one robot's command (step_one)
 
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
         state["_natives"] = None  # native handles do not pickle; rebuilt on first use
         state["_native_owners"] = [None] * self.n
-        state["_persistent"] = None
+        state["_persistent"] = state["_persistent_weeds"] = None
         return state
 
     # --------------------------------------------------------------- generators
@@ -414,7 +419,6 @@ class RowCropState:
 
         index = np.asarray(index, dtype=np.intp).reshape(-1)
         natives = self.generators(rngs, index)
-        self._persistent = None  # the weeds' arrays may grow
         spec, nozzles, damage = self.spec, self.nozzles, self.damage
         counts = np.empty((len(index), spec.field.n_rows), dtype=np.int64)
         draw_weed_counts(natives, index, self._weed_mean, counts)
@@ -461,13 +465,8 @@ class RowCropState:
         state already reset by :meth:`reset`). Returns ``(obs, reward, terminated,
         truncated)`` (truncated at ``episode_steps``) and keeps the observation, the
         task's info and ``is_success``; the core keeps the tracking outputs."""
-        from rowbot_env.tasks.row_crop import row_crop_kernels
-
-        step_task: Any = row_crop_kernels.step_task  # a Numba dispatcher of 60 arguments
         n = self.n
-        persistent = self._persistent
-        if persistent is None:
-            persistent = self._persistent = self._persistent_arguments(core, rngs)
+        persistent = self._step_persistent(core, rngs)
         state, block, steps, moving = core.step_inputs(command, reset)
         rows, row_of = core.reference_rows(steps)
         outputs = core.new_outputs(n)
@@ -475,18 +474,80 @@ class RowCropState:
         reward = np.empty(n)
         ends = np.empty((3, n), dtype=np.bool_)  # terminated, truncated, is_success
         task_info = np.empty(self.task_info.shape)
-        step_task(state, core.heading, block, moving, core.steps, steps, row_of, rows,
-                  episode_steps, *outputs, obs, reward, ends[0], ends[1], ends[2], task_info,
-                  *persistent)
+        _compiled_step()(state, core.heading, block, moving, core.steps, steps, row_of, rows,
+                         episode_steps, *outputs, obs, reward, ends[0], ends[1], ends[2],
+                         task_info, persistent, self._no_info)
         core.store(outputs, steps)
         self.obs, self.task_info, self.success = obs, task_info, ends[2]
         return obs, reward, ends[0], ends[1]
 
+    def step_one(self, vector: Any, action: Any
+                 ) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """The single environment's ``step`` (``RowCropEnv.step``) on its inner one-robot
+        vector environment ``vector``: the :meth:`step` of its one robot under
+        ``action`` (two finite numbers, checked as the figure eight checks them), with
+        Gymnasium's return values built directly from the compiled call's outputs: the
+        observation ``(D,)`` (a fresh array), the reward, ``terminated`` and
+        ``truncated`` as Python scalars and the info dict (its arrays views of one fresh
+        array the compiled call filled,
+        :func:`rowbot_env.tasks.row_crop.row_crop_kernels.fill_info_columns`). The same
+        numbers as :meth:`step` followed by the core's ``info_columns``, without the
+        batch's masks and about 20 NumPy calls."""
+        if vector._needs_reset:
+            raise RuntimeError("call reset() before step()")
+        core = vector.core
+        command = self._command
+        command[0, 0], command[1, 0] = check_scalar_action(action)
+        persistent = self._step_persistent(core, vector._rngs)
+        old_steps = core.steps
+        step = int(old_steps[0]) + 1
+        steps = old_steps + 1
+        rows = core.reference_table.table
+        row_of = steps
+        if step >= len(rows):  # the table grows (or the robot is past it)
+            rows, row_of = core.reference_rows(steps)
+        outputs = (np.empty((STEP_ROWS, 1)), np.empty((2, 1)),
+                   np.empty((1, core.layout.size), dtype=np.float32), np.empty((6, 1)),
+                   np.empty(1), np.empty(1))
+        obs = np.empty((1, self.obs_size), dtype=np.float32)
+        reward = np.empty(1)
+        ends = np.empty((3, 1), dtype=np.bool_)  # terminated, truncated, is_success
+        task_info = np.empty(self.task_info.shape)
+        columns = np.empty((INFO_ROWS, 1))
+        _compiled_step()(core._state_block, core.heading, command, core._moving_all,
+                         old_steps, steps, row_of, rows, vector._episode_steps, *outputs,
+                         obs, reward, ends[0], ends[1], ends[2], task_info, persistent,
+                         columns)
+        core.store(outputs, steps)
+        self.obs, self.task_info, self.success = obs, task_info, ends[2]
+        vector._record_paths(None)
+        info = info_dict(step * core.dt, float(outputs[4][0]),
+                         columns[:, 0] if core.report_plant else columns[:13, 0],
+                         bool(outputs[0][7, 0] > 0.0))
+        info.update(zip(INFO_KEYS, task_info[:, 0].tolist()))
+        info["is_success"] = bool(ends[2, 0])
+        return obs[0], float(reward[0]), bool(ends[0, 0]), bool(ends[1, 0]), info
+
+    def _step_persistent(self, core: Any, rngs: Sequence[np.random.Generator | None]) -> Any:
+        """The compiled step's arguments after its per-step ones (arrays updated in place:
+        the robots' task state, the core's plant; and constants) as one
+        :class:`rowbot_env.tasks.row_crop.row_crop_kernels.StepPersistent`, built on first
+        use and again when the weeds' arrays were widened (or after unpickling)."""
+        persistent = self._persistent
+        if persistent is None or self._persistent_weeds is not self.nozzles.xy:
+            from rowbot_env.tasks.row_crop.row_crop_kernels import StepPersistent
+
+            persistent = self._persistent = StepPersistent(
+                *self._persistent_arguments(core, rngs))
+            self._persistent_weeds = self.nozzles.xy
+        return persistent
+
     def _persistent_arguments(self, core: Any, rngs: Sequence[np.random.Generator | None]
                               ) -> tuple[Any, ...]:
-        """The arguments of the compiled step after its per-step ones: arrays updated in
-        place (the robots' task state, the core's plant) and constants. Rebuilt after a
-        reset (the weeds' arrays may have grown) and after unpickling."""
+        """The arguments of the compiled step after its per-step ones
+        (:data:`rowbot_env.tasks.row_crop.row_crop_kernels.PERSISTENT_ARGUMENTS`, in
+        that order): arrays updated in place (the robots' task state, the core's plant)
+        and constants."""
         plant, nozzles, damage = core.plant, self.nozzles, self.damage
         limit, neg_error_scale, effort_u, effort_w, worst, safe, body = core.step_parameters
         return (self.generators(rngs), self.noise, self.base_theta, self.base_delta,
@@ -507,6 +568,19 @@ class RowCropState:
         info = dict(zip(INFO_KEYS, self.task_info))
         info["is_success"] = self.success
         return info
+
+
+_STEP: list[Any] = []  # the compiled step, once imported (Numba is imported on first use)
+
+
+def _compiled_step() -> Any:
+    """:func:`rowbot_env.tasks.row_crop.row_crop_kernels.step_packed` (imported on first
+    use: ``import rowbot_env`` stays free of Numba)."""
+    if not _STEP:
+        from rowbot_env.tasks.row_crop.row_crop_kernels import step_packed
+
+        _STEP.append(step_packed)
+    return _STEP[0]
 
 
 def _no_weeds() -> Any:

@@ -15,13 +15,13 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
 from rowbot_env.simulation.config import DYNAMICS_PRESETS, figure_eight_config, resolve_config
-from rowbot_env.simulation.core import SAFE_STATE, check_scalar_action, info_dict
+from rowbot_env.simulation.core import SAFE_STATE
 from rowbot_env.envs.tracking_env import TaskAttributes, check_render_mode, check_reset_options
 from rowbot_env.envs.vector_env import TrackingVectorEnv
 from rowbot_env.simulation.observation import Field, ObservationLayout
 from rowbot_env.rendering.frames import draw_field_scene
 from rowbot_env.tasks.row_crop.route import DriveLimits
-from rowbot_env.tasks.row_crop.realities import INFO_KEYS, RowCropState, build_spec, rowcrop_config
+from rowbot_env.tasks.row_crop.realities import RowCropState, build_spec, rowcrop_config
 from rowbot_env.validation import float_vector
 
 ROWCROP_FIELDS = (
@@ -311,22 +311,7 @@ class RowCropEnv(TaskAttributes, gym.Env[np.ndarray, np.ndarray]):
         return obs[0], _first(info)
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        vector = self._vector
-        if vector._needs_reset:
-            raise RuntimeError("call reset() before step()")
-        # checked as the figure eight does (shape (2,)), not as the inner (1, 2) batch;
-        # the one robot's step and info built directly (no batched masks to take apart)
-        command = self._command
-        command[0, 0], command[1, 0] = check_scalar_action(action)
-        task = vector.rowcrop
-        obs, reward, terminated, truncated = task.step(vector.core, command, None,
-                                                       vector._episode_steps, vector._rngs)
-        vector._record_paths(None)
-        time, error, columns, diverged = vector.core.info_columns()
-        info = info_dict(float(time[0]), float(error[0]), columns[:, 0], bool(diverged[0]))
-        info.update(zip(INFO_KEYS, task.task_info[:, 0].tolist()))
-        info["is_success"] = bool(task.success[0])
-        return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), info
+        return self._vector.rowcrop.step_one(self._vector, action)
 
     def render(self) -> np.ndarray | None:
         frames = self._vector.render()

@@ -22,11 +22,14 @@ the one place of registration, which this module imports.
 
 from __future__ import annotations
 
+import inspect
 import math
 from typing import Any
 
 import numba
 import numpy as np
+from numba.core import types
+from numba.experimental import structref
 from numba.extending import register_jitable
 
 # Importing the compiled batch loops registers the core's scalar formulas (rk4,
@@ -478,6 +481,84 @@ def step_task(state, heading, command, moving, old_steps, new_steps, row_of, tab
             out_truncated[i] = False
             out_success[i] = False
         fill_task_info(i, total, counts, events, info_rows, task_info)
+
+
+# ------------------------------------------------------------ packed arguments
+STEP_ARGUMENTS = tuple(inspect.signature(step_task.py_func).parameters)
+"""The parameters of :func:`step_task`, in order."""
+PER_STEP_ARGUMENTS = STEP_ARGUMENTS[:STEP_ARGUMENTS.index("task_info") + 1]
+"""Those that change at every step: the step's inputs and its fresh outputs."""
+PERSISTENT_ARGUMENTS = STEP_ARGUMENTS[len(PER_STEP_ARGUMENTS):]
+"""The others (the robots' persistent state, the task's constants): the fields of one
+:class:`StepPersistent`, passed as one argument of :func:`step_packed`."""
+
+
+@structref.register
+class StepPersistentType(types.StructRef):
+    """The Numba type of :class:`StepPersistent` (one per set of field types)."""
+
+    def preprocess_fields(self, fields: Any) -> tuple[tuple[str, Any], ...]:
+        return tuple((name, types.unliteral(typ)) for name, typ in fields)
+
+
+class StepPersistent(structref.StructRefProxy):
+    """The arguments :data:`PERSISTENT_ARGUMENTS` of :func:`step_task` held by one
+    object, built by ``StepPersistent(*values)`` in that order. Why: a call of a
+    compiled function from Python pays for every argument it is given (its type is read
+    and it is unboxed); the 40 persistent ones, the typed list of generators among them,
+    cost about 10 us of a one-robot step, as much as CartPole's whole step. This object
+    is one argument; the arrays in it are the callers' (shared, not copied), so it
+    stays valid until one of them is replaced (e.g. the weeds' arrays widened). Building
+    it costs about a millisecond: build it once and keep it."""
+
+
+structref.define_proxy(StepPersistent, StepPersistentType, list(PERSISTENT_ARGUMENTS))
+
+
+@register_jitable(inline="always")
+def fill_info_columns(out_state: np.ndarray, reference: np.ndarray, out_command: np.ndarray,
+                      plant: np.ndarray, info_columns: np.ndarray) -> None:  # pragma: no cover
+    """The core's info numbers of every robot after a step into ``info_columns`` ``(26,
+    N)``: state (5), reference (6), command (2), plant (13)
+    (:meth:`rowbot_env.simulation.core.BatchCore.info_columns`'s rows)."""
+    for i in range(info_columns.shape[1]):
+        for k in range(5):
+            info_columns[k, i] = out_state[k, i]
+        for k in range(6):
+            info_columns[5 + k, i] = reference[k, i]
+        for k in range(2):
+            info_columns[11 + k, i] = out_command[k, i]
+        for k in range(13):
+            info_columns[13 + k, i] = plant[k, i]
+
+
+_PACKED_SOURCE = """
+def step_packed({per_step}, persistent, info_columns):
+    step_task({per_step}, {persistent})
+    if info_columns.shape[0] != 0:
+        fill_info_columns(out_state, reference, out_command, persistent.columns,
+                          info_columns)
+"""
+
+
+def _packed_step() -> Any:
+    """:func:`step_packed`, written from :func:`step_task`'s parameters (so an argument
+    added to it is carried without a second list of names)."""
+    source = _PACKED_SOURCE.format(
+        per_step=", ".join(PER_STEP_ARGUMENTS),
+        persistent=", ".join(f"persistent.{name}" for name in PERSISTENT_ARGUMENTS))
+    namespace = {"step_task": step_task, "fill_info_columns": fill_info_columns}
+    exec(compile(source, f"<step_packed of {__name__}>", "exec"), namespace)
+    function = namespace["step_packed"]
+    function.__doc__ = (
+        ":func:`step_task` with its per-step arguments (:data:`PER_STEP_ARGUMENTS`) and "
+        "the others in one :class:`StepPersistent` (the numbers of a direct call); then, "
+        "if ``info_columns`` has rows (``(26, N)``; ``(0, N)``: none), the core's info "
+        "numbers of every robot (:func:`fill_info_columns`).")
+    return numba.njit(cache=False)(function)
+
+
+step_packed = _packed_step()
 
 
 # ----------------------------------------------------------------------- weeds
