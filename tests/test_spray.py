@@ -202,3 +202,25 @@ def test_the_windowed_sweep_equals_testing_every_weed(seed):
         np.testing.assert_array_equal(array.treated[0][valid], treated)
         pose = new
     assert passed.sum() > 5  # the drive did cross weeds
+
+
+@pytest.mark.parametrize("count", [0, 1, 2, 50, 96, 97, 400])
+def test_the_weeds_sort_is_numpys_stable_argsort(count):
+    # stable_order (insertion up to INSERTION_SORT_MAX, mergesort above) gives the
+    # permutation of np.argsort(kind="mergesort"), ties (repeated values) in draw order
+    import numba
+
+    from rowbot_env.tasks.row_crop.row_crop_kernels import stable_order
+
+    @numba.njit
+    def order_of(values, start, count):
+        keys = np.empty(max(count, 1))
+        order = np.empty(max(count, 1), dtype=np.int64)
+        stable_order(values, start, count, keys, order)
+        return order[:count]
+
+    rng = np.random.default_rng(count)
+    for values in (rng.uniform(0.0, 10.0, count + 3),
+                   rng.integers(0, 4, count + 3).astype(np.float64)):  # many ties
+        expected = np.argsort(values[3:], kind="mergesort")
+        assert np.array_equal(order_of(values, 3, count), expected)

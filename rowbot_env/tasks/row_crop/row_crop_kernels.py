@@ -562,6 +562,33 @@ step_packed = _packed_step()
 
 
 # ----------------------------------------------------------------------- weeds
+INSERTION_SORT_MAX = 96
+"""Rows of at most this many weeds are sorted by insertion (:func:`stable_order`)."""
+
+
+@register_jitable
+def stable_order(values: np.ndarray, start: int, count: int, keys: np.ndarray,
+                 order: np.ndarray) -> None:  # pragma: no cover (compiled)
+    """The stable ascending order of ``values[start:start + count]`` into
+    ``order[:count]`` (indices from 0; equal values keep their order): the permutation
+    of ``np.argsort(..., kind="mergesort")``, as every stable sort gives the same one.
+    Up to :data:`INSERTION_SORT_MAX` values by insertion into ``keys`` (no allocation;
+    a row of the default field's 50 weeds sorts in about a third of the mergesort's
+    time, which was two thirds of a reset), more by the mergesort."""
+    if count > INSERTION_SORT_MAX:
+        order[:count] = np.argsort(values[start:start + count], kind="mergesort")
+        return
+    for q in range(count):
+        key = values[start + q]
+        j = q - 1
+        while j >= 0 and keys[j] > key:
+            keys[j + 1] = keys[j]
+            order[j + 1] = order[j]
+            j -= 1
+        keys[j + 1] = key
+        order[j + 1] = q
+
+
 @numba.njit(cache=False)
 def draw_weed_counts(rngs: Any, index: np.ndarray, mean: float,
                      counts: np.ndarray) -> None:  # pragma: no cover (compiled)
@@ -593,6 +620,12 @@ def reset_robots(rngs, index, counts, starts, columns, length, half_band, geo, o
     plant's; the crop-damage state at the start (:func:`damage_step` without counting).
     The padded weed arrays must hold the robots' weeds."""
     n_rows = counts.shape[1]
+    most = 0
+    for j in range(index.shape[0]):
+        for r in range(n_rows):
+            most = max(most, counts[j, r])
+    keys = np.empty(most)  # the sort's buffers (stable_order)
+    order = np.empty(most, dtype=np.int64)
     for j in range(index.shape[0]):
         i = index[j]
         rng = rngs[i]
@@ -616,7 +649,7 @@ def reset_robots(rngs, index, counts, starts, columns, length, half_band, geo, o
         first = 0
         for r in range(n_rows):
             c = counts[j, r]
-            order = np.argsort(along[first:first + c], kind="mergesort")
+            stable_order(along, first, c, keys, order)
             largest = 0.0
             for q in range(c):
                 src = first + order[q]
