@@ -287,7 +287,11 @@ INFO_KEYS = ("weeds_total", "weeds_passed", "weeds_treated", "weeds_missed",
 class RowCropState:
     """The task's state of N robots; see the module docstring. Its work runs compiled
     (:mod:`rowbot_env.tasks.row_crop.row_crop_kernels`): a step of every robot is one
-    call (:meth:`step`), the start of some robots' episodes two (:meth:`reset`).
+    call (:meth:`step`; the single environment's step and info, :meth:`step_one`), the
+    start of some robots' episodes two (:meth:`reset`). The compiled step's persistent
+    arguments (this state's arrays, the core's plant, the constants) go to it as one
+    object (:class:`rowbot_env.tasks.row_crop.row_crop_kernels.StepPersistent`), built
+    once and again only when the weeds' arrays are widened.
 
     The random numbers come from the robots' own generators, read by the compiled calls
     from a ``numba.typed.List`` (:meth:`generators`; putting a generator into it costs
@@ -459,7 +463,8 @@ class RowCropState:
              episode_steps: int, rngs: Sequence[np.random.Generator | None]
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Every robot's period in one compiled call
-        (:func:`rowbot_env.tasks.row_crop.row_crop_kernels.step_task`) on the core
+        (:func:`rowbot_env.tasks.row_crop.row_crop_kernels.step_task`, through
+        :func:`rowbot_env.tasks.row_crop.row_crop_kernels.step_packed`) on the core
         (:class:`rowbot_env.simulation.core.BatchCore`) under ``command`` ``(2, N)``;
         the robots of ``reset = (index, starts)`` start an episode instead (their task
         state already reset by :meth:`reset`). Returns ``(obs, reward, terminated,
@@ -475,8 +480,8 @@ class RowCropState:
         ends = np.empty((3, n), dtype=np.bool_)  # terminated, truncated, is_success
         task_info = np.empty(self.task_info.shape)
         _compiled_step()(state, core.heading, block, moving, core.steps, steps, row_of, rows,
-                         episode_steps, *outputs, obs, reward, ends[0], ends[1], ends[2],
-                         task_info, persistent, self._no_info)
+                         episode_steps, *outputs, obs, reward, ends, task_info, persistent,
+                         self._no_info)
         core.store(outputs, steps)
         self.obs, self.task_info, self.success = obs, task_info, ends[2]
         return obs, reward, ends[0], ends[1]
@@ -501,7 +506,7 @@ class RowCropState:
         persistent = self._step_persistent(core, vector._rngs)
         old_steps = core.steps
         step = int(old_steps[0]) + 1
-        steps = old_steps + 1
+        steps = np.array((step,))  # int64, as old_steps + 1
         rows = core.reference_table.table
         row_of = steps
         if step >= len(rows):  # the table grows (or the robot is past it)
@@ -516,17 +521,18 @@ class RowCropState:
         columns = np.empty((INFO_ROWS, 1))
         _compiled_step()(core._state_block, core.heading, command, core._moving_all,
                          old_steps, steps, row_of, rows, vector._episode_steps, *outputs,
-                         obs, reward, ends[0], ends[1], ends[2], task_info, persistent,
-                         columns)
+                         obs, reward, ends, task_info, persistent, columns)
         core.store(outputs, steps)
         self.obs, self.task_info, self.success = obs, task_info, ends[2]
         vector._record_paths(None)
         info = info_dict(step * core.dt, float(outputs[4][0]),
                          columns[:, 0] if core.report_plant else columns[:13, 0],
                          bool(outputs[0][7, 0] > 0.0))
-        info.update(zip(INFO_KEYS, task_info[:, 0].tolist()))
-        info["is_success"] = bool(ends[2, 0])
-        return obs[0], float(reward[0]), bool(ends[0, 0]), bool(ends[1, 0]), info
+        (info["weeds_total"], info["weeds_passed"], info["weeds_treated"],
+         info["weeds_missed"], info["crop_damage"], info["row"], info["lateral_error"],
+         info["spraying"], info["mass_kg"]) = task_info[:, 0].tolist()  # INFO_KEYS
+        terminated, truncated, info["is_success"] = ends[:, 0].tolist()
+        return obs[0], float(reward[0]), terminated, truncated, info
 
     def _step_persistent(self, core: Any, rngs: Sequence[np.random.Generator | None]) -> Any:
         """The compiled step's arguments after its per-step ones (arrays updated in place:

@@ -532,8 +532,11 @@ def fill_info_columns(out_state: np.ndarray, reference: np.ndarray, out_command:
             info_columns[13 + k, i] = plant[k, i]
 
 
+ENDS = ("out_terminated", "out_truncated", "out_success")
+"""The per-step outputs :func:`step_packed` takes as the rows of one ``ends`` ``(3, N)``."""
 _PACKED_SOURCE = """
-def step_packed({per_step}, persistent, info_columns):
+def step_packed({parameters}, persistent, info_columns):
+    out_terminated, out_truncated, out_success = ends[0], ends[1], ends[2]
     step_task({per_step}, {persistent})
     if info_columns.shape[0] != 0:
         fill_info_columns(out_state, reference, out_command, persistent.columns,
@@ -544,15 +547,18 @@ def step_packed({per_step}, persistent, info_columns):
 def _packed_step() -> Any:
     """:func:`step_packed`, written from :func:`step_task`'s parameters (so an argument
     added to it is carried without a second list of names)."""
+    parameters = [name for name in PER_STEP_ARGUMENTS if name not in ENDS[1:]]
+    parameters[parameters.index(ENDS[0])] = "ends"
     source = _PACKED_SOURCE.format(
-        per_step=", ".join(PER_STEP_ARGUMENTS),
+        parameters=", ".join(parameters), per_step=", ".join(PER_STEP_ARGUMENTS),
         persistent=", ".join(f"persistent.{name}" for name in PERSISTENT_ARGUMENTS))
     namespace = {"step_task": step_task, "fill_info_columns": fill_info_columns}
     exec(compile(source, f"<step_packed of {__name__}>", "exec"), namespace)
     function = namespace["step_packed"]
     function.__doc__ = (
-        ":func:`step_task` with its per-step arguments (:data:`PER_STEP_ARGUMENTS`) and "
-        "the others in one :class:`StepPersistent` (the numbers of a direct call); then, "
+        ":func:`step_task` with its per-step arguments (:data:`PER_STEP_ARGUMENTS`, the "
+        "three of :data:`ENDS` as the rows of one ``ends``) and the others in one "
+        ":class:`StepPersistent` (the numbers of a direct call); then, "
         "if ``info_columns`` has rows (``(26, N)``; ``(0, N)``: none), the core's info "
         "numbers of every robot (:func:`fill_info_columns`).")
     return numba.njit(cache=False)(function)
