@@ -22,11 +22,14 @@ the one place of registration, which this module imports.
 
 from __future__ import annotations
 
+import inspect
 import math
 from typing import Any
 
 import numba
 import numpy as np
+from numba.core import types
+from numba.experimental import structref
 from numba.extending import register_jitable
 
 # Importing the compiled batch loops registers the core's scalar formulas (rk4,
@@ -480,7 +483,118 @@ def step_task(state, heading, command, moving, old_steps, new_steps, row_of, tab
         fill_task_info(i, total, counts, events, info_rows, task_info)
 
 
+# ------------------------------------------------------------ packed arguments
+STEP_ARGUMENTS = tuple(inspect.signature(step_task.py_func).parameters)
+"""The parameters of :func:`step_task`, in order."""
+PER_STEP_ARGUMENTS = STEP_ARGUMENTS[:STEP_ARGUMENTS.index("task_info") + 1]
+"""Those that change at every step: the step's inputs and its fresh outputs."""
+PERSISTENT_ARGUMENTS = STEP_ARGUMENTS[len(PER_STEP_ARGUMENTS):]
+"""The others (the robots' persistent state, the task's constants): the fields of one
+:class:`StepPersistent`, passed as one argument of :func:`step_packed`."""
+
+
+@structref.register
+class StepPersistentType(types.StructRef):
+    """The Numba type of :class:`StepPersistent` (one per set of field types)."""
+
+    def preprocess_fields(self, fields: Any) -> tuple[tuple[str, Any], ...]:
+        return tuple((name, types.unliteral(typ)) for name, typ in fields)
+
+
+class StepPersistent(structref.StructRefProxy):
+    """The arguments :data:`PERSISTENT_ARGUMENTS` of :func:`step_task` held by one
+    object, built by ``StepPersistent(*values)`` in that order. Why: a call of a
+    compiled function from Python pays for every argument it is given (its type is read
+    and it is unboxed); the 40 persistent ones, the typed list of generators among them,
+    cost about 10 us of a one-robot step, as much as CartPole's whole step. This object
+    is one argument; the arrays in it are the callers' (shared, not copied), so it
+    stays valid until one of them is replaced (e.g. the weeds' arrays widened). Building
+    it costs about a millisecond: build it once and keep it."""
+
+
+structref.define_proxy(StepPersistent, StepPersistentType, list(PERSISTENT_ARGUMENTS))
+
+
+@register_jitable(inline="always")
+def fill_info_columns(out_state: np.ndarray, reference: np.ndarray, out_command: np.ndarray,
+                      plant: np.ndarray, info_columns: np.ndarray) -> None:  # pragma: no cover
+    """The core's info numbers of every robot after a step into ``info_columns`` ``(26,
+    N)``: state (5), reference (6), command (2), plant (13)
+    (:meth:`rowbot_env.simulation.core.BatchCore.info_columns`'s rows)."""
+    for i in range(info_columns.shape[1]):
+        for k in range(5):
+            info_columns[k, i] = out_state[k, i]
+        for k in range(6):
+            info_columns[5 + k, i] = reference[k, i]
+        for k in range(2):
+            info_columns[11 + k, i] = out_command[k, i]
+        for k in range(13):
+            info_columns[13 + k, i] = plant[k, i]
+
+
+ENDS = ("out_terminated", "out_truncated", "out_success")
+"""The per-step outputs :func:`step_packed` takes as the rows of one ``ends`` ``(3, N)``."""
+_PACKED_SOURCE = """
+def step_packed({parameters}, persistent, info_columns):
+    out_terminated, out_truncated, out_success = ends[0], ends[1], ends[2]
+    step_task({per_step}, {persistent})
+    if info_columns.shape[0] != 0:
+        fill_info_columns(out_state, reference, out_command, persistent.columns,
+                          info_columns)
+"""
+
+
+def _packed_step() -> Any:
+    """:func:`step_packed`, written from :func:`step_task`'s parameters (so an argument
+    added to it is carried without a second list of names)."""
+    parameters = [name for name in PER_STEP_ARGUMENTS if name not in ENDS[1:]]
+    parameters[parameters.index(ENDS[0])] = "ends"
+    source = _PACKED_SOURCE.format(
+        parameters=", ".join(parameters), per_step=", ".join(PER_STEP_ARGUMENTS),
+        persistent=", ".join(f"persistent.{name}" for name in PERSISTENT_ARGUMENTS))
+    namespace = {"step_task": step_task, "fill_info_columns": fill_info_columns}
+    exec(compile(source, f"<step_packed of {__name__}>", "exec"), namespace)
+    function = namespace["step_packed"]
+    function.__doc__ = (
+        ":func:`step_task` with its per-step arguments (:data:`PER_STEP_ARGUMENTS`, the "
+        "three of :data:`ENDS` as the rows of one ``ends``) and the others in one "
+        ":class:`StepPersistent` (the numbers of a direct call); then, "
+        "if ``info_columns`` has rows (``(26, N)``; ``(0, N)``: none), the core's info "
+        "numbers of every robot (:func:`fill_info_columns`).")
+    return numba.njit(cache=False)(function)
+
+
+step_packed = _packed_step()
+
+
 # ----------------------------------------------------------------------- weeds
+INSERTION_SORT_MAX = 96
+"""Rows of at most this many weeds are sorted by insertion (:func:`stable_order`)."""
+
+
+@register_jitable
+def stable_order(values: np.ndarray, start: int, count: int, keys: np.ndarray,
+                 order: np.ndarray) -> None:  # pragma: no cover (compiled)
+    """The stable ascending order of ``values[start:start + count]`` into
+    ``order[:count]`` (indices from 0; equal values keep their order): the permutation
+    of ``np.argsort(..., kind="mergesort")``, as every stable sort gives the same one.
+    Up to :data:`INSERTION_SORT_MAX` values by insertion into ``keys`` (no allocation;
+    a row of the default field's 50 weeds sorts in about a third of the mergesort's
+    time, which was two thirds of a reset), more by the mergesort."""
+    if count > INSERTION_SORT_MAX:
+        order[:count] = np.argsort(values[start:start + count], kind="mergesort")
+        return
+    for q in range(count):
+        key = values[start + q]
+        j = q - 1
+        while j >= 0 and keys[j] > key:
+            keys[j + 1] = keys[j]
+            order[j + 1] = order[j]
+            j -= 1
+        keys[j + 1] = key
+        order[j + 1] = q
+
+
 @numba.njit(cache=False)
 def draw_weed_counts(rngs: Any, index: np.ndarray, mean: float,
                      counts: np.ndarray) -> None:  # pragma: no cover (compiled)
@@ -512,6 +626,12 @@ def reset_robots(rngs, index, counts, starts, columns, length, half_band, geo, o
     plant's; the crop-damage state at the start (:func:`damage_step` without counting).
     The padded weed arrays must hold the robots' weeds."""
     n_rows = counts.shape[1]
+    most = 0
+    for j in range(index.shape[0]):
+        for r in range(n_rows):
+            most = max(most, counts[j, r])
+    keys = np.empty(most)  # the sort's buffers (stable_order)
+    order = np.empty(most, dtype=np.int64)
     for j in range(index.shape[0]):
         i = index[j]
         rng = rngs[i]
@@ -535,7 +655,7 @@ def reset_robots(rngs, index, counts, starts, columns, length, half_band, geo, o
         first = 0
         for r in range(n_rows):
             c = counts[j, r]
-            order = np.argsort(along[first:first + c], kind="mergesort")
+            stable_order(along, first, c, keys, order)
             largest = 0.0
             for q in range(c):
                 src = first + order[q]

@@ -21,7 +21,7 @@ from rowbot_env.simulation.config import (
     figure_eight_config,
     resolve_config,
 )
-from rowbot_env.simulation.core import SAFE_STATE, TrackingCore, check_scalar_action, info_dict
+from rowbot_env.simulation.core import SAFE_STATE, TrackingCore, info_dict
 from rowbot_env.simulation.observation import Field, ObservationLayout
 from rowbot_env.tasks.row_crop.realities import (
     INFO_KEYS,
@@ -93,7 +93,6 @@ class RowCropTask(TrackingTask):
                                     task.max_error, self.layout.size)
         self.core.report_plant = True  # theta changes within the episode (the tank)
         self._nominal_plant = task.model.plant(1, task.dt).columns
-        self._command = np.zeros((2, 1))  # the single env's command, written in place
 
     # ---------------------------------------------------------------- configuration
     def resolve(self, config: dict[str, Any]) -> TaskConfig:
@@ -232,14 +231,10 @@ class RowCropTask(TrackingTask):
 
     def step_one(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """The single environment's step: the compiled step of the one robot
-        (:meth:`rowbot_env.tasks.row_crop.realities.RowCropState.step`)."""
+        (:meth:`rowbot_env.tasks.row_crop.realities.RowCropState.step_one`)."""
         # checked as the figure eight does (shape (2,)), not as a (1, 2) batch; the one
         # robot's step and info built directly (no batched masks to take apart)
-        command = self._command
-        command[0, 0], command[1, 0] = check_scalar_action(action)
-        obs, reward, terminated, truncated = self.rowcrop.step(
-            self.core, command, None, self.task.episode_steps, self.rngs)
-        return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), self.info_one()
+        return self.rowcrop.step_one(self.core, action, self.task.episode_steps, self.rngs)
 
     # ------------------------------------------------------------------ rendering
     def frame(self, i: int, path: Any) -> np.ndarray:
