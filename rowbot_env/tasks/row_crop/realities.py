@@ -29,6 +29,13 @@ configured plant, and theta1, theta2, theta3, theta5 fall with the mass as eq. 2
 (theta4, theta6 do not depend on the mass). With the defaults (30 kg of 150 kg used),
 theta1 falls from 1.0 to 0.84 and theta3, theta5 by 20 %.
 
+**A large payload.** ``tank_kg`` may be any fraction of ``mass_full_kg`` below 1 (a
+sprayer tank or seed hopper of 120 kg on a 150 kg robot: theta1 falls to 0.36, theta3
+and theta5 to a fifth), and ``payload_change="fills"`` gathers it instead (a harvest or
+weed bin: the robot starts at ``mass_full_kg - tank_kg`` and ends at ``mass_full_kg``,
+where it is the configured plant). The mass changes linearly in the route's time either
+way (:func:`payload_line`).
+
 **Slip and caster forces (eq. 1, eq. 3).** delta_u, delta_omega follow a slow random
 drift (Ornstein-Uhlenbeck, standard deviation ``drift_u_std``, ``drift_omega_std``,
 time constant ``drift_time_s``) plus occasional bumps (Poisson, rate ``bump_rate_hz``,
@@ -60,7 +67,7 @@ from rowbot_env.tasks.row_crop.field import CropField
 from rowbot_env.simulation.model import theta_from_physical
 from rowbot_env.tasks.row_crop.route import RowRoute
 from rowbot_env.tasks.row_crop.spray import CropDamage, NozzleArray
-from rowbot_env.validation import positive_float
+from rowbot_env.validation import choice, positive_float
 
 MASS_FULL_KG = 150.0
 """[kg] the robot with a full tank (project choice for a ~1.1 m x 1.0 m field robot)."""
@@ -108,6 +115,17 @@ def _scale_line(mass_full_kg: float) -> tuple[np.ndarray, np.ndarray]:
     return empty / full, (full - empty) / mass_full_kg / full
 
 
+def payload_line(mass_full_kg: float, tank_kg: float, payload_change: str
+                 ) -> tuple[float, float]:
+    """``(mass at the route's start [kg], its drop over the route [kg])``: the mass at
+    route fraction f is ``start - drop * f`` (:func:`rowbot_env.tasks.row_crop.row_crop_kernels.step_task`).
+    ``"empties"``: from ``mass_full_kg`` down by ``tank_kg``; ``"fills"``: from
+    ``mass_full_kg - tank_kg`` up to ``mass_full_kg`` (a negative drop)."""
+    if payload_change == "fills":
+        return mass_full_kg - tank_kg, -tank_kg
+    return mass_full_kg, tank_kg
+
+
 def rowcrop_config() -> dict[str, Any]:
     """The row-crop task's own keywords (beside the tracking keywords) and defaults."""
     return {
@@ -130,6 +148,9 @@ def rowcrop_config() -> dict[str, Any]:
         # --- realities ---
         "mass_full_kg": MASS_FULL_KG,  # [kg]
         "tank_kg": 30.0,  # [kg] used over the route (0: no tank drift)
+        # "empties" (a sprayer tank, a seed hopper: mass_full_kg -> mass_full_kg - tank_kg)
+        # or "fills" (a harvest or weed bin: mass_full_kg - tank_kg -> mass_full_kg)
+        "payload_change": "empties",
         "drift_u_std": 0.02,  # [m/s^2] slow drift of delta_u (caster drag)
         "drift_omega_std": 0.05,  # [rad/s^2] slow drift of delta_omega
         "drift_time_s": 5.0,  # [s] correlation time of the drifts
@@ -166,6 +187,9 @@ RANGES = {
 MIN_WORKING_SPEED = 0.01
 """[m/s] slowest working speed (issue 19: 5e-324 m/s gave an infinite route, 1e-300 m/s
 took minutes; 0.05 m/s, the slowest real one, works)."""
+PAYLOAD_CHANGES = ("empties", "fills")
+"""Values of ``payload_change``: the payload of ``tank_kg`` is used up over the route
+(the robot starts at ``mass_full_kg``) or gathered (it ends at ``mass_full_kg``)."""
 MIN_TANK_KG = 1e-3
 """[kg] smallest tank but none (``tank_kg = 0``): issue 19, a tank of 1e-300 kg ran as if
 there were none; a gram already changes the robot's mass by less than 1e-5."""
@@ -193,7 +217,7 @@ def build_spec(cfg: dict[str, Any], limits: Any) -> RowCropSpec:
     values: dict[str, Any] = {}
     defaults = rowcrop_config()
     for key in defaults:
-        if key in ("field", "field_seed", "turn", "wheel_row_clearance"):
+        if key in ("field", "field_seed", "turn", "wheel_row_clearance", "payload_change"):
             continue
         values[key] = positive_float(key, cfg[key], allow_zero=key in REALITY_KEYS or key in (
             "reward_weed_weight", "reward_damage_weight", "bump_u_std", "bump_omega_std",
@@ -210,6 +234,7 @@ def build_spec(cfg: dict[str, Any], limits: Any) -> RowCropSpec:
     if values["tank_kg"] >= values["mass_full_kg"]:
         raise ValueError(f"tank_kg must be below mass_full_kg = {values['mass_full_kg']} kg, "
                          f"got {values['tank_kg']!r}")
+    payload_change = choice("payload_change", cfg["payload_change"], PAYLOAD_CHANGES)
     field = cfg["field"]
     seed = cfg["field_seed"]
     if seed is not None:
@@ -245,7 +270,8 @@ def build_spec(cfg: dict[str, Any], limits: Any) -> RowCropSpec:
         clearance = positive_float("wheel_row_clearance", clearance, allow_zero=True)
         check_wheel_rows(field, values["track_width"], values["crop_half_width"], clearance)
     return RowCropSpec(field, route, {**values, "field_seed": seed, "turn": cfg["turn"],
-                                      "wheel_row_clearance": clearance})
+                                      "wheel_row_clearance": clearance,
+                                      "payload_change": payload_change})
 
 
 def check_wheel_rows(field: CropField, track_width: float, crop_half_width: float,
@@ -345,8 +371,10 @@ class RowCropState:
         decay = math.exp(-dt / spec.drift_time_s)
         down = (-field.normal * spec.slope_slip_m_s_per_rad * spec.slope_rad
                 if spec.slope_rad else np.zeros(2))
+        start_kg, drop_kg = payload_line(spec.mass_full_kg, spec.tank_kg,
+                                         spec.payload_change)
         self._plant_params = np.array([
-            dt, self.duration_s, spec.mass_full_kg, spec.tank_kg, decay,
+            dt, self.duration_s, start_kg, drop_kg, decay,
             math.sqrt(1.0 - decay * decay), spec.drift_u_std, spec.drift_omega_std,
             spec.slip_std, 1.0 - math.exp(-spec.bump_rate_hz * dt), spec.bump_u_std,
             spec.bump_omega_std, 1.0 if spec.slope_rad else 0.0, down[0], down[1]])
@@ -354,7 +382,9 @@ class RowCropState:
         gnss_decay = math.exp(-dt / spec.gnss_time_s)
         self._gnss_std = np.array([spec.gnss_position_std, spec.gnss_position_std,
                                    spec.gnss_heading_std])
-        self._mass_params = np.array([spec.mass_full_kg, spec.tank_kg, self.duration_s])
+        self._mass_params = np.array([start_kg, drop_kg, self.duration_s])
+        self.start_scale = theta_scale(np.array([start_kg]), spec.mass_full_kg)[0][:, None]
+        """``(6, 1)``: theta at the route's start over the configured (full) theta."""
         constants = {
             "length": field.length, "half_width": self.nozzles.width / 2.0,
             "half_track": self.damage.track_width / 2.0,

@@ -108,6 +108,10 @@ class RowCropVectorEnv(TrackingVectorEnv):
         if not self.task.plants.enabled:  # the tank refilled: the configured plant again
             core.write_plant(np.repeat(self._nominal_plant, len(index), axis=1), index)
         self.rowcrop.reset(index, self._rngs, starts, core.plant.columns)
+        if self.field_spec.payload_change == "fills":  # the robot starts light (eq. 2)
+            block = core.plant.columns[:, index].copy()
+            block[:6] *= self.rowcrop.start_scale
+            core.write_plant(block, index)
 
     def _task_reset(self, index: np.ndarray) -> None:
         """After a reset of robots ``index`` outside a step (``reset()``, a ``SAME_STEP``
@@ -241,6 +245,12 @@ class RowCropEnv(TaskAttributes, gym.Env[np.ndarray, np.ndarray]):
     a wheel would drive within ``crop_half_width`` + 0.05 m of a row line, with h on a
     row's centre line, is refused with a message naming the track, the spacing and the
     valid tracks; the default field and track pass).
+
+    The levels' keywords (issue 17, docs/levels.md; each off by default, so the ids'
+    default episodes are unchanged): ``payload_change`` ("empties", the default: the
+    robot's mass falls from ``mass_full_kg`` by ``tank_kg`` over the route; "fills": it
+    rises by ``tank_kg`` to ``mass_full_kg``; ``tank_kg`` may be any fraction of
+    ``mass_full_kg`` below 1, theta following eq. 2).
 
     ## Version History
 

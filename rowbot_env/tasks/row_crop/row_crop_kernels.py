@@ -301,8 +301,9 @@ def observe(index: np.ndarray, state: np.ndarray, command: np.ndarray, diverged:
     (:func:`tracking_outputs` on the measured pose, the reference row ``table[steps[i]]``),
     then the lateral error from the row the measured h is in and whether it sprays; and
     ``info[:, i]``: row, lateral error and spraying of the true pose, and the mass [kg]
-    at the robot's time (``mass_params``: full mass, tank, route duration). A diverged
-    robot is measured at its state with NaN as 0, clipped to ``[-safe, safe]``.
+    at the robot's time (``mass_params``: mass at the route's start, its drop over the
+    route, route duration; :func:`rowbot_env.tasks.row_crop.realities.payload_line`). A
+    diverged robot is measured at its state with NaN as 0, clipped to ``[-safe, safe]``.
     ``body``: the observation's frame (``observation_frame="body"``, the -v1 ids;
     :func:`tracking_outputs`); the row-crop fields are the same in both frames."""
     width = obs.shape[1]
@@ -370,8 +371,8 @@ def step_task(state, heading, command, moving, old_steps, new_steps, row_of, tab
 
     1. for each ``moving`` robot, its step's random numbers from its own generator
        ``rngs[i]`` (:func:`draw_noise` into ``noise[i]``), its plant of the period into
-       its column of ``columns`` (``params``: dt, route duration, full mass, tank, drift
-       decay and spread, the 3 drift standard deviations, bump probability, bump u and
+       its column of ``columns`` (``params``: dt, route duration, start mass, its drop
+       over the route, drift decay and spread, the 3 drift standard deviations, bump probability, bump u and
        omega standard deviations, slope flag, downhill slip x, y; the tank's eq. 2
        scaling of theta is ``scale_intercept + scale_slope * mass``) and its
        coefficients (:func:`rowbot_env.simulation.dynamics.plant_coefficients`);
