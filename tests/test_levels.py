@@ -56,3 +56,56 @@ def test_payload_change_default_is_the_emptying_tank_and_bad_values_are_refused(
     with pytest.raises(ValueError, match=r"payload_change must be one of \['empties', "
                                          r"'fills'\], got 'drain'"):
         gym.make(ROW_CROP_V1_ID, payload_change="drain")
+
+
+# ------------------------------------------------------------ (2) speed profile
+PROFILE = {"working_speed": 0.8, "row_speed_profile": (0.75, 1.25, 1.25, 0.75)}
+"""0.6 m/s at each row end, 1.0 m/s (the command limit) over its middle third."""
+
+
+def test_a_speed_profile_reaches_the_command_limit_along_each_row_within_the_limits():
+    from rowbot_env.tasks.row_crop.field import CropField
+    from rowbot_env.tasks.row_crop.route import RowRoute
+
+    field = CropField.regular(n_rows=3, length=10.0)
+    route = RowRoute(field, **PROFILE)
+    t = np.linspace(0.0, route.duration_s, 40001)
+    drive = route.drive(t)
+    lim = route.limits
+    assert drive["u"].max() == pytest.approx(lim.speed, abs=1e-6)  # the command limit
+    assert np.abs(drive["u_dot"]).max() <= lim.margin * lim.accel + 1e-9
+    assert np.abs(drive["omega"]).max() <= lim.margin * lim.yaw_rate + 1e-9
+    x, y, *_ = route.evaluate(t)
+    inside = route.row_of(t) >= 0
+    # on each row's centre line, at 0.6 m/s at the row ends and 1.0 m/s in the middle
+    np.testing.assert_allclose(route.lateral_error(t, np.stack([x, y], -1))[inside], 0.0,
+                               atol=1e-9)
+    times = route.row_times
+    for r, (t0, t1) in enumerate(times):
+        s = route.progress(np.array([t0 + 1e-9, (t0 + t1) / 2, t1 - 1e-9]))[1]
+        np.testing.assert_allclose(s, [0.6, 1.0, 0.6], atol=1e-6, err_msg=f"row {r}")
+    plain = RowRoute(field, working_speed=0.6)  # the profile's row ends throughout
+    assert route.duration_s < plain.duration_s - 5.0  # the middle thirds at 1.0 m/s
+
+
+@pytest.mark.parametrize("profile, match", [
+    ((0.75, 1.3), r"reaches 1.04 m/s, above the command limit 1 m/s: factors must be in "
+                  r"\(0, 1.25\]"),
+    ((1.0,), r"needs at least 2 factors"),
+    ("fast", r"row_speed_profile must be None or a sequence"),
+    ((1.0, -0.5), r"row_speed_profile must be a finite number > 0"),
+    ((0.1, 1.25, 0.1, 1.25, 0.1, 1.25, 0.1),
+     r"from point 0 to 1 the speed goes from 0.08 to 1 m/s over 1.667 m of row, a peak "
+     r"acceleration of 0.4682 m/s\^2 above margin \* accel = 0.24"),
+])
+def test_bad_speed_profiles_are_refused_with_the_valid_range(profile, match):
+    with pytest.raises(ValueError, match=match):
+        gym.make(ROW_CROP_V1_ID, working_speed=0.8, row_speed_profile=profile)
+
+
+def test_the_env_drives_the_profile_and_keeps_the_default_route():
+    env = gym.make(ROW_CROP_V1_ID, field={"n_rows": 2, "length": 9.0}, **PROFILE)
+    assert max(env.unwrapped.route.drive(np.linspace(0, 40, 4001))["u"]) == pytest.approx(1.0)
+    assert env.unwrapped.config["row_speed_profile"] == PROFILE["row_speed_profile"]
+    default = gym.make(ROW_CROP_V1_ID).unwrapped.route
+    assert default.row_speeds == (0.5, 0.5)

@@ -134,6 +134,9 @@ def rowcrop_config() -> dict[str, Any]:
         # or a dict of CropField.regular keywords (n_rows, length, spacing, headland)
         "field_seed": None,  # int: the field drawn by CropField.generate from this seed
         "working_speed": 0.5,  # [m/s] along the rows
+        # None, or K >= 2 factors of working_speed at equally spaced points along each row
+        # (entry to exit), each times working_speed up to the command limit (RowRoute)
+        "row_speed_profile": None,
         "turn": "auto",  # headland turns: "auto" (U-turn, Omega if tighter), "u", "omega"
         # --- weeds and spraying ---
         "weed_density": 50.0,  # [weeds/m^2] in the weed band (published 30-100 /m^2)
@@ -217,7 +220,8 @@ def build_spec(cfg: dict[str, Any], limits: Any) -> RowCropSpec:
     values: dict[str, Any] = {}
     defaults = rowcrop_config()
     for key in defaults:
-        if key in ("field", "field_seed", "turn", "wheel_row_clearance", "payload_change"):
+        if key in ("field", "field_seed", "turn", "wheel_row_clearance", "payload_change",
+                   "row_speed_profile"):
             continue
         values[key] = positive_float(key, cfg[key], allow_zero=key in REALITY_KEYS or key in (
             "reward_weed_weight", "reward_damage_weight", "bump_u_std", "bump_omega_std",
@@ -255,7 +259,7 @@ def build_spec(cfg: dict[str, Any], limits: Any) -> RowCropSpec:
         raise ValueError(f"field must be None, a CropField or a dict of CropField.regular "
                          f"keywords, got {field!r}")
     route = RowRoute(field, working_speed=values["working_speed"], limits=limits,
-                     turn=cfg["turn"])
+                     turn=cfg["turn"], row_speed_profile=cfg["row_speed_profile"])
     if values["nozzle_width"] >= field.min_spacing:
         raise ValueError(f"nozzle_width (the nozzle array, {values['nozzle_width']!r} m) must "
                          f"be below the row spacing {field.min_spacing:.4g} m")
@@ -271,7 +275,8 @@ def build_spec(cfg: dict[str, Any], limits: Any) -> RowCropSpec:
         check_wheel_rows(field, values["track_width"], values["crop_half_width"], clearance)
     return RowCropSpec(field, route, {**values, "field_seed": seed, "turn": cfg["turn"],
                                       "wheel_row_clearance": clearance,
-                                      "payload_change": payload_change})
+                                      "payload_change": payload_change,
+                                      "row_speed_profile": cfg["row_speed_profile"]})
 
 
 def check_wheel_rows(field: CropField, track_width: float, crop_half_width: float,

@@ -43,6 +43,8 @@ Speed: rows at ``working_speed``; each turn at a lower constant speed so that
 limits; speed changes happen on straights in the headland (before and after each turn,
 from rest at the start, to rest at the end), with ``|u_dot| <= margin u_dot_max``. The
 route starts and ends at rest in the headland and holds its last point afterwards.
+With ``row_speed_profile`` (issue 17 part 2) each row is K - 1 straight pieces whose
+speeds follow the profile by the same cosine ramps, up to the command limit itself.
 """
 
 from __future__ import annotations
@@ -50,6 +52,7 @@ from __future__ import annotations
 import math
 from bisect import bisect_right
 from dataclasses import dataclass
+from collections.abc import Sequence
 from typing import cast
 
 import numpy as np
@@ -137,6 +140,14 @@ class RowRoute(Trajectory):
         max_turn_radius: cap [m] of the fitted radius.
         clothoid_ratio: clothoid length / radius, > 0.
         body_clearance: room [m] kept between the route and the headland's outer edge.
+        row_speed_profile: ``None`` (every row at ``working_speed``) or K >= 2 factors of
+            ``working_speed`` at K equally spaced points from each row's entry to its
+            exit, the speed going between them by the cosine ramp (so a row may speed
+            up and slow down along its length); each factor times ``working_speed`` in
+            (0, ``limits.speed``], the command limit itself (the margin applies to the
+            turns and the accelerations, not to the profile's top speed), and every
+            ramp within ``margin * limits.accel``. The turns run at most at the slower
+            of the row's entry and exit speeds.
 
     Raises ``ValueError`` (naming the argument) for a speed above the limits, a turn
     tighter than ``min_turn_radius``, or a turn that does not fit the headland.
@@ -156,6 +167,7 @@ class RowRoute(Trajectory):
         max_turn_radius: float = 1.0,
         clothoid_ratio: float = DEFAULT_CLOTHOID_RATIO,
         body_clearance: float = DEFAULT_BODY_CLEARANCE,
+        row_speed_profile: Sequence[float] | None = None,
     ) -> None:
         self.field = CropField() if field is None else field
         if not isinstance(self.field, CropField):
@@ -180,12 +192,47 @@ class RowRoute(Trajectory):
         self.turn_radius = turn_radius
         self.clothoid_ratio = positive_float("clothoid_ratio", clothoid_ratio)
         self.body_clearance = positive_float("body_clearance", body_clearance, allow_zero=True)
+        self.row_speeds = self._row_speeds(row_speed_profile)
         self.turn_patterns: tuple[str, ...] = ()
         self.turn_radii: tuple[float, ...] = ()
         self.turn_speeds: tuple[float, ...] = ()
         self._build()
 
     # ----------------------------------------------------------- planning
+    def _row_speeds(self, profile: Sequence[float] | None) -> tuple[float, ...]:
+        """The speeds [m/s] at the K equally spaced points along each row (K = 2 at
+        ``working_speed`` without a profile), checked against the command limit and the
+        acceleration limit (``ValueError`` naming ``row_speed_profile``)."""
+        v_w = self.working_speed
+        if profile is None:
+            return (v_w, v_w)
+        if isinstance(profile, (str, bytes)) or not hasattr(profile, "__len__"):
+            raise ValueError(f"row_speed_profile must be None or a sequence of at least 2 "
+                             f"factors of working_speed, got {profile!r}")
+        factors = [positive_float("row_speed_profile", f) for f in profile]
+        if len(factors) < 2:
+            raise ValueError(f"row_speed_profile needs at least 2 factors (the row's entry "
+                             f"and exit), got {profile!r}")
+        lim = self.limits
+        speeds = tuple(f * v_w for f in factors)
+        top = max(speeds)
+        if top > lim.speed * (1.0 + 1e-12):
+            raise ValueError(f"row_speed_profile times working_speed = {v_w:g} m/s reaches "
+                             f"{top:.4g} m/s, above the command limit {lim.speed:g} m/s: "
+                             f"factors must be in (0, {lim.speed / v_w:.4g}], got {profile!r}")
+        piece = self.field.length / (len(speeds) - 1)
+        acc = lim.margin * lim.accel
+        for k, (v0, v1) in enumerate(zip(speeds[:-1], speeds[1:])):
+            need = math.pi * abs(v1 - v0) * (v0 + v1) / (4.0 * piece)  # the ramp's peak
+            if need > acc * (1.0 + 1e-12):
+                raise ValueError(
+                    f"row_speed_profile: from point {k} to {k + 1} the speed goes from "
+                    f"{v0:.4g} to {v1:.4g} m/s over {piece:.4g} m of row, a peak "
+                    f"acceleration of {need:.4g} m/s^2 above margin * accel = {acc:.4g} "
+                    f"m/s^2; use fewer points, a gentler profile or longer rows "
+                    f"(got {profile!r})")
+        return speeds
+
     def _turn_plan(self, gap: float) -> tuple[str, float, list[Piece]]:
         """Pattern, radius and pieces of the turn over a gap [m] > 0 (to the left)."""
         c = self.clothoid_ratio
@@ -210,22 +257,25 @@ class RowRoute(Trajectory):
     def _turn_speed(self, radius: float) -> float:
         """Highest constant speed [m/s] with kappa v and kappa' v^2 within the margins."""
         lim, m = self.limits, self.limits.margin
-        return min(self.working_speed, m * lim.yaw_rate * radius,
+        cap = min(self.row_speeds[0], self.row_speeds[-1])
+        return min(cap, m * lim.yaw_rate * radius,
                    radius * math.sqrt(m * lim.yaw_accel * self.clothoid_ratio))
 
     def _build(self) -> None:
         f, lim = self.field, self.limits
         acc = lim.margin * lim.accel
-        v_w = self.working_speed
+        v_in, v_out = self.row_speeds[0], self.row_speeds[-1]
         # Pieces in the field frame: (length, k0, k1, v0, v1, row, direction).
         plan: list[tuple[float, float, float, float, float, int, int]] = []
-        ramp = _ramp_length(0.0, v_w, acc)
-        plan.append((ramp, 0.0, 0.0, 0.0, v_w, -1, 1))
+        ramp = _ramp_length(0.0, v_in, acc)
+        plan.append((ramp, 0.0, 0.0, 0.0, v_in, -1, 1))
         depth = [ramp]
         patterns, radii, speeds = [], [], []
+        piece = f.length / (len(self.row_speeds) - 1)
         for i in range(f.n_rows):
             direction = 1 if i % 2 == 0 else -1
-            plan.append((f.length, 0.0, 0.0, v_w, v_w, i, direction))
+            plan.extend((piece, 0.0, 0.0, v0, v1, i, direction)
+                        for v0, v1 in zip(self.row_speeds[:-1], self.row_speeds[1:]))
             if i == f.n_rows - 1:
                 break
             gap = f.offsets[i + 1] - f.offsets[i]
@@ -234,16 +284,17 @@ class RowRoute(Trajectory):
             v_t = self._turn_speed(r)
             # no speed ramp when the turn is driven at the working speed (slow working
             # speeds, wide gaps): a piece of zero length would have no duration (issue 19)
-            run = _ramp_length(v_w, v_t, acc)
-            ramps = [(run, 0.0, 0.0, v_w, v_t, -1, 0)] if run > 0.0 else []
-            plan.extend(ramps)
+            run_out, run_in = _ramp_length(v_out, v_t, acc), _ramp_length(v_t, v_in, acc)
+            if run_out > 0.0:
+                plan.append((run_out, 0.0, 0.0, v_out, v_t, -1, 0))
             plan.extend((ln, side * k0, side * k1, v_t, v_t, -1, 0) for ln, k0, k1 in pieces)
-            plan.extend((run, 0.0, 0.0, v_t, v_w, -1, 0) for _ in ramps)
-            depth.append(run + self._max_along(pieces))
+            if run_in > 0.0:
+                plan.append((run_in, 0.0, 0.0, v_t, v_in, -1, 0))
+            depth.append(max(run_out, run_in) + self._max_along(pieces))
             patterns.append(name)
             radii.append(r)
             speeds.append(v_t)
-        plan.append((ramp, 0.0, 0.0, v_w, 0.0, -1, 0))
+        plan.append((_ramp_length(v_out, 0.0, acc), 0.0, 0.0, v_out, 0.0, -1, 0))
         need = max(depth) + self.body_clearance
         if need > f.headland + 1e-9:
             raise ValueError(f"the route needs a headland of {need:.4g} m (speed ramps and "
@@ -278,13 +329,16 @@ class RowRoute(Trajectory):
         for j, p in enumerate(plan):
             x0[j], y0[j], th0[j] = state
             state = advance(state, [p[:3]])
-            if self._row[j] >= 0:  # snap the row onto its centre line (turn error ~1e-12 m)
+            if self._row[j] >= 0 and j and self._row[j - 1] == self._row[j]:
+                # a later piece of the row's speed profile: on along the snapped line
+                state = (x0[j] + self._dir[j] * p[0], y0[j], th0[j])
+            elif self._row[j] >= 0:  # snap the row onto its centre line (turn error ~1e-12 m)
                 start = 0.0 if self._dir[j] > 0 else f.length
                 err = math.hypot(x0[j] - start, y0[j] - f.offsets[self._row[j]])
                 assert err < 1e-6, f"route misses row {self._row[j]} by {err} m"
                 x0[j], y0[j] = start, f.offsets[self._row[j]]
                 th0[j] = 0.0 if self._dir[j] > 0 else math.pi
-                state = (start + self._dir[j] * f.length, y0[j], th0[j])
+                state = (start + self._dir[j] * p[0], y0[j], th0[j])
         world = f.to_world(np.stack([x0, y0], -1))
         self._x0, self._y0 = world[:, 0], world[:, 1]
         self._th0 = th0 + f.heading
@@ -399,8 +453,11 @@ class RowRoute(Trajectory):
     def row_times(self) -> np.ndarray:
         """Entry and exit times [s] of each row, shape ``(n_rows, 2)``, in row order."""
         rows = self._row >= 0
-        times = np.stack([self._t0[rows], self._t0[rows] + self._tau[rows]], -1)
-        return times[np.argsort(self._row[rows])]
+        index, end = self._row[rows], self._t0[rows] + self._tau[rows]
+        times = np.empty((self.field.n_rows, 2))
+        for r in range(self.field.n_rows):  # a row of a speed profile has several pieces
+            times[r] = self._t0[rows][index == r].min(), end[index == r].max()
+        return times
 
     def row_direction(self, row: np.ndarray) -> np.ndarray:
         """+1 if ``row`` is driven from its start to its end, -1 if back."""

@@ -250,7 +250,11 @@ class RowCropEnv(TaskAttributes, gym.Env[np.ndarray, np.ndarray]):
     default episodes are unchanged): ``payload_change`` ("empties", the default: the
     robot's mass falls from ``mass_full_kg`` by ``tank_kg`` over the route; "fills": it
     rises by ``tank_kg`` to ``mass_full_kg``; ``tank_kg`` may be any fraction of
-    ``mass_full_kg`` below 1, theta following eq. 2).
+    ``mass_full_kg`` below 1, theta following eq. 2); ``row_speed_profile`` (None, or K
+    >= 2 factors of ``working_speed`` at equally spaced points from each row's entry to
+    its exit, each product up to the command limit, the ramps between them within the
+    route's acceleration margin:
+    :class:`rowbot_env.tasks.row_crop.route.RowRoute`).
 
     ## Version History
 
