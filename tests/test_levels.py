@@ -109,3 +109,103 @@ def test_the_env_drives_the_profile_and_keeps_the_default_route():
     assert env.unwrapped.config["row_speed_profile"] == PROFILE["row_speed_profile"]
     default = gym.make(ROW_CROP_V1_ID).unwrapped.route
     assert default.row_speeds == (0.5, 0.5)
+
+
+# ---------------------------------------------------------------- (3) GNSS outages
+PUBLISHED_DRIFT_CM = ((1.0, 5.0, 1.0, 5.0), (6.0, 10.0, 5.0, 9.0), (11.0, 20.0, 10.0, 15.0))
+"""Published horizontal drift in an RTK correction outage: (from, to [min], from, to
+[cm])."""
+
+
+def simulated_drift(robots: int, minutes: float, seed: int = 0) -> np.ndarray:
+    """Horizontal drift [m] of ``robots`` independent outages every minute up to
+    ``minutes``, from the kernels' own :func:`outage_step` at the env's dt (compiled in
+    a loop here: 20 min of 400 robots is ten million periods)."""
+    import numba
+
+    from rowbot_env.tasks.row_crop.realities import OUTAGE_DRIFT_STD, OUTAGE_DRIFT_TIME_S
+    from rowbot_env.tasks.row_crop.row_crop_kernels import OUTAGE_WIDTH, outage_step
+
+    dt = 0.05
+    decay = np.exp(-dt / OUTAGE_DRIFT_TIME_S)
+    params = np.array([1.0, 1.0, 1e9, decay, np.sqrt(1 - decay**2), OUTAGE_DRIFT_STD, dt])
+    per_minute = round(60.0 / dt)
+
+    @numba.njit
+    def run(rng, out):  # pragma: no cover (compiled)
+        row = np.zeros(OUTAGE_WIDTH)
+        for r in range(out.shape[0]):
+            row[:] = 0.0
+            outage_step(rng, row, params)  # the outage starts (probability 1)
+            for m in range(out.shape[1]):
+                for _ in range(per_minute):
+                    outage_step(rng, row, params)
+                out[r, m] = np.hypot(row[1], row[2])
+
+    out = np.empty((robots, int(minutes)))
+    run(np.random.default_rng(seed), out)
+    return out
+
+
+def test_outage_drift_matches_the_published_figures_for_a_correction_outage():
+    from rowbot_env.tasks.row_crop.realities import outage_drift_median
+
+    drift = simulated_drift(400, 20)
+    median = np.median(drift, axis=0)  # [m] after 1, 2, ..., 20 min
+    minutes = np.arange(1, 21)
+    # the simulation is the model: within the median's sampling error (400 draws: ~5 %)
+    np.testing.assert_allclose(median, outage_drift_median(60.0 * minutes), rtol=0.12)
+    for lo_min, hi_min, lo_cm, hi_cm in PUBLISHED_DRIFT_CM:
+        middle = np.median(drift[:, int(lo_min) - 1:int(hi_min)], axis=0)
+        centre = 100 * middle[len(middle) // 2]
+        assert lo_cm <= centre <= hi_cm, (lo_min, hi_min, centre)
+        # the whole interval within its band widened by 1 cm (the bands are coarse:
+        # 9 cm at 10 min and 10 cm at 11 min cannot both be met by a smooth drift)
+        assert np.all(100 * middle >= lo_cm - 1.0) and np.all(100 * middle <= hi_cm + 1.0), \
+            (lo_min, hi_min, 100 * middle)
+    assert np.all(np.diff(median) > 0)  # it grows the whole time
+
+
+def test_an_outage_shifts_the_measured_pose_by_its_drift_and_is_seeded():
+    clean = {"tank_kg": 0.0, "drift_u_std": 0.0, "drift_omega_std": 0.0, "slip_std": 0.0,
+             "bump_rate_hz": 0.0, "gnss_position_std": 0.0, "gnss_heading_std": 0.0,
+             "start_position_std": 0.0, "start_heading_std": 0.0,
+             "field": {"n_rows": 1, "length": 6.0}}
+    outage = {"gnss_outage_rate_hz": 1.0, "gnss_outage_s": 4.0,
+              "gnss_outage_drift_std": 0.02, "gnss_outage_drift_time_s": 10.0}
+    runs = []
+    for kwargs in ({}, outage, outage):
+        env = gym.make(ROW_CROP_V1_ID, **clean, **kwargs)
+        obs, info = env.reset(seed=5)
+        rows, state = [], env.unwrapped.rowcrop.outage
+        for _ in range(150):  # in row 0, driven along +x (the field's normal is +y)
+            obs, _, terminated, _, info = env.step(np.array([0.5, 0.0]))
+            rows.append((obs[-2], info["lateral_error"], info["row"], state[0].copy()))
+            assert not terminated
+        runs.append(rows)
+    plain, first, second = runs
+    shifts = []
+    for (o0, t0, _, s0), (o1, t1, row, s1), (o2, _, _, s2) in zip(plain, first, second):
+        assert o0 == pytest.approx(t0, abs=1e-6) and not s0.any()  # no outage, no noise
+        assert t1 == pytest.approx(t0, abs=1e-12)  # the true drive is the same
+        np.testing.assert_array_equal(s1, s2)  # seeded
+        if row == 0:
+            assert o1 - t1 == pytest.approx(s1[2], abs=1e-6)  # drift across the row
+            shifts.append(abs(s1[2]))
+    assert max(shifts) > 0.005  # an outage happened and drifted (0.02 m/s, seconds)
+    lengths = np.array([r[3][0] for r in first])
+    assert lengths.max() == pytest.approx(4.0, abs=0.06) and (lengths == 0).any()  # ended
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"gnss_outage_rate_hz": 2.0}, r"gnss_outage_rate_hz must be from 0 to 1, got 2.0"),
+    ({"gnss_outage_rate_hz": -0.1}, r"gnss_outage_rate_hz must be a finite number >= 0"),
+    ({"gnss_outage_s": 0.0}, r"gnss_outage_s must be a finite number > 0"),
+    ({"gnss_outage_s": 1e6}, r"gnss_outage_s must be from 0.05 to 7200"),
+    ({"gnss_outage_drift_std": 1.0}, r"gnss_outage_drift_std must be from 0 to 0.1"),
+    ({"gnss_outage_drift_time_s": 0.5},
+     r"gnss_outage_drift_time_s must be from 1 to 100000, got 0.5"),
+])
+def test_bad_outage_keywords_are_refused_with_the_valid_range(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        gym.make(ROW_CROP_V1_ID, **kwargs)

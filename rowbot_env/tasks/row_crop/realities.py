@@ -51,6 +51,16 @@ These add to the episode's own delta (the tracking keywords ``disturbance`` and
 deviation ``gnss_position_std`` per axis (about 1 cm: u-blox ZED-F9P, 0.01 m + 1 ppm
 CEP) and correlation time ``gnss_time_s``; the heading one of ``gnss_heading_std``. The
 true state in ``info`` never carries noise.
+
+**GNSS outages** (off by default). With ``gnss_outage_rate_hz`` > 0 a correction outage
+starts at that Poisson rate while none is on and lasts ``gnss_outage_s``; meanwhile the
+measured position drifts like dead reckoning (a Gauss-Markov drift velocity of
+``gnss_outage_drift_std`` per axis and correlation time ``gnss_outage_drift_time_s``,
+integrated), calibrated to the published figures for an RTK correction outage (1-5 cm
+after 1-5 min, 5-9 cm after 6-10 min, 10-15 cm after 11-20 min: :data:`OUTAGE_DRIFT_STD`);
+the RTK errors above stay on, the heading's is unchanged, and the drift is gone when the
+outage ends. Three more numbers per step come from the robot's generator then, after the
+others (:func:`rowbot_env.tasks.row_crop.row_crop_kernels.outage_step`).
 """
 
 from __future__ import annotations
@@ -126,6 +136,28 @@ def payload_line(mass_full_kg: float, tank_kg: float, payload_change: str
     return mass_full_kg, tank_kg
 
 
+OUTAGE_DRIFT_STD = 1.5e-4
+"""[m/s] per axis: with :data:`OUTAGE_DRIFT_TIME_S` the median horizontal drift is
+1.0 cm after 1 min, 4.8 cm after 5, 5.7 after 6, 8.8 after 10, 9.5 after 11 and 15 cm
+after 20 min (:func:`outage_drift_median`), against the published figures for an RTK
+correction outage: 1-5 cm after 1-5 min, 5-9 cm after 6-10 min, 10-15 cm after 11-20
+min (tests/test_levels.py checks the simulated drift against them)."""
+OUTAGE_DRIFT_TIME_S = 480.0
+"""[s] the drift velocity's correlation time: shorter would bend the growth toward
+sqrt(t) (too flat for the published figures), longer toward t (too steep after 10 min)."""
+
+
+def outage_drift_median(t_s: Any, drift_std: float = OUTAGE_DRIFT_STD,
+                        drift_time_s: float = OUTAGE_DRIFT_TIME_S) -> Any:
+    """Median horizontal dead-reckoning error [m] ``t_s`` seconds into an outage: each
+    axis integrates a stationary Gauss-Markov velocity, variance ``2 s^2 T^2 (x - 1 +
+    exp(-x))`` with ``x = t / T``; the horizontal error is Rayleigh, median ``sqrt(2 ln
+    2)`` times the per-axis standard deviation."""
+    x = np.asarray(t_s, dtype=np.float64) / drift_time_s
+    axis = drift_std * drift_time_s * np.sqrt(2.0 * (x - 1.0 + np.exp(-x)))
+    return math.sqrt(2.0 * math.log(2.0)) * axis
+
+
 def rowcrop_config() -> dict[str, Any]:
     """The row-crop task's own keywords (beside the tracking keywords) and defaults."""
     return {
@@ -166,6 +198,11 @@ def rowcrop_config() -> dict[str, Any]:
         "gnss_position_std": 0.01,  # [m] RTK-GNSS position error per axis
         "gnss_heading_std": 0.005,  # [rad] heading error
         "gnss_time_s": 2.0,  # [s] correlation time of the GNSS errors
+        # GNSS correction outages with dead-reckoning drift (0: none; issue 17 part 2)
+        "gnss_outage_rate_hz": 0.0,  # [1/s] outages starting, Poisson, while none is on
+        "gnss_outage_s": 300.0,  # [s] each outage's length
+        "gnss_outage_drift_std": OUTAGE_DRIFT_STD,  # [m/s] drift velocity per axis
+        "gnss_outage_drift_time_s": OUTAGE_DRIFT_TIME_S,  # [s] its correlation time
         # --- reward ---
         "reward_weed_weight": 1.0,  # per treated weed
         "reward_damage_weight": 5.0,  # per wheel entering a crop row
@@ -173,7 +210,8 @@ def rowcrop_config() -> dict[str, Any]:
 
 
 REALITY_KEYS = ("tank_kg", "drift_u_std", "drift_omega_std", "slip_std", "bump_rate_hz",
-                "gnss_position_std", "gnss_heading_std", "slope_rad")
+                "gnss_position_std", "gnss_heading_std", "slope_rad", "gnss_outage_rate_hz",
+                "gnss_outage_drift_std")
 """Keywords that switch a reality off when set to 0 (the clean task)."""
 
 
@@ -185,6 +223,10 @@ RANGES = {
     "gnss_position_std": (0.0, 10.0),  # [m] (an uncorrected GNSS is about 3 m)
     "gnss_heading_std": (0.0, 1.0),  # [rad]
     "slip_std": (0.0, 1.0),  # [m/s] lateral slip: at 1 m/s the robot slides as it drives
+    "gnss_outage_rate_hz": (0.0, 1.0),  # [1/s] past one a second the fix is never back
+    "gnss_outage_s": (0.05, 7200.0),  # [s] one period to two hours
+    "gnss_outage_drift_std": (0.0, 0.1),  # [m/s] (0.1: 6 m a minute, no receiver's)
+    "gnss_outage_drift_time_s": (1.0, 1e5),  # [s]
 }
 """Accepted ranges of row-crop keywords whose larger values are not a field robot."""
 MIN_WORKING_SPEED = 0.01
@@ -340,6 +382,7 @@ class RowCropState:
                  max_error: float, obs_size: int) -> None:
         from rowbot_env.tasks.row_crop.row_crop_kernels import (
             NOISE_WIDTH,
+            OUTAGE_WIDTH,
             TASK_CONSTANTS,
             TASK_INFO_ROWS,
         )
@@ -359,6 +402,13 @@ class RowCropState:
         self.base_delta = np.zeros((n, 5))  # the episode's own delta (configured or drawn)
         self.drift = np.zeros((n, 3))  # OU states: delta_u, delta_omega, lateral slip
         self.gnss = np.zeros((n, 3))  # Gauss-Markov errors: x, y [m], psi [rad]
+        self.outage = np.zeros((n, OUTAGE_WIDTH))  # GNSS outages (row_crop_kernels)
+        rate = spec.gnss_outage_rate_hz
+        outage_decay = math.exp(-dt / spec.gnss_outage_drift_time_s)
+        self._outage_params = np.array([
+            1.0 if rate else 0.0, 1.0 - math.exp(-rate * dt), spec.gnss_outage_s,
+            outage_decay, math.sqrt(1.0 - outage_decay * outage_decay),
+            spec.gnss_outage_drift_std, dt])
         self.prev_pose = np.zeros((n, 3))  # h, psi at the last step
         self.duration_s = spec.route.duration_s
         # the last step's outputs beside the core's (the observation, the task's info)
@@ -449,6 +499,7 @@ class RowCropState:
 
         index = np.asarray(index, dtype=np.intp).reshape(-1)
         natives = self.generators(rngs, index)
+        self.outage[index] = 0.0  # every episode starts with the fix
         self._persistent = None  # the weeds' arrays may grow
         spec, nozzles, damage = self.spec, self.nozzles, self.damage
         counts = np.empty((len(index), spec.field.n_rows), dtype=np.int64)
@@ -498,7 +549,7 @@ class RowCropState:
         task's info and ``is_success``; the core keeps the tracking outputs."""
         from rowbot_env.tasks.row_crop import row_crop_kernels
 
-        step_task: Any = row_crop_kernels.step_task  # a Numba dispatcher of 60 arguments
+        step_task: Any = row_crop_kernels.step_task  # a Numba dispatcher of 62 arguments
         n = self.n
         persistent = self._persistent
         if persistent is None:
@@ -532,7 +583,7 @@ class RowCropState:
                 nozzles.xy, nozzles.along, nozzles.row_start, nozzles.max_lateral,
                 nozzles.passed, nozzles.treated, nozzles.tally, damage.events,
                 nozzles.total, damage._prev, damage._inside, self.gnss, self._gnss_std,
-                self._mass_params, self._info_rows)
+                self._mass_params, self._info_rows, self.outage, self._outage_params)
 
     @property
     def info(self) -> dict[str, np.ndarray]:

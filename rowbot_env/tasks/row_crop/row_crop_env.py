@@ -254,7 +254,13 @@ class RowCropEnv(TaskAttributes, gym.Env[np.ndarray, np.ndarray]):
     >= 2 factors of ``working_speed`` at equally spaced points from each row's entry to
     its exit, each product up to the command limit, the ramps between them within the
     route's acceleration margin:
-    :class:`rowbot_env.tasks.row_crop.route.RowRoute`).
+    :class:`rowbot_env.tasks.row_crop.route.RowRoute`); ``gnss_outage_rate_hz`` (0: none;
+    up to 1 /s: RTK correction outages starting at this Poisson rate, each lasting
+    ``gnss_outage_s``, 300 s, from 0.05 to 7200 s, while the measured position drifts
+    like dead reckoning: ``gnss_outage_drift_std``, 1.5e-4 m/s, from 0 to 0.1, and
+    ``gnss_outage_drift_time_s``, 480 s, from 1 to 1e5, calibrated to the published
+    figures: 1-5 cm after 1-5 min, 5-9 cm after 6-10 min, 10-15 cm after 11-20 min;
+    :mod:`rowbot_env.tasks.row_crop.realities`).
 
     ## Version History
 

@@ -331,6 +331,60 @@ def observe(index: np.ndarray, state: np.ndarray, command: np.ndarray, diverged:
         info[3, i] = mass_params[0] - mass_params[1] * used
 
 
+OUTAGE_WIDTH = 5
+"""A robot's GNSS-outage state: time left [s] (<= 0: no outage), the dead-reckoning
+position error x, y [m] and its drift velocity x, y [m/s]."""
+OUTAGE_PARAMS = ("enabled", "start_probability", "duration_s", "decay", "spread",
+                 "drift_std", "dt")
+"""The entries of :func:`gnss_outages`' ``params``, in order."""
+
+
+@register_jitable
+def outage_step(rng: Any, row: np.ndarray, params: np.ndarray) -> None:  # pragma: no cover
+    """One period of a robot's GNSS outages (``row``: :data:`OUTAGE_WIDTH`, updated;
+    ``params``: :data:`OUTAGE_PARAMS`). Three numbers from ``rng`` every period, in
+    this order: a uniform (an outage starts with ``start_probability`` when none is
+    on) and two normals (the drift velocity's innovation). An outage lasts
+    ``duration_s``; while it lasts the position error integrates a drift velocity that
+    is Gauss-Markov (standard deviation ``drift_std`` [m/s] per axis, ``decay`` and
+    ``spread`` of its correlation time, drawn stationary at the outage's start), so the
+    error grows like dead reckoning: as ``drift_std * t`` at first, as ``sqrt(t)`` after
+    the correlation time. When it ends the error is 0 again (the fix is back)."""
+    start = rng.random()
+    n_x = rng.standard_normal()
+    n_y = rng.standard_normal()
+    std, dt = params[5], params[6]
+    if row[0] <= 0.0:
+        if start >= params[1]:
+            return
+        row[0], row[1], row[2] = params[2], 0.0, 0.0
+        row[3], row[4] = std * n_x, std * n_y
+        return
+    row[1] += row[3] * dt
+    row[2] += row[4] * dt
+    row[3] = params[3] * row[3] + params[4] * std * n_x
+    row[4] = params[3] * row[4] + params[4] * std * n_y
+    row[0] -= dt
+    if row[0] <= 0.0:
+        row[0], row[1], row[2], row[3], row[4] = 0.0, 0.0, 0.0, 0.0, 0.0
+
+
+@register_jitable
+def gnss_outages(rngs: Any, moving: np.ndarray, gnss: np.ndarray, outage: np.ndarray,
+                 params: np.ndarray) -> np.ndarray:  # pragma: no cover (compiled)
+    """The measured pose's errors ``(N, 3)`` under GNSS outages: the RTK errors ``gnss``
+    plus each robot's dead-reckoning error (``outage`` ``(N, OUTAGE_WIDTH)``, advanced
+    one period for the ``moving`` robots by :func:`outage_step`, after the step's other
+    draws from ``rngs[i]``); the heading error is the RTK one."""
+    measured = gnss.copy()
+    for i in range(gnss.shape[0]):
+        if moving[i]:
+            outage_step(rngs[i], outage[i], params)
+        measured[i, 0] += outage[i, 1]
+        measured[i, 1] += outage[i, 2]
+    return measured
+
+
 TASK_CONSTANTS = ("length", "half_width", "half_track", "crop_half_width", "headland",
                   "side_margin", "gnss_decay", "gnss_spread", "reward_weed_weight",
                   "reward_damage_weight", "max_error", "duration_s", "dt")
@@ -366,7 +420,7 @@ def step_task(state, heading, command, moving, old_steps, new_steps, row_of, tab
               effort_w, worst_reward, safe, body, constants, prev_pose, geo, offsets, edges,
               weeds_xy, weeds_along, row_start, max_lateral, passed, treated, counts, events,
               total, damage_prev, damage_inside, gnss, gnss_std, mass_params,
-              info_rows):  # pragma: no cover (compiled)
+              info_rows, outage, outage_params):  # pragma: no cover (compiled)
     """The row crop's whole period of every robot, in one call:
 
     1. for each ``moving`` robot, its step's random numbers from its own generator
@@ -381,8 +435,10 @@ def step_task(state, heading, command, moving, old_steps, new_steps, row_of, tab
        ``state`` to ``rewards``, a robot that is not moving stays at its start);
     3. the accounting of the step (:func:`account`: nozzles, crop damage, leaving the
        field), the GNSS errors one period on (moving robots, Gauss-Markov with the
-       noise's columns 5-7), the observation from the measured pose and the true pose's
-       info rows (:func:`observe`);
+       noise's columns 5-7), with ``outage_params[0]`` set the GNSS outages' drift
+       added to them (:func:`gnss_outages`, its draws after the step's others), the
+       observation from the measured pose and the true pose's info rows
+       (:func:`observe`);
     4. the task's reward (tracking reward plus ``reward_weed_weight`` per treated weed
        minus ``reward_damage_weight`` per damage event), ``terminated`` (tracking error
        past ``max_error``, diverged, left the field or the route's end reached),
@@ -459,7 +515,10 @@ def step_task(state, heading, command, moving, old_steps, new_steps, row_of, tab
         if moving[i]:
             for k in range(3):
                 gnss[i, k] = decay * gnss[i, k] + spread * (noise[i, 5 + k] * gnss_std[k])
-    observe(np.arange(n), out_state, out_command, out_state[7], gnss, table, row_of, safe,
+    measured = gnss
+    if outage_params[0] != 0.0:  # GNSS outages (off by default: no draws, no change)
+        measured = gnss_outages(rngs, moving, gnss, outage, outage_params)
+    observe(np.arange(n), out_state, out_command, out_state[7], measured, table, row_of, safe,
             geo, offsets, edges, length, constants[12], mass_params, True, obs, info_rows, body)
     weed_weight, damage_weight = constants[8], constants[9]
     max_error, duration, step_s = constants[10], constants[11], constants[12]
