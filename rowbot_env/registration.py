@@ -51,8 +51,41 @@ ENV_SPECS: dict[str, dict] = {
 }
 
 
+# ------------------------------------------------------------------ levels (issue 17)
+TOP_SPEED = {"working_speed": 0.8, "row_speed_profile": (0.75, 1.125, 1.125, 0.75)}
+"""0.6 m/s at each row end, 0.9 m/s over the middle third of a row: 90 % of the command
+limit, not all of it, because at the limit a robot that falls behind the route can never
+catch up (on the filling level at 1.0 m/s the lag passed ``max_error`` = 1 m on one seed
+of ten)."""
+FILL_THETA = (2.6, 0.794667, 0.6, 1.1, 0.6, 0.9)
+"""The paper's theta scaled by eq. 2 from 150 kg to 450 kg (realities.theta_at_mass;
+tests/test_levels.py checks it): the robot of the paper's theta empty, three times as
+heavy full."""
+LEVELS: dict[str, dict] = {
+    # a sprayer tank of 80 % of the loaded robot (theta1 1.0 -> 0.36, theta3, theta5 to a
+    # fifth) and rows driven up to the command limit
+    "RowBot/RowCropHeavy-v1": {"mass_full_kg": 150.0, "tank_kg": 120.0, **TOP_SPEED},
+    # a bin filling from 150 to 450 kg: the robot starts as the paper's and ends three
+    # times as heavy, so the nominal theta (the paper's) is ever more wrong
+    "RowBot/RowCropFill-v1": {"theta": FILL_THETA, "mass_full_kg": 450.0, "tank_kg": 300.0,
+                              "payload_change": "fills", **TOP_SPEED},
+    # RTK correction outages: one every two minutes on average, each a minute long
+    "RowBot/RowCropOutage-v1": {"gnss_outage_rate_hz": 1.0 / 120.0, "gnss_outage_s": 60.0},
+}
+"""Named levels (docs/levels.md): keyword sets of ``RowBot/RowCrop-v1`` combining the
+realities of issue 17 part 2, registered as ids of their own (and ``gym.make(level_id,
+**kwargs)`` still overrides any keyword)."""
+LEVEL_SPECS: dict[str, dict] = {
+    level: {**ENV_SPECS[ROW_CROP_V1_ID], "kwargs": {**V1_KWARGS[ROW_CROP_V1_ID], **kwargs}}
+    for level, kwargs in LEVELS.items()}
+"""The levels' specs. Kept apart from :data:`ENV_SPECS`, whose every id the suite checks
+in full: a level is ``RowBot/RowCrop-v1``'s class with keywords, so tests/test_levels.py
+runs the env checkers and a pickle round trip on each level instead."""
+
+
 def register_envs() -> None:
-    """Register every id of :data:`ENV_SPECS` that is not registered yet."""
-    for env_id, spec in ENV_SPECS.items():
+    """Register every id of :data:`ENV_SPECS` and :data:`LEVEL_SPECS` that is not
+    registered yet."""
+    for env_id, spec in {**ENV_SPECS, **LEVEL_SPECS}.items():
         if env_id not in gym.registry:
             gym.register(id=env_id, **spec)

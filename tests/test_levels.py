@@ -209,3 +209,37 @@ def test_an_outage_shifts_the_measured_pose_by_its_drift_and_is_seeded():
 def test_bad_outage_keywords_are_refused_with_the_valid_range(kwargs, match):
     with pytest.raises(ValueError, match=match):
         gym.make(ROW_CROP_V1_ID, **kwargs)
+
+
+# ---------------------------------------------------------------- (4) named levels
+@pytest.mark.parametrize("level", sorted(rowbot_env.registration.LEVELS))
+def test_each_level_is_registered_checked_and_picklable(level):
+    import pickle
+
+    from gymnasium.utils.env_checker import check_env
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    env = gym.make(level)
+    config = env.unwrapped.config
+    for key, value in rowbot_env.registration.LEVELS[level].items():
+        assert config[key] == value, key
+    assert config["observation_frame"] == "body" and config["wheel_row_clearance"] == 0.05
+    check_env(env.unwrapped, skip_render_check=True)
+    sb3_check_env(env.unwrapped, warn=False)
+    obs, _ = env.reset(seed=3)
+    copy = pickle.loads(pickle.dumps(env))
+    step = np.array([0.4, 0.1])
+    np.testing.assert_array_equal(env.step(step)[0], copy.step(step)[0])
+
+
+def test_the_filling_level_starts_as_the_paper_robot_and_ends_three_times_as_heavy():
+    from rowbot_env.registration import FILL_THETA
+    from rowbot_env.tasks.row_crop.realities import theta_at_mass
+
+    paper = np.array(rowbot_env.THETA_PRESETS["paper"])
+    np.testing.assert_allclose(FILL_THETA, paper * theta_at_mass(450.0) / theta_at_mass(150.0),
+                               atol=1e-6)
+    env = gym.make("RowBot/RowCropFill-v1")
+    _, info = env.reset(seed=0)
+    assert info["mass_kg"] == 150.0
+    np.testing.assert_allclose(info["plant"]["theta"], paper, atol=1e-6)
