@@ -243,3 +243,36 @@ def test_the_filling_level_starts_as_the_paper_robot_and_ends_three_times_as_hea
     _, info = env.reset(seed=0)
     assert info["mass_kg"] == 150.0
     np.testing.assert_allclose(info["plant"]["theta"], paper, atol=1e-6)
+
+
+# ------------------------------------------------- (5) finding 9 on the level, smoke
+def test_finding_9_smoke_the_realities_drown_what_adaptation_wins_on_the_rows():
+    """docs/levels.md's claim on the smoke setting (``rowbot_scripts.level_study
+    --smoke``, with and without ``--clean``): on the filling level with the field's
+    realities the adaptive controller's row-entry and lateral errors differ from the
+    fixed-θ̂ controller's by far less than the seed-to-seed spread (not measurably
+    better); with the other realities off it is measurably better, but both errors are
+    micrometres."""
+    from rowbot_scripts.level_study import SMOKE, main, study
+
+    seeds = tuple(range(SMOKE["seeds"]))
+    real = study("RowBot/RowCropFill-v1", seeds, SMOKE["overrides"])
+    clean = study("RowBot/RowCropFill-v1", seeds, SMOKE["overrides"], clean=True)
+    for result in (real, clean):
+        assert all(e["finished"] for e in result["episodes"])
+        assert len(result["episodes"]) == 2 * len(seeds)
+    rows = {c["metric"]: c for c in real["comparisons"]}
+    for metric in ("entry_rms", "lateral_rms"):
+        c = rows[metric]
+        assert not c["better"], c
+        assert abs(c["difference_mean"]) < 0.05 * c["fixed_std"], c
+        assert c["fixed_mean"] > 1e-3  # millimetres: the drift, slip and GNSS errors
+    rows = {c["metric"]: c for c in clean["comparisons"]}
+    for metric in ("entry_rms", "lateral_rms"):
+        c = rows[metric]
+        assert c["better"], c
+        assert c["adaptive_mean"] < 0.6 * c["fixed_mean"] < 1e-4, c  # micrometres
+    with pytest.raises(SystemExit):
+        main(["--seeds", "1"])
+    with pytest.raises(SystemExit):
+        main(["--level", "RowBot/FigureEight-v1"])
