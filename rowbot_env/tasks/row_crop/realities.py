@@ -29,6 +29,13 @@ configured plant, and theta1, theta2, theta3, theta5 fall with the mass as eq. 2
 (theta4, theta6 do not depend on the mass). With the defaults (30 kg of 150 kg used),
 theta1 falls from 1.0 to 0.84 and theta3, theta5 by 20 %.
 
+**A large payload.** ``tank_kg`` may be any fraction of ``mass_full_kg`` below 1 (a
+sprayer tank or seed hopper of 120 kg on a 150 kg robot: theta1 falls to 0.36, theta3
+and theta5 to a fifth), and ``payload_change="fills"`` gathers it instead (a harvest or
+weed bin: the robot starts at ``mass_full_kg - tank_kg`` and ends at ``mass_full_kg``,
+where it is the configured plant). The mass changes linearly in the route's time either
+way (:func:`payload_line`).
+
 **Slip and caster forces (eq. 1, eq. 3).** delta_u, delta_omega follow a slow random
 drift (Ornstein-Uhlenbeck, standard deviation ``drift_u_std``, ``drift_omega_std``,
 time constant ``drift_time_s``) plus occasional bumps (Poisson, rate ``bump_rate_hz``,
@@ -44,6 +51,16 @@ These add to the episode's own delta (the tracking keywords ``disturbance`` and
 deviation ``gnss_position_std`` per axis (about 1 cm: u-blox ZED-F9P, 0.01 m + 1 ppm
 CEP) and correlation time ``gnss_time_s``; the heading one of ``gnss_heading_std``. The
 true state in ``info`` never carries noise.
+
+**GNSS outages** (off by default). With ``gnss_outage_rate_hz`` > 0 a correction outage
+starts at that Poisson rate while none is on and lasts ``gnss_outage_s``; meanwhile the
+measured position drifts like dead reckoning (a Gauss-Markov drift velocity of
+``gnss_outage_drift_std`` per axis and correlation time ``gnss_outage_drift_time_s``,
+integrated), calibrated to the published figures for an RTK correction outage (1-5 cm
+after 1-5 min, 5-9 cm after 6-10 min, 10-15 cm after 11-20 min: :data:`OUTAGE_DRIFT_STD`);
+the RTK errors above stay on, the heading's is unchanged, and the drift is gone when the
+outage ends. Three more numbers per step come from the robot's generator then, after the
+others (:func:`rowbot_env.tasks.row_crop.row_crop_kernels.outage_step`).
 """
 
 from __future__ import annotations
@@ -62,7 +79,7 @@ from rowbot_env.tasks.row_crop.field import CropField
 from rowbot_env.simulation.model import theta_from_physical
 from rowbot_env.tasks.row_crop.route import RowRoute
 from rowbot_env.tasks.row_crop.spray import CropDamage, NozzleArray
-from rowbot_env.validation import positive_float
+from rowbot_env.validation import choice, positive_float
 
 MASS_FULL_KG = 150.0
 """[kg] the robot with a full tank (project choice for a ~1.1 m x 1.0 m field robot)."""
@@ -110,6 +127,39 @@ def _scale_line(mass_full_kg: float) -> tuple[np.ndarray, np.ndarray]:
     return empty / full, (full - empty) / mass_full_kg / full
 
 
+def payload_line(mass_full_kg: float, tank_kg: float, payload_change: str
+                 ) -> tuple[float, float]:
+    """``(mass at the route's start [kg], its drop over the route [kg])``: the mass at
+    route fraction f is ``start - drop * f`` (:func:`rowbot_env.tasks.row_crop.row_crop_kernels.step_task`).
+    ``"empties"``: from ``mass_full_kg`` down by ``tank_kg``; ``"fills"``: from
+    ``mass_full_kg - tank_kg`` up to ``mass_full_kg`` (a negative drop)."""
+    if payload_change == "fills":
+        return mass_full_kg - tank_kg, -tank_kg
+    return mass_full_kg, tank_kg
+
+
+OUTAGE_DRIFT_STD = 1.5e-4
+"""[m/s] per axis: with :data:`OUTAGE_DRIFT_TIME_S` the median horizontal drift is
+1.0 cm after 1 min, 4.8 cm after 5, 5.7 after 6, 8.8 after 10, 9.5 after 11 and 15 cm
+after 20 min (:func:`outage_drift_median`), against the published figures for an RTK
+correction outage: 1-5 cm after 1-5 min, 5-9 cm after 6-10 min, 10-15 cm after 11-20
+min (tests/test_levels.py checks the simulated drift against them)."""
+OUTAGE_DRIFT_TIME_S = 480.0
+"""[s] the drift velocity's correlation time: shorter would bend the growth toward
+sqrt(t) (too flat for the published figures), longer toward t (too steep after 10 min)."""
+
+
+def outage_drift_median(t_s: Any, drift_std: float = OUTAGE_DRIFT_STD,
+                        drift_time_s: float = OUTAGE_DRIFT_TIME_S) -> Any:
+    """Median horizontal dead-reckoning error [m] ``t_s`` seconds into an outage: each
+    axis integrates a stationary Gauss-Markov velocity, variance ``2 s^2 T^2 (x - 1 +
+    exp(-x))`` with ``x = t / T``; the horizontal error is Rayleigh, median ``sqrt(2 ln
+    2)`` times the per-axis standard deviation."""
+    x = np.asarray(t_s, dtype=np.float64) / drift_time_s
+    axis = drift_std * drift_time_s * np.sqrt(2.0 * (x - 1.0 + np.exp(-x)))
+    return math.sqrt(2.0 * math.log(2.0)) * axis
+
+
 def rowcrop_config() -> dict[str, Any]:
     """The row-crop task's own keywords (beside the tracking keywords) and defaults."""
     return {
@@ -118,6 +168,9 @@ def rowcrop_config() -> dict[str, Any]:
         # or a dict of CropField.regular keywords (n_rows, length, spacing, headland)
         "field_seed": None,  # int: the field drawn by CropField.generate from this seed
         "working_speed": 0.5,  # [m/s] along the rows
+        # None, or K >= 2 factors of working_speed at equally spaced points along each row
+        # (entry to exit), each times working_speed up to the command limit (RowRoute)
+        "row_speed_profile": None,
         "turn": "auto",  # headland turns: "auto" (U-turn, Omega if tighter), "u", "omega"
         # --- weeds and spraying ---
         "weed_density": 50.0,  # [weeds/m^2] in the weed band (published 30-100 /m^2)
@@ -132,6 +185,9 @@ def rowcrop_config() -> dict[str, Any]:
         # --- realities ---
         "mass_full_kg": MASS_FULL_KG,  # [kg]
         "tank_kg": 30.0,  # [kg] used over the route (0: no tank drift)
+        # "empties" (a sprayer tank, a seed hopper: mass_full_kg -> mass_full_kg - tank_kg)
+        # or "fills" (a harvest or weed bin: mass_full_kg - tank_kg -> mass_full_kg)
+        "payload_change": "empties",
         "drift_u_std": 0.02,  # [m/s^2] slow drift of delta_u (caster drag)
         "drift_omega_std": 0.05,  # [rad/s^2] slow drift of delta_omega
         "drift_time_s": 5.0,  # [s] correlation time of the drifts
@@ -144,6 +200,11 @@ def rowcrop_config() -> dict[str, Any]:
         "gnss_position_std": 0.01,  # [m] RTK-GNSS position error per axis
         "gnss_heading_std": 0.005,  # [rad] heading error
         "gnss_time_s": 2.0,  # [s] correlation time of the GNSS errors
+        # GNSS correction outages with dead-reckoning drift (0: none; issue 17 part 2)
+        "gnss_outage_rate_hz": 0.0,  # [1/s] outages starting, Poisson, while none is on
+        "gnss_outage_s": 300.0,  # [s] each outage's length
+        "gnss_outage_drift_std": OUTAGE_DRIFT_STD,  # [m/s] drift velocity per axis
+        "gnss_outage_drift_time_s": OUTAGE_DRIFT_TIME_S,  # [s] its correlation time
         # --- reward ---
         "reward_weed_weight": 1.0,  # per treated weed
         "reward_damage_weight": 5.0,  # per wheel entering a crop row
@@ -151,7 +212,8 @@ def rowcrop_config() -> dict[str, Any]:
 
 
 REALITY_KEYS = ("tank_kg", "drift_u_std", "drift_omega_std", "slip_std", "bump_rate_hz",
-                "gnss_position_std", "gnss_heading_std", "slope_rad")
+                "gnss_position_std", "gnss_heading_std", "slope_rad", "gnss_outage_rate_hz",
+                "gnss_outage_drift_std")
 """Keywords that switch a reality off when set to 0 (the clean task)."""
 
 
@@ -163,11 +225,18 @@ RANGES = {
     "gnss_position_std": (0.0, 10.0),  # [m] (an uncorrected GNSS is about 3 m)
     "gnss_heading_std": (0.0, 1.0),  # [rad]
     "slip_std": (0.0, 1.0),  # [m/s] lateral slip: at 1 m/s the robot slides as it drives
+    "gnss_outage_rate_hz": (0.0, 1.0),  # [1/s] past one a second the fix is never back
+    "gnss_outage_s": (0.05, 7200.0),  # [s] one period to two hours
+    "gnss_outage_drift_std": (0.0, 0.1),  # [m/s] (0.1: 6 m a minute, no receiver's)
+    "gnss_outage_drift_time_s": (1.0, 1e5),  # [s]
 }
 """Accepted ranges of row-crop keywords whose larger values are not a field robot."""
 MIN_WORKING_SPEED = 0.01
 """[m/s] slowest working speed (issue 19: 5e-324 m/s gave an infinite route, 1e-300 m/s
 took minutes; 0.05 m/s, the slowest real one, works)."""
+PAYLOAD_CHANGES = ("empties", "fills")
+"""Values of ``payload_change``: the payload of ``tank_kg`` is used up over the route
+(the robot starts at ``mass_full_kg``) or gathered (it ends at ``mass_full_kg``)."""
 MIN_TANK_KG = 1e-3
 """[kg] smallest tank but none (``tank_kg = 0``): issue 19, a tank of 1e-300 kg ran as if
 there were none; a gram already changes the robot's mass by less than 1e-5."""
@@ -195,7 +264,8 @@ def build_spec(cfg: dict[str, Any], limits: Any) -> RowCropSpec:
     values: dict[str, Any] = {}
     defaults = rowcrop_config()
     for key in defaults:
-        if key in ("field", "field_seed", "turn", "wheel_row_clearance"):
+        if key in ("field", "field_seed", "turn", "wheel_row_clearance", "payload_change",
+                   "row_speed_profile"):
             continue
         values[key] = positive_float(key, cfg[key], allow_zero=key in REALITY_KEYS or key in (
             "reward_weed_weight", "reward_damage_weight", "bump_u_std", "bump_omega_std",
@@ -212,6 +282,7 @@ def build_spec(cfg: dict[str, Any], limits: Any) -> RowCropSpec:
     if values["tank_kg"] >= values["mass_full_kg"]:
         raise ValueError(f"tank_kg must be below mass_full_kg = {values['mass_full_kg']} kg, "
                          f"got {values['tank_kg']!r}")
+    payload_change = choice("payload_change", cfg["payload_change"], PAYLOAD_CHANGES)
     field = cfg["field"]
     seed = cfg["field_seed"]
     if seed is not None:
@@ -232,7 +303,7 @@ def build_spec(cfg: dict[str, Any], limits: Any) -> RowCropSpec:
         raise ValueError(f"field must be None, a CropField or a dict of CropField.regular "
                          f"keywords, got {field!r}")
     route = RowRoute(field, working_speed=values["working_speed"], limits=limits,
-                     turn=cfg["turn"])
+                     turn=cfg["turn"], row_speed_profile=cfg["row_speed_profile"])
     if values["nozzle_width"] >= field.min_spacing:
         raise ValueError(f"nozzle_width (the nozzle array, {values['nozzle_width']!r} m) must "
                          f"be below the row spacing {field.min_spacing:.4g} m")
@@ -247,7 +318,9 @@ def build_spec(cfg: dict[str, Any], limits: Any) -> RowCropSpec:
         clearance = positive_float("wheel_row_clearance", clearance, allow_zero=True)
         check_wheel_rows(field, values["track_width"], values["crop_half_width"], clearance)
     return RowCropSpec(field, route, {**values, "field_seed": seed, "turn": cfg["turn"],
-                                      "wheel_row_clearance": clearance})
+                                      "wheel_row_clearance": clearance,
+                                      "payload_change": payload_change,
+                                      "row_speed_profile": cfg["row_speed_profile"]})
 
 
 def check_wheel_rows(field: CropField, track_width: float, crop_half_width: float,
@@ -315,6 +388,7 @@ class RowCropState:
                  max_error: float, obs_size: int) -> None:
         from rowbot_env.tasks.row_crop.row_crop_kernels import (
             NOISE_WIDTH,
+            OUTAGE_WIDTH,
             TASK_CONSTANTS,
             TASK_INFO_ROWS,
         )
@@ -334,6 +408,13 @@ class RowCropState:
         self.base_delta = np.zeros((n, 5))  # the episode's own delta (configured or drawn)
         self.drift = np.zeros((n, 3))  # OU states: delta_u, delta_omega, lateral slip
         self.gnss = np.zeros((n, 3))  # Gauss-Markov errors: x, y [m], psi [rad]
+        self.outage = np.zeros((n, OUTAGE_WIDTH))  # GNSS outages (row_crop_kernels)
+        rate = spec.gnss_outage_rate_hz
+        outage_decay = math.exp(-dt / spec.gnss_outage_drift_time_s)
+        self._outage_params = np.array([
+            1.0 if rate else 0.0, 1.0 - math.exp(-rate * dt), spec.gnss_outage_s,
+            outage_decay, math.sqrt(1.0 - outage_decay * outage_decay),
+            spec.gnss_outage_drift_std, dt])
         self.prev_pose = np.zeros((n, 3))  # h, psi at the last step
         self.duration_s = spec.route.duration_s
         # the last step's outputs beside the core's (the observation, the task's info)
@@ -351,8 +432,10 @@ class RowCropState:
         decay = math.exp(-dt / spec.drift_time_s)
         down = (-field.normal * spec.slope_slip_m_s_per_rad * spec.slope_rad
                 if spec.slope_rad else np.zeros(2))
+        start_kg, drop_kg = payload_line(spec.mass_full_kg, spec.tank_kg,
+                                         spec.payload_change)
         self._plant_params = np.array([
-            dt, self.duration_s, spec.mass_full_kg, spec.tank_kg, decay,
+            dt, self.duration_s, start_kg, drop_kg, decay,
             math.sqrt(1.0 - decay * decay), spec.drift_u_std, spec.drift_omega_std,
             spec.slip_std, 1.0 - math.exp(-spec.bump_rate_hz * dt), spec.bump_u_std,
             spec.bump_omega_std, 1.0 if spec.slope_rad else 0.0, down[0], down[1]])
@@ -360,7 +443,9 @@ class RowCropState:
         gnss_decay = math.exp(-dt / spec.gnss_time_s)
         self._gnss_std = np.array([spec.gnss_position_std, spec.gnss_position_std,
                                    spec.gnss_heading_std])
-        self._mass_params = np.array([spec.mass_full_kg, spec.tank_kg, self.duration_s])
+        self._mass_params = np.array([start_kg, drop_kg, self.duration_s])
+        self.start_scale = theta_scale(np.array([start_kg]), spec.mass_full_kg)[0][:, None]
+        """``(6, 1)``: theta at the route's start over the configured (full) theta."""
         constants = {
             "length": field.length, "half_width": self.nozzles.width / 2.0,
             "half_track": self.damage.track_width / 2.0,
@@ -423,6 +508,7 @@ class RowCropState:
 
         index = np.asarray(index, dtype=np.intp).reshape(-1)
         natives = self.generators(rngs, index)
+        self.outage[index] = 0.0  # every episode starts with the fix
         spec, nozzles, damage = self.spec, self.nozzles, self.damage
         counts = np.empty((len(index), spec.field.n_rows), dtype=np.int64)
         draw_weed_counts(natives, index, self._weed_mean, counts)
@@ -562,7 +648,7 @@ class RowCropState:
                 nozzles.xy, nozzles.along, nozzles.row_start, nozzles.max_lateral,
                 nozzles.passed, nozzles.treated, nozzles.tally, damage.events,
                 nozzles.total, damage._prev, damage._inside, self.gnss, self._gnss_std,
-                self._mass_params, self._info_rows)
+                self._mass_params, self._info_rows, self.outage, self._outage_params)
 
     @property
     def info(self) -> dict[str, np.ndarray]:

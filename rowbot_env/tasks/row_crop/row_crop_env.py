@@ -128,6 +128,22 @@ class RowCropEnv(RowCropAttributes, TrackingEnv):
     row's centre line, is refused with a message naming the track, the spacing and the
     valid tracks; the default field and track pass).
 
+    The levels' keywords (issue 17, docs/levels.md; each off by default, so the ids'
+    default episodes are unchanged): ``payload_change`` ("empties", the default: the
+    robot's mass falls from ``mass_full_kg`` by ``tank_kg`` over the route; "fills": it
+    rises by ``tank_kg`` to ``mass_full_kg``; ``tank_kg`` may be any fraction of
+    ``mass_full_kg`` below 1, theta following eq. 2); ``row_speed_profile`` (None, or K
+    >= 2 factors of ``working_speed`` at equally spaced points from each row's entry to
+    its exit, each product up to the command limit, the ramps between them within the
+    route's acceleration margin:
+    :class:`rowbot_env.tasks.row_crop.route.RowRoute`); ``gnss_outage_rate_hz`` (0: none;
+    up to 1 /s: RTK correction outages starting at this Poisson rate, each lasting
+    ``gnss_outage_s``, 300 s, from 0.05 to 7200 s, while the measured position drifts
+    like dead reckoning: ``gnss_outage_drift_std``, 1.5e-4 m/s, from 0 to 0.1, and
+    ``gnss_outage_drift_time_s``, 480 s, from 1 to 1e5, calibrated to the published
+    figures: 1-5 cm after 1-5 min, 5-9 cm after 6-10 min, 10-15 cm after 11-20 min;
+    :mod:`rowbot_env.tasks.row_crop.realities`).
+
     ## Version History
 
     * v1: the observation is invariant to the field's orientation and position

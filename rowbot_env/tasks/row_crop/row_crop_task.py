@@ -172,6 +172,10 @@ class RowCropTask(TrackingTask):
         if not self.task.plants.enabled:  # the tank refilled: the configured plant again
             core.write_plant(np.repeat(self._nominal_plant, len(index), axis=1), index)
         self.rowcrop.reset(index, self.rngs, starts, core.plant.columns)
+        if self.field_spec.payload_change == "fills":  # the robot starts light (eq. 2)
+            block = core.plant.columns[:, index].copy()
+            block[:6] *= self.rowcrop.start_scale
+            core.write_plant(block, index)
 
     def reset(self, index: np.ndarray | None, starts: Any, rngs: Generators,
               checked: bool = True) -> None:
