@@ -9,13 +9,16 @@ DIR/NAME.zip`` runs it), evaluates it with
 the nominal plant (slow and fast dynamics, seeds 0-4) and on the held-out plant set
 (:func:`rowbot_agents.plants.plant_set`); a row-crop agent on the default field (the task's
 slow dynamics, seeds 0-4; each seed draws its own realities: tank, drift, slip, bumps,
-RTK-GNSS errors, weeds), with the row-crop metrics. The card (``NAME.json`` and
+RTK-GNSS errors, weeds), with the row-crop metrics, and on the held-out fields and plants
+(:func:`rowbot_agents.field_sets.field_set`, per case group; an agent of -v0 on -v0,
+else on -v1). The card (``NAME.json`` and
 ``NAME.md``) holds the config, timesteps, seed, wall time and machine,
 the evaluation, and the commands that reproduce it.
 
 ``python -m rowbot_agents.ship NAME --evaluate-only [--quick]`` re-evaluates a shipped agent
 and prints the card's evaluation (``--quick``: the short check stored in the card, the
-one the tests rerun).
+one the tests rerun). ``python -m rowbot_agents.ship NAME --update-card`` rewrites a shipped
+agent's card with a new evaluation (the model unchanged).
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from .evaluation import aggregate, evaluate
+from .field_sets import evaluate_fields, field_set, field_summary, field_tables
 from .plants import evaluate_plants, plant_set, plant_summary
 from .pretrained import DIRECTORY
 
@@ -65,7 +69,8 @@ def evaluation(name: str, quick: bool = False, directory: Path = DIRECTORY) -> d
     short check. A figure-eight agent: ``nominal`` rows of
     :func:`rowbot_agents.evaluation.aggregate` (slow, fast) and ``held_out`` rows of
     :func:`rowbot_agents.plants.plant_summary`. A row-crop agent: ``task`` and ``row_crop`` rows
-    (:data:`ROW_CROP_KEEP`) on the default field."""
+    (:data:`ROW_CROP_KEEP`) on the default field, and ``held_out`` rows of
+    :func:`rowbot_agents.field_sets.field_summary` on :func:`held_out_fields`."""
     from .policy import load_shipped
 
     def factory(env: Any) -> Any:
@@ -77,10 +82,16 @@ def evaluation(name: str, quick: bool = False, directory: Path = DIRECTORY) -> d
     if is_row_crop(task):
         rows = aggregate(evaluate({name: factory}, tasks=(task,), dynamics=("slow",),
                                   seeds=seeds, duration=duration))
+        cases = held_out_fields(quick)
+        held = field_summary(evaluate_fields({name: factory}, cases, {name: task},
+                                             duration=duration), cases)
         return {"task": task,
                 "row_crop": [{k: r[k] for k in ROW_CROP_KEEP} for r in rows],
                 "setting": {"seeds": list(seeds), "duration_s": duration,
-                            "field": "the default field (rowbot_env.rowcrop_config())"}}
+                            "field": "the default field (rowbot_env.rowcrop_config())"},
+                "held_out": held,
+                "held_out_setting": {"cases": [c.seed for c in cases], "duration_s": duration,
+                                     "set": "rowbot_agents.field_sets.field_set('held_out')"}}
     plants = plant_set("held_out")[: QUICK["plants"]] if quick else "held_out"
     nominal = aggregate(evaluate({name: factory}, dynamics=("slow", "fast"), seeds=seeds,
                                  duration=duration))
@@ -92,6 +103,15 @@ def evaluation(name: str, quick: bool = False, directory: Path = DIRECTORY) -> d
         "setting": {"nominal_seeds": list(seeds), "duration_s": duration,
                     "held_out_plants": QUICK["plants"] if quick else len(plant_set("held_out"))},
     }
+
+
+def held_out_fields(quick: bool = False) -> list[Any]:
+    """The held-out row-crop cases of a card: all of
+    :func:`rowbot_agents.field_sets.field_set` ``("held_out")``, or its first case of each
+    group for the short check."""
+    cases = field_set("held_out")
+    return [c for k, c in enumerate(cases) if k == 0 or c.group != cases[k - 1].group] \
+        if quick else cases
 
 
 def _cm(value: float) -> str:
@@ -144,6 +164,15 @@ def _rowcrop_lines(e: Mapping[str, Any]) -> list[str]:
                      f"{_cm(r['lateral_rms_median'])} | {_cm(r['lateral_p95_median'])} | "
                      f"{r['crop_damage']:.1f} | {round(r['finished'] * r['n'])}/{r['n']} | "
                      f"{round(r['failed'] * r['n'])}/{r['n']} | {r['smoothness_median']:.1f} |")
+    if "held_out" in e:
+        seeds = set(e["held_out_setting"]["cases"])
+        cases = [c for c in field_set("held_out") if c.seed in seeds]
+        length = e["held_out_setting"]["duration_s"]
+        lines += ["", f"Held-out fields and plants ({len(cases)} cases of "
+                  f"{e['held_out_setting']['set']}, used by no training or validation run; "
+                  + (f"{length:g} s per run" if length else "each field to the route's end")
+                  + "; docs/learned_agents.md, 'The row-crop protocol'):", "",
+                  field_tables(e["held_out"], cases, level="###").rstrip()]
     return lines + ["", "A runaway is a run ended early (off the field or the error past "
                     "max_error); a finished run drove the whole route.", "",
                     "Load only files you trust: an SB3 zip is unpickled when loaded.", ""]
@@ -230,6 +259,25 @@ def ship(name: str, run_dir: str | Path, description: str = "",
     return card
 
 
+def update_card(name: str, directory: Path = DIRECTORY) -> dict[str, Any]:
+    """Re-evaluate the shipped agent ``name`` of ``directory`` (its model unchanged) and
+    rewrite its card's evaluation and check (``NAME.json``, ``NAME.md``): how a card
+    gets a new part of the evaluation (the held-out row-crop fields) without its run
+    folder. The card records the command."""
+    from .policy import read_card
+
+    path = directory / f"{name}.json"
+    card = read_card(path)
+    card["evaluation"] = evaluation(name, directory=directory)
+    card["check"] = {"command": f"python -m rowbot_agents.ship {name} --evaluate-only --quick",
+                     "evaluation": evaluation(name, quick=True, directory=directory)}
+    command = f"python -m rowbot_agents.ship {name} --update-card"
+    card["commands"] = [c for c in card["commands"] if c != command] + [command]
+    path.write_text(json.dumps(card, indent=1) + "\n")
+    (directory / f"{name}.md").write_text(card_markdown(name, card))
+    return card
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     import torch
 
@@ -245,6 +293,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                    help="only (re)compute the baselines' levels stored in NAME's learning curve "
                         "(NAME may be 'all')")
     p.add_argument("--quick", action="store_true", help="with --evaluate-only: the short check")
+    p.add_argument("--update-card", action="store_true",
+                   help=f"re-evaluate the shipped agent NAME of {DIRECTORY} and rewrite its "
+                        "card's evaluation and check (the model unchanged)")
     p.add_argument("--into", default=str(USER_DIRECTORY), metavar="DIR",
                    help="folder to write NAME.{zip,npz,json,md} into (default: shipped/ in "
                         "the current folder; the shipped agents' folder, which rowbot-compare "
@@ -254,6 +305,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         from .pretrained import available
 
         write_curve_levels(available() if args.name == "all" else [args.name])
+        return 0
+    if args.update_card:
+        if args.run_dir is not None or args.evaluate_only or args.quick:
+            p.error("--update-card takes only NAME (not run_dir, --evaluate-only or --quick)")
+        print(card_markdown(args.name, update_card(args.name)))
         return 0
     if args.evaluate_only:
         print(json.dumps(evaluation(args.name, quick=args.quick), indent=1))

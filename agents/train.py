@@ -59,6 +59,7 @@ import numpy as np
 import yaml
 
 import rowbot_env
+from .field_sets import field_set
 from .plants import MAX_TRAINING_SEED, PLANT_SETS
 
 CONFIG_DIR = Path(__file__).resolve().parent / "configs"
@@ -67,6 +68,7 @@ ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "policy_kwargs", "normalize", "en
             "env_kwargs", "frame_stack", "noise_type", "noise_std")
 """Keys of a config entry that are not keywords of the algorithm."""
 RANDOM_PLANT = "rowbot_agents.plants.RandomPlant"
+RANDOM_FIELD = "rowbot_agents.field_sets.RandomField"
 CHECKPOINT_PREFIX = "rl_model"
 _CHECKPOINT = re.compile(rf"^{CHECKPOINT_PREFIX}_(\d+)_steps\.zip$")
 
@@ -260,7 +262,12 @@ def wrap(env: gym.Env, specs: Sequence[tuple[str, Mapping[str, Any]]]) -> gym.En
 def validation_specs(specs: Sequence[tuple[str, Mapping[str, Any]]], index: int,
                      n: int) -> list[tuple[str, dict[str, Any]]]:
     """The wrappers of validation env ``index`` of ``n``: the training ones with the plant
-    distribution replaced by (or preceded by) the fixed plant set ``validation``."""
+    distribution replaced by (or preceded by) the fixed plant set ``validation``; a
+    row-crop config drawing fields (:data:`RANDOM_FIELD`) has that distribution replaced
+    by the fixed field set ``validation`` of :mod:`rowbot_agents.field_sets` instead."""
+    if any(name == RANDOM_FIELD for name, _ in specs):
+        return [(RANDOM_FIELD, {"cases": "validation", "index": index, "stride": n})
+                if name == RANDOM_FIELD else (name, dict(kw)) for name, kw in specs]
     fixed = (RANDOM_PLANT, {"plants": "validation", "index": index, "stride": n})
     out = [fixed if name == RANDOM_PLANT else (name, dict(kw)) for name, kw in specs]
     return out if any(name == RANDOM_PLANT for name, _ in specs) else [fixed, *out]
@@ -346,7 +353,8 @@ class EnvRecipe:
 
         from stable_baselines3.common.vec_env import VecMonitor
 
-        n = PLANT_SETS["validation"]["n"]
+        n = len(field_set("validation")) if any(name == RANDOM_FIELD for name, _ in
+                                                self.wrappers) else PLANT_SETS["validation"]["n"]
         # the wrapper chain mirrors the training env's, which SB3's
         # sync_envs_normalization walks in step: VecMonitor over the native vector env,
         # or a Monitor in each env of make_vec_env's DummyVecEnv

@@ -18,7 +18,10 @@ default field to the route's end (:data:`STUDY_PLANS`). Writes to ``--out`` (def
 
 ``--plants held_out`` (or ``validation``) runs every controller on a fixed set of
 randomised plants instead (:mod:`rowbot_agents.plants`; one table per plant set, no θ̂ table or
-findings), and ``--agent PATH.zip`` (repeatable) adds a user's own SB3 model, loaded
+findings); on the row crop it runs every controller and agent on a fixed set of fields
+and plants on ``RowBot/RowCrop-v1`` (:mod:`rowbot_agents.field_sets`; the agents trained
+on -v0 on -v0, with the same field, plant and start; one table per case group), and
+``--agent PATH.zip`` (repeatable) adds a user's own SB3 model, loaded
 because the user named it. With shipped agents in the run, ``learning_<name>.png`` is
 each one's learning curve (:mod:`rowbot_scripts.agent_study`).
 
@@ -66,6 +69,7 @@ from rowbot_agents.evaluation import (
     resolve_task,
     run_episode,
 )
+from rowbot_agents.ship import is_row_crop
 from rowbot_env import metrics as M
 from .outputs import partial_note, publish, replaceable_dir, stale_partials, staged_dir
 from .agent_study import PLANT_CHOICES, learning_curves, plant_table, user_agents
@@ -307,7 +311,9 @@ def build_parser(controllers: Sequence[str], tasks: Sequence[str]) -> argparse.A
                              "which can run code: name only files you trust")
     parser.add_argument("--plants", default="nominal", choices=PLANT_CHOICES,
                         help="nominal (the task's robot, over --seeds; default) or a fixed "
-                             "set of randomised plants (held_out: 60, the test set)")
+                             "set of randomised plants (held_out: 60, the test set); on the "
+                             "row crop a fixed set of fields and plants "
+                             "(rowbot_agents.field_sets), on RowBot/RowCrop-v1")
     parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     parser.add_argument("--workers", type=int, default=None, metavar="N",
@@ -497,11 +503,48 @@ def study_runs(settings: StudySettings, plants: str,
         from rowbot_agents.plants import plant_set
 
         chosen = plant_set(plants)
+        if any(is_row_crop(task) for task in settings.tasks):  # the row crop: its field set
+            runs += field_set_runs(plants, task_policies, settings.duration)
         for task in settings.tasks:
+            if is_row_crop(task):
+                continue
             for name in task_policies(task):
                 runs += [Run(task, name, case.seed, None, settings.duration, case.env_kwargs(), k)
                          for k, case in enumerate(chosen)]
     return runs
+
+
+def field_set_runs(plants: str, task_policies: Callable[[str], Mapping[str, Any]],
+                   duration: float | None) -> list[Run]:
+    """The row crop's runs on the fixed field set ``plants``
+    (:func:`rowbot_agents.field_sets.field_set`): every policy of ``row_crop`` or
+    ``row_crop_v1`` on every case, on ``RowBot/RowCrop-v1`` but for an agent that sees only
+    -v0's observation (on -v0, the same field, plant and start)."""
+    from rowbot_agents.field_sets import field_set
+
+    cases = field_set(plants)
+    on_v1 = task_policies("row_crop_v1")
+    names = dict.fromkeys([*task_policies("row_crop"), *on_v1])
+    return [Run("row_crop_v1" if name in on_v1 else "row_crop", name, case.seed, None,
+                duration, case.env_kwargs(), k)
+            for name in names for k, case in enumerate(cases)]
+
+
+def field_set_report(records: Sequence[EpisodeRecord], plants: str,
+                     labels: Mapping[str, str], duration: float | None) -> list[str]:
+    """The report's section of the row crop on the field set ``plants``: one table per
+    case group (:func:`rowbot_agents.field_sets.field_tables`)."""
+    from rowbot_agents.field_sets import field_set, field_summary, field_tables
+
+    cases = field_set(plants)
+    return ["", f"## row_crop: field set {plants!r}", "",
+            f"{len(cases)} fields and plants of rowbot_agents.field_sets.field_set({plants!r}), "
+            "each with its own start; every controller on RowBot/RowCrop-v1 but the agents "
+            "trained on -v0, which run on -v0 with the same field, plant and start (column "
+            "'ran on'); run length "
+            + (f"{duration:g} s." if duration else "the whole field, to the route's end."),
+            "", field_tables(field_summary(records, cases, index_key="plant"), cases,
+                             labels).rstrip()]
 
 
 _CONTROLLERS: dict[tuple[str, ...], dict[str, Controller]] = {}
@@ -908,14 +951,20 @@ def _run_and_write(settings: StudySettings, args: argparse.Namespace,
             if thetas:
                 sections += ["", "Final θ̂ of the adaptive controllers:", "", thetas]
     else:
-        sections[2] = (f"Plant set {args.plants!r} (rowbot_agents.plants.plant_set): "
-                       f"{len({r.config['plant'] for r in records})} randomised plants, each "
-                       "with its own start; run length "
-                       + (f"{settings.duration:g} s. " if settings.duration else "two laps. ")
-                       + sections[2])
-        sections += ["", markdown_table(rows, labels), "",
-                     f"Per plant set ({args.plants}):", "",
-                     plant_table(records, labels, REFERENCE)]
+        eight = [r for r in records if not is_row_crop(r.task)]
+        if eight:
+            sections[2] = (f"Plant set {args.plants!r} (rowbot_agents.plants.plant_set): "
+                           f"{len({r.config['plant'] for r in eight})} randomised plants, "
+                           "each with its own start; run length "
+                           + (f"{settings.duration:g} s. " if settings.duration
+                              else "two laps. ") + sections[2])
+            sections += ["", markdown_table([r for r in rows if not is_row_crop(r["task"])],
+                                            labels), "",
+                         f"Per plant set ({args.plants}):", "",
+                         plant_table(eight, labels, REFERENCE)]
+        if len(eight) < len(records):
+            sections += field_set_report([r for r in records if is_row_crop(r.task)],
+                                         args.plants, labels, settings.duration)
     findings: dict[str, list[dict[str, Any]]] = {}
     sections += ["", "## Findings", ""] if nominal else []
     for task in settings.tasks if nominal else []:
