@@ -324,8 +324,8 @@ def evaluate_fields(policies: Mapping[str, Any], cases: str | Sequence[FieldCase
 
 def field_summary(records: Sequence[Any], cases: Sequence[FieldCase],
                   index_key: str = "field_case") -> list[dict[str, Any]]:
-    """Per policy and case group (and ``"all"``), from records whose
-    ``config[index_key]`` indexes ``cases``: ``policy``, ``group``, ``env_id``, ``n``,
+    """Per policy and case group (in :data:`FIELD_GROUPS`' order, then ``"all"``), from
+    records whose ``config[index_key]`` indexes ``cases``: ``policy``, ``group``, ``env_id``, ``n``,
     ``weeds_treated`` (mean fraction), ``crop_damage`` (mean wheel entries per run),
     ``finished``, ``failed`` (counts), ``lateral_rms_median``, ``lateral_p95_median`` [m]
     (medians over the runs that drove a row; ``None`` if none did) and ``rms_median`` [m]
@@ -335,8 +335,12 @@ def field_summary(records: Sequence[Any], cases: Sequence[FieldCase],
         group = cases[r.config[index_key]].group
         for g in (group, "all"):
             groups.setdefault((r.policy, g), []).append(r)
+    policies = list(dict.fromkeys(r.policy for r in records))
+    order = {g: i for i, g in enumerate((*FIELD_GROUPS, "all"))}
     rows = []
-    for (policy, group), runs in groups.items():
+    for policy, group in sorted(groups, key=lambda k: (policies.index(k[0]), order[k[1]])):
+        runs = groups[(policy, group)]
+
         def values(key: str, runs: list[Any] = runs) -> np.ndarray:
             return np.array([r.metrics[key] for r in runs], dtype=np.float64)
 
