@@ -48,7 +48,7 @@ import numpy as np
 
 from rowbot_env import ROW_CROP_ID, ROW_CROP_V1_ID, CropField
 from rowbot_env.validation import integer
-from .plants import DEFAULT_DYNAMICS, MAX_TRAINING_SEED, _replace_base_env, sample_plant
+from .plants import DEFAULT_DYNAMICS, MAX_TRAINING_SEED, sample_plant
 
 FIELD_GROUPS: tuple[str, ...] = ("plant", "turned", "layout", "slope")
 """The case groups (see the module docstring); curved rows would be one more."""
@@ -218,6 +218,19 @@ def field_set(name: str) -> list[FieldCase]:
 # ------------------------------------------------------------------------ wrapper
 ROW_CROP_IDS = (ROW_CROP_ID, ROW_CROP_V1_ID)
 _CASE_KEYS = ("field", "field_seed", "slope_rad", "theta", "dynamics", "accel_limit")
+
+
+def _replace_base_env(env: gym.Env, new_base: gym.Env) -> None:
+    """Put ``new_base`` in place of the innermost environment of the chain ``env``: a new
+    field is a new route, so :class:`RandomField` builds the field's environment (unlike
+    :class:`rowbot_agents.plants.RandomPlant`, whose plants change at run time)."""
+    link = env
+    while isinstance(getattr(link, "env", None), gym.Wrapper):
+        link = link.env
+    if not isinstance(link, gym.Wrapper):
+        raise TypeError(f"RandomField needs a wrapped environment (from gym.make), got {env!r}")
+    link.env.close()
+    link.env = new_base
 
 
 class RandomField(gym.Wrapper):
