@@ -59,7 +59,13 @@ import numpy as np
 from rowbot_env.tasks.row_crop.field import CropField
 from rowbot_env.simulation.model import theta_from_physical
 from rowbot_env.tasks.row_crop.route import RowRoute
-from rowbot_env.tasks.row_crop.spray import CropDamage, NozzleArray
+from rowbot_env.tasks.row_crop.spray import (
+    CropDamage,
+    DropOnDemand,
+    NozzleArray,
+    check_flag,
+    check_nozzle_count,
+)
 from rowbot_env.validation import positive_float
 
 MASS_FULL_KG = 150.0
@@ -121,6 +127,13 @@ def rowcrop_config() -> dict[str, Any]:
         "weed_density": 50.0,  # [weeds/m^2] in the weed band (published 30-100 /m^2)
         "weed_band_width": 0.10,  # [m] band around each row line where weeds grow
         "nozzle_width": 0.15,  # [m] nozzle array width across the robot at h
+        # drop-on-demand spraying (spray.DropOnDemand, docs/herbicide.md): info only
+        "nozzle_count": 6,  # nozzles across the array (2.5 cm each by default)
+        "detector_look_ahead": 0.5,  # [m] detector line ahead of the array
+        "detection_rate": 1.0,  # fraction of weeds detected (< 1: one draw per weed)
+        "detector_latency_s": 0.1,  # [s] from a weed seen to its detection reported
+        "latency_compensation": True,  # schedule from the time seen (False: reported)
+        "spray_margin": 0.025,  # [m] nozzle open this far before and after the weed
         "track_width": 1.0,  # [m] between the drive wheels (the paper's robot, d)
         "crop_half_width": 0.05,  # [m] crop strip a wheel must not touch
         # None (-v0): any field; a distance [m] (-v1: 0.05): refuse a field or track on
@@ -161,6 +174,10 @@ RANGES = {
     "gnss_position_std": (0.0, 10.0),  # [m] (an uncorrected GNSS is about 3 m)
     "gnss_heading_std": (0.0, 1.0),  # [rad]
     "slip_std": (0.0, 1.0),  # [m/s] lateral slip: at 1 m/s the robot slides as it drives
+    "detection_rate": (0.0, 1.0),  # a probability
+    "detector_look_ahead": (1e-3, 10.0),  # [m]
+    "detector_latency_s": (0.0, 5.0),  # [s]
+    "spray_margin": (1e-4, 1.0),  # [m]
 }
 """Accepted ranges of row-crop keywords whose larger values are not a field robot."""
 MIN_WORKING_SPEED = 0.01
@@ -193,11 +210,15 @@ def build_spec(cfg: dict[str, Any], limits: Any) -> RowCropSpec:
     values: dict[str, Any] = {}
     defaults = rowcrop_config()
     for key in defaults:
-        if key in ("field", "field_seed", "turn", "wheel_row_clearance"):
+        if key in ("field", "field_seed", "turn", "wheel_row_clearance", "nozzle_count",
+                   "latency_compensation"):
             continue
         values[key] = positive_float(key, cfg[key], allow_zero=key in REALITY_KEYS or key in (
             "reward_weed_weight", "reward_damage_weight", "bump_u_std", "bump_omega_std",
-            "weed_density"))
+            "weed_density", "detection_rate", "detector_latency_s"))
+    values["nozzle_count"] = check_nozzle_count(cfg["nozzle_count"])
+    values["latency_compensation"] = check_flag("latency_compensation",
+                                                cfg["latency_compensation"])
     for key, (low, high) in RANGES.items():  # issue 19: physically meaningful values only
         if not low <= values[key] <= high:
             raise ValueError(f"{key} must be from {low:g} to {high:g}, got {values[key]!r}")
@@ -279,7 +300,11 @@ def check_wheel_rows(field: CropField, track_width: float, crop_half_width: floa
 
 
 INFO_KEYS = ("weeds_total", "weeds_passed", "weeds_treated", "weeds_missed",
-             "crop_damage", "row", "lateral_error", "spraying", "mass_kg")
+             "crop_damage", "row", "lateral_error", "spraying", "mass_kg",
+             "weeds_detected", "weeds_hit", "sprayed_area", "broadcast_area")
+"""The task's ``info`` keys, the rows of the compiled step's ``task_info``; the last four
+are the drop-on-demand spraying's (:class:`rowbot_env.tasks.row_crop.spray.DropOnDemand`:
+weeds detected, weeds hit, sprayed and broadcast area [m^2])."""
 
 
 class RowCropState:
@@ -321,6 +346,10 @@ class RowCropState:
         self._weed_mean = spec.weed_density * field.length * spec.weed_band_width  # a row's
         mean = self._weed_mean * field.n_rows
         self.nozzles.reserve(int(mean + 6.0 * math.sqrt(mean) + 8))  # rarely widened
+        self.spraying = DropOnDemand(self.nozzles, dt, spec.nozzle_count,
+                                     spec.detector_look_ahead, spec.detection_rate,
+                                     spec.detector_latency_s, spec.latency_compensation,
+                                     spec.spray_margin)
         self.damage = CropDamage(field, n, spec.track_width, a, spec.crop_half_width)
         self.damage.reset_rows(np.arange(n), np.zeros((n, 2)), np.zeros(n))
         self.noise = np.zeros((n, NOISE_WIDTH))  # the last step's random numbers
@@ -338,10 +367,7 @@ class RowCropState:
         # the compiled kernels' constant inputs
         self._geo = self.nozzles.geometry
         self._offsets = np.asarray(field.offsets, dtype=np.float64)
-        off = self._offsets
-        half = field.min_spacing / 2.0 if field.n_rows > 1 else field.headland
-        self._edges = np.concatenate([[off[0] - half], (off[:-1] + off[1:]) / 2.0,
-                                      [off[-1] + half]])
+        self._edges = self.spraying.edges
         decay = math.exp(-dt / spec.drift_time_s)
         down = (-field.normal * spec.slope_slip_m_s_per_rad * spec.slope_rad
                 if spec.slope_rad else np.zeros(2))
@@ -430,6 +456,7 @@ class RowCropState:
                      self._gnss_std, self.base_theta, self.base_delta, self.drift,
                      self.prev_pose, damage._prev, damage._inside, damage.events, damage.a,
                      damage.track_width / 2.0, damage.row_half_width)
+        self.spraying.reset_rows(index, natives)  # after the weeds and GNSS draws
 
     def observe(self, index: np.ndarray, state: np.ndarray, command: np.ndarray,
                 diverged: np.ndarray, table: np.ndarray, steps: np.ndarray,
@@ -440,7 +467,7 @@ class RowCropState:
         commands ``(2, N)`` and the reference rows ``table[steps]``, ``body`` the
         observation's frame (``observation_frame="body"``)
         (:func:`rowbot_env.tasks.row_crop.row_crop_kernels.reset_outputs`)."""
-        from rowbot_env.tasks.row_crop.row_crop_kernels import reset_outputs
+        from rowbot_env.tasks.row_crop.row_crop_kernels import SPRAY_INFO_ROW, reset_outputs
 
         self.obs, self.task_info, self.success = (
             self.obs.copy(), self.task_info.copy(), self.success.copy())
@@ -449,6 +476,7 @@ class RowCropState:
                       self.spec.field.length, self.dt, self._mass_params, self.obs,
                       self._info_rows, self.nozzles.total, self.nozzles.tally,
                       self.damage.events, self.task_info, self.success, body)
+        self.task_info[SPRAY_INFO_ROW:, index] = self.spraying.tally[index].T
 
     # --------------------------------------------------------------------- steps
     def step(self, core: Any, command: np.ndarray, reset: tuple[np.ndarray, Any] | None,
@@ -463,7 +491,7 @@ class RowCropState:
         task's info and ``is_success``; the core keeps the tracking outputs."""
         from rowbot_env.tasks.row_crop import row_crop_kernels
 
-        step_task: Any = row_crop_kernels.step_task  # a Numba dispatcher of 60 arguments
+        step_task: Any = row_crop_kernels.step_task  # a Numba dispatcher of 67 arguments
         n = self.n
         persistent = self._persistent
         if persistent is None:
@@ -487,7 +515,7 @@ class RowCropState:
         """The arguments of the compiled step after its per-step ones: arrays updated in
         place (the robots' task state, the core's plant) and constants. Rebuilt after a
         reset (the weeds' arrays may have grown) and after unpickling."""
-        plant, nozzles, damage = core.plant, self.nozzles, self.damage
+        plant, nozzles, damage, spraying = core.plant, self.nozzles, self.damage, self.spraying
         limit, neg_error_scale, effort_u, effort_w, worst, safe, body = core.step_parameters
         return (self.generators(rngs), self.noise, self.base_theta, self.base_delta,
                 self.drift, self._plant_params, self._scale[0], self._scale[1],
@@ -497,7 +525,9 @@ class RowCropState:
                 nozzles.xy, nozzles.along, nozzles.row_start, nozzles.max_lateral,
                 nozzles.passed, nozzles.treated, nozzles.tally, damage.events,
                 nozzles.total, damage._prev, damage._inside, self.gnss, self._gnss_std,
-                self._mass_params, self._info_rows)
+                self._mass_params, self._info_rows, spraying.detectable, spraying.seen,
+                spraying.hit, spraying.pending, spraying.n_pending, spraying.params,
+                spraying.tally)
 
     @property
     def info(self) -> dict[str, np.ndarray]:

@@ -114,21 +114,19 @@ def first_at_least(values: np.ndarray, start: int, stop: int, bound: float) -> i
     return lo
 
 
-@register_jitable(inline="always")
-def sweep_row(x0: float, y0: float, c0: float, s0: float, x1: float, y1: float, c1: float,
-              s1: float, row: int, geo: np.ndarray, offsets: np.ndarray, xy: np.ndarray,
-              along: np.ndarray, start: int, stop: int, max_lateral: float,
-              half_width: float, passed: np.ndarray, treated: np.ndarray) -> tuple[int, int]:
-    """The nozzle array's line (through h, across the heading ``(c, s)``) moving from
-    pose 0 to pose 1 over the weeds ``start:stop`` of ``row`` (sorted by ``along``): a
-    weed is passed where its ahead-coordinate changes sign, treated if its lateral
-    position at that crossing (linear interpolation) is within ``half_width``. Updates
-    the sticky flags; returns the numbers newly passed and newly treated.
+@register_jitable
+def candidate_range(x0: float, y0: float, c0: float, s0: float, x1: float, y1: float,
+                    c1: float, s1: float, row: int, geo: np.ndarray, offsets: np.ndarray,
+                    along: np.ndarray, start: int, stop: int,
+                    max_lateral: float) -> tuple[int, int]:
+    """The weeds ``[lo, hi)`` of ``start:stop`` of ``row`` (sorted by ``along``) that a
+    line through ``(x, y)`` across the heading ``(c, s)`` can cross from pose 0 to pose
+    1 (every weed of the row when the heading is nearly across the row).
 
-    The candidates: a weed ``O + s d + (offset + l) n`` (``|l| <= max_lateral``) is
-    ahead of pose k where ``A_k + B_k s + C_k l > 0`` (``B_k = d . f_k``); with both
-    ``B_k`` of one sign and at least :data:`ALIGNED_MIN`, the sign can only change for
-    ``s`` between the two poses' roots, widened by the lateral spread."""
+    A weed ``O + s d + (offset + l) n`` (``|l| <= max_lateral``) is ahead of pose k
+    where ``A_k + B_k s + C_k l > 0`` (``B_k = d . f_k``); with both ``B_k`` of one sign
+    and at least :data:`ALIGNED_MIN`, the sign can only change for ``s`` between the two
+    poses' roots, widened by the lateral spread."""
     lo_j, hi_j = start, stop
     b0 = geo[2] * c0 + geo[3] * s0
     b1 = geo[2] * c1 + geo[3] * s1
@@ -148,16 +146,46 @@ def sweep_row(x0: float, y0: float, c0: float, s0: float, x1: float, y1: float, 
         margin = WINDOW_MARGIN_M + 1e-9 * (abs(low) + abs(high))
         lo_j = first_at_least(along, start, stop, low - margin)
         hi_j = first_at_least(along, lo_j, stop, high + margin)
+    return lo_j, hi_j
+
+
+@register_jitable
+def line_crossing(px: float, py: float, x0: float, y0: float, c0: float, s0: float,
+                  x1: float, y1: float, c1: float, s1: float) -> tuple[bool, float, float]:
+    """Whether the line through ``(x, y)`` across the heading ``(c, s)`` crosses the point
+    ``(px, py)`` from pose 0 to pose 1 (its ahead-coordinate changes sign), the fraction
+    of the step at the crossing and the point's lateral position along the line there
+    (left positive; linear interpolation between the poses)."""
+    dx0, dy0 = px - x0, py - y0
+    dx1, dy1 = px - x1, py - y1
+    ahead0 = dx0 * c0 + dy0 * s0
+    ahead1 = dx1 * c1 + dy1 * s1
+    if (ahead0 > 0.0) == (ahead1 > 0.0):
+        return False, 0.0, 0.0
+    left0 = -dx0 * s0 + dy0 * c0
+    left1 = -dx1 * s1 + dy1 * c1
+    fraction = ahead0 / (ahead0 - ahead1)
+    return True, fraction, left0 + fraction * (left1 - left0)
+
+
+@register_jitable(inline="always")
+def sweep_row(x0: float, y0: float, c0: float, s0: float, x1: float, y1: float, c1: float,
+              s1: float, row: int, geo: np.ndarray, offsets: np.ndarray, xy: np.ndarray,
+              along: np.ndarray, start: int, stop: int, max_lateral: float,
+              half_width: float, passed: np.ndarray, treated: np.ndarray) -> tuple[int, int]:
+    """The nozzle array's line (through h, across the heading ``(c, s)``) moving from
+    pose 0 to pose 1 over the weeds ``start:stop`` of ``row`` (sorted by ``along``;
+    the candidates of :func:`candidate_range`): a weed is passed where the line crosses
+    it (:func:`line_crossing`), treated if its lateral position at that crossing is
+    within ``half_width``. Updates the sticky flags; returns the numbers newly passed
+    and newly treated."""
+    lo_j, hi_j = candidate_range(x0, y0, c0, s0, x1, y1, c1, s1, row, geo, offsets, along,
+                                 start, stop, max_lateral)
     new_passed, new_treated = 0, 0
     for j in range(lo_j, hi_j):
-        dx0, dy0 = xy[j, 0] - x0, xy[j, 1] - y0
-        dx1, dy1 = xy[j, 0] - x1, xy[j, 1] - y1
-        ahead0 = dx0 * c0 + dy0 * s0
-        ahead1 = dx1 * c1 + dy1 * s1
-        if (ahead0 > 0.0) != (ahead1 > 0.0):
-            left0 = -dx0 * s0 + dy0 * c0
-            left1 = -dx1 * s1 + dy1 * c1
-            lateral = left0 + ahead0 / (ahead0 - ahead1) * (left1 - left0)
+        crossed, _, lateral = line_crossing(xy[j, 0], xy[j, 1], x0, y0, c0, s0, x1, y1, c1,
+                                            s1)
+        if crossed:
             if not passed[j]:
                 passed[j] = True
                 new_passed += 1
@@ -290,6 +318,216 @@ def damage(h: np.ndarray, psi: np.ndarray, geo: np.ndarray, offsets: np.ndarray,
                                 damage_prev[i], damage_inside[i], count)
 
 
+# ------------------------------------------------------- drop-on-demand spraying
+SPRAY_PARAMS = ("look_ahead", "latency_s", "compensated", "margin", "nozzle_width",
+                "nozzle_count", "half_width", "dt", "detection_rate")
+"""The entries of the ``params`` array of :func:`spray`, in order."""
+SPRAY_TALLY = ("weeds_detected", "weeds_hit", "sprayed_area", "broadcast_area")
+"""The columns of the per-robot ``tally`` of :func:`spray`: weeds detected, weeds hit,
+area sprayed by the open nozzles and by the whole array over the same rows [m^2]."""
+MIN_SPRAY_SPEED = 1e-3
+"""[m/s] below this forward speed at detection no window is scheduled (the arrival
+time would be unbounded)."""
+
+
+@register_jitable
+def nozzle_of(lateral: float, half_width: float, nozzle_width: float, count: int) -> int:
+    """The nozzle over the lateral position [m] (0: the rightmost), clipped to the array."""
+    k = int(math.floor((lateral + half_width) / nozzle_width))
+    return 0 if k < 0 else (count - 1 if k >= count else k)
+
+
+@register_jitable
+def schedule(t_seen: float, lateral: float, speed: float, params: np.ndarray,
+             pending: np.ndarray, n_pending: int) -> int:
+    """Schedule the window of a weed seen by the detector at time ``t_seen`` [s] at
+    ``lateral`` [m], the robot moving at ``speed`` [m/s]: dead-reckoned, it arrives
+    under the array ``look_ahead / speed`` later (plus the latency if it is not
+    compensated); its nozzle opens ``margin / speed`` either side of that, never before
+    the detection is reported (``t_seen + latency``). ``pending`` ``(P, 3)`` holds
+    nozzle, opening and closing time, sorted by opening time; returns the new count."""
+    if not speed > MIN_SPRAY_SPEED:
+        return n_pending
+    latency = params[1]
+    arrival = t_seen + params[0] / speed + (0.0 if params[2] != 0.0 else latency)
+    half = params[3] / speed
+    t_open = max(arrival - half, t_seen + latency)
+    t_close = arrival + half
+    if not t_close > t_open or n_pending >= pending.shape[0]:
+        return n_pending
+    k = n_pending
+    while k > 0 and pending[k - 1, 1] > t_open:  # insertion, keeping the opening order
+        pending[k, 0], pending[k, 1], pending[k, 2] = (pending[k - 1, 0], pending[k - 1, 1],
+                                                       pending[k - 1, 2])
+        k -= 1
+    pending[k, 0] = nozzle_of(lateral, params[6], params[4], int(params[5]))
+    pending[k, 1], pending[k, 2] = t_open, t_close
+    return n_pending + 1
+
+
+@register_jitable
+def open_time(pending: np.ndarray, n_pending: int, t0: float, t1: float,
+              covered: np.ndarray) -> float:
+    """The nozzle-seconds open within ``[t0, t1]``: per nozzle the length of the union
+    of its windows there (the windows in opening order; ``covered`` per nozzle, scratch)."""
+    covered[:] = t0
+    total = 0.0
+    for p in range(n_pending):
+        k = int(pending[p, 0])
+        a = max(pending[p, 1], covered[k])
+        b = min(pending[p, 2], t1)
+        if b > a:
+            total += b - a
+            covered[k] = b
+    return total
+
+
+@register_jitable
+def is_open(pending: np.ndarray, n_pending: int, nozzle: int, t: float) -> bool:
+    """Whether ``nozzle`` is open at time ``t`` [s]."""
+    for p in range(n_pending):
+        if pending[p, 1] > t:
+            return False
+        if int(pending[p, 0]) == nozzle and t <= pending[p, 2]:
+            return True
+    return False
+
+
+@register_jitable
+def expire(pending: np.ndarray, n_pending: int, t: float) -> int:
+    """Drop the windows closed before ``t`` (the order kept); returns the new count."""
+    kept = 0
+    for p in range(n_pending):
+        if pending[p, 2] >= t:
+            if kept != p:
+                pending[kept, 0], pending[kept, 1], pending[kept, 2] = (
+                    pending[p, 0], pending[p, 1], pending[p, 2])
+            kept += 1
+    return kept
+
+
+@register_jitable
+def spray_robot(t0: float, x0: float, y0: float, psi0: float, x1: float, y1: float,
+                psi1: float, speed: float, geo: np.ndarray, offsets: np.ndarray,
+                edges: np.ndarray, length: float, xy: np.ndarray, along: np.ndarray,
+                row_start: np.ndarray, max_lateral: np.ndarray, detectable: np.ndarray,
+                seen: np.ndarray, hit: np.ndarray, pending: np.ndarray, n_pending: int,
+                params: np.ndarray, tally: np.ndarray,
+                covered: np.ndarray) -> int:  # pragma: no cover (compiled)
+    """One robot's step from pose 0 (time ``t0``) to pose 1 under drop-on-demand
+    spraying; returns the new number of pending windows.
+
+    1. The detector, a line ``look_ahead`` ahead of h across the heading as wide as the
+       array, sees the weeds it crosses in the row its centre is in (at the step's start,
+       else its end); a ``detectable`` weed seen within the array's half width is
+       detected and its window scheduled (:func:`schedule`, ``speed``: the forward speed).
+    2. The herbicide: the open nozzle-seconds of the step (:func:`open_time`) times the
+       nozzle width and the step's mean speed (distance travelled while open, linear in
+       the step); the broadcast reference is the whole array's width times the distance
+       travelled while h is in a row (the rule of :func:`account`).
+    3. The hits: a weed the array's line crosses (:func:`sweep_row`'s crossing, the
+       row of :func:`account`) within the half width is hit if the nozzle over its
+       position at the crossing is open at the crossing's time.
+    4. Windows closed before the step's end are dropped (:func:`expire`)."""
+    dt = params[7]
+    t1 = t0 + dt
+    c0, s0, c1, s1 = math.cos(psi0), math.sin(psi0), math.cos(psi1), math.sin(psi1)
+    look, half_width = params[0], params[6]
+    count = int(params[5])
+    dx0, dy0, dx1, dy1 = x0 + look * c0, y0 + look * s0, x1 + look * c1, y1 + look * s1
+    along_d, lat_d = to_field(dx0, dy0, geo)
+    row = row_at(along_d, lat_d, length, edges)
+    if row < 0:
+        along_d, lat_d = to_field(dx1, dy1, geo)
+        row = row_at(along_d, lat_d, length, edges)
+    if row >= 0:
+        lo, hi = candidate_range(dx0, dy0, c0, s0, dx1, dy1, c1, s1, row, geo, offsets,
+                                 along, row_start[row], row_start[row + 1], max_lateral[row])
+        for j in range(lo, hi):
+            crossed, fraction, lateral = line_crossing(xy[j, 0], xy[j, 1], dx0, dy0, c0, s0,
+                                                       dx1, dy1, c1, s1)
+            if crossed and not seen[j]:
+                seen[j] = True
+                if detectable[j] and abs(lateral) <= half_width:
+                    tally[0] += 1.0
+                    n_pending = schedule(t0 + fraction * dt, lateral, speed, params, pending,
+                                         n_pending)
+    distance = math.hypot(x1 - x0, y1 - y0)
+    tally[2] += params[4] * open_time(pending, n_pending, t0, t1, covered) * distance / dt
+    along0, lat0 = to_field(x0, y0, geo)
+    row = row_at(along0, lat0, length, edges)
+    if row < 0:
+        along1, lat1 = to_field(x1, y1, geo)
+        row = row_at(along1, lat1, length, edges)
+    if row >= 0:
+        tally[3] += 2.0 * half_width * distance
+        lo, hi = candidate_range(x0, y0, c0, s0, x1, y1, c1, s1, row, geo, offsets, along,
+                                 row_start[row], row_start[row + 1], max_lateral[row])
+        for j in range(lo, hi):
+            crossed, fraction, lateral = line_crossing(xy[j, 0], xy[j, 1], x0, y0, c0, s0,
+                                                       x1, y1, c1, s1)
+            if crossed and not hit[j] and abs(lateral) <= half_width and is_open(
+                    pending, n_pending, nozzle_of(lateral, half_width, params[4], count),
+                    t0 + fraction * dt):
+                hit[j] = True
+                tally[1] += 1.0
+    return expire(pending, n_pending, t1)
+
+
+@numba.njit(cache=False)
+def spray(active: np.ndarray, steps: np.ndarray, state: np.ndarray, prev_pose: np.ndarray,
+          geo: np.ndarray, offsets: np.ndarray, edges: np.ndarray, length: float,
+          weeds_xy: np.ndarray, weeds_along: np.ndarray, row_start: np.ndarray,
+          max_lateral: np.ndarray, detectable: np.ndarray, seen: np.ndarray, hit: np.ndarray,
+          pending: np.ndarray, n_pending: np.ndarray, params: np.ndarray,
+          tally: np.ndarray) -> None:  # pragma: no cover (compiled)
+    """:func:`spray_robot` of every ``active`` robot for the step that ends at step
+    ``steps[i]`` (time ``steps[i] * dt``), from ``prev_pose[i]`` (x, y, psi) to the
+    state ``state[:, i]`` (x, y, psi, u: rows 0-3); ``prev_pose`` is not changed
+    (:func:`account` moves it on)."""
+    covered = np.empty(int(params[5]))
+    dt = params[7]
+    for i in range(state.shape[1]):
+        if not active[i]:
+            continue
+        n_pending[i] = spray_robot(
+            (steps[i] - 1) * dt, prev_pose[i, 0], prev_pose[i, 1], prev_pose[i, 2],
+            state[0, i], state[1, i], state[2, i], state[3, i], geo, offsets, edges, length,
+            weeds_xy[i], weeds_along[i], row_start[i], max_lateral[i], detectable[i],
+            seen[i], hit[i], pending[i], n_pending[i], params, tally[i], covered)
+
+
+@numba.njit(cache=False)
+def reset_spray(rngs: Any, index: np.ndarray, total: np.ndarray, rate: float,
+                detectable: np.ndarray, seen: np.ndarray, hit: np.ndarray,
+                n_pending: np.ndarray, tally: np.ndarray) -> None:  # pragma: no cover
+    """Robots ``index`` start an episode: nothing seen, hit or pending, the tally at 0,
+    and which of their ``total[i]`` weeds (in stored order) the detector will detect:
+    all at ``rate`` 1, none at 0, else each with probability ``rate`` from one uniform
+    per weed of ``rngs[i]`` (drawn after the weeds and the GNSS error, only then)."""
+    for j in range(index.shape[0]):
+        i = index[j]
+        seen[i] = False
+        hit[i] = False
+        detectable[i] = False
+        n_pending[i] = 0
+        tally[i] = 0.0
+        if rate >= 1.0:
+            detectable[i, :total[i]] = True
+        elif rate > 0.0:
+            rng = rngs[i]
+            for k in range(total[i]):
+                detectable[i, k] = rng.random() < rate
+
+
+@register_jitable
+def fill_spray_info(i: int, tally: np.ndarray, task_info: np.ndarray,
+                    first: int) -> None:  # pragma: no cover (compiled)
+    """Robot ``i``'s :data:`SPRAY_TALLY` into rows ``first:`` of ``task_info``."""
+    for k in range(tally.shape[1]):
+        task_info[first + k, i] = tally[i, k]
+
+
 @numba.njit(cache=False)
 def observe(index: np.ndarray, state: np.ndarray, command: np.ndarray, diverged: np.ndarray,
             gnss: np.ndarray, table: np.ndarray, steps: np.ndarray, safe: float,
@@ -334,10 +572,13 @@ TASK_CONSTANTS = ("length", "half_width", "half_track", "crop_half_width", "head
                   "side_margin", "gnss_decay", "gnss_spread", "reward_weed_weight",
                   "reward_damage_weight", "max_error", "duration_s", "dt")
 """The entries of the ``constants`` array of :func:`step_task`, in order."""
-TASK_INFO_ROWS = 9
+TASK_INFO_ROWS = 13
 """Rows of :func:`step_task`'s ``task_info``: weeds total, passed, treated, missed, crop
-damage events, row, lateral error, spraying, mass [kg]
+damage events, row, lateral error, spraying, mass [kg], then the drop-on-demand
+spraying's :data:`SPRAY_TALLY` (from row :data:`SPRAY_INFO_ROW`)
 (:data:`rowbot_env.tasks.row_crop.realities.INFO_KEYS`)."""
+SPRAY_INFO_ROW = 9
+"""The first row of :data:`SPRAY_TALLY` in ``task_info``."""
 
 
 @register_jitable
@@ -365,7 +606,8 @@ def step_task(state, heading, command, moving, old_steps, new_steps, row_of, tab
               effort_w, worst_reward, safe, body, constants, prev_pose, geo, offsets, edges,
               weeds_xy, weeds_along, row_start, max_lateral, passed, treated, counts, events,
               total, damage_prev, damage_inside, gnss, gnss_std, mass_params,
-              info_rows):  # pragma: no cover (compiled)
+              info_rows, detectable, seen, hit, pending, n_pending, spray_params,
+              spray_tally):  # pragma: no cover (compiled)
     """The row crop's whole period of every robot, in one call:
 
     1. for each ``moving`` robot, its step's random numbers from its own generator
@@ -378,7 +620,9 @@ def step_task(state, heading, command, moving, old_steps, new_steps, row_of, tab
     2. every robot's step and tracking outputs as the core's loop computes them
        (:func:`rowbot_env.simulation.compiled_batch.step_robots`; its arguments are
        ``state`` to ``rewards``, a robot that is not moving stays at its start);
-    3. the accounting of the step (:func:`account`: nozzles, crop damage, leaving the
+    3. the drop-on-demand spraying of the moving robots (:func:`spray`: detection,
+       nozzle windows, herbicide, hits; the arguments from ``detectable`` on), the
+       accounting of the step (:func:`account`: nozzles, crop damage, leaving the
        field), the GNSS errors one period on (moving robots, Gauss-Markov with the
        noise's columns 5-7), the observation from the measured pose and the true pose's
        info rows (:func:`observe`);
@@ -449,6 +693,9 @@ def step_task(state, heading, command, moving, old_steps, new_steps, row_of, tab
     step_damage = np.empty(n, dtype=np.int64)
     outside = np.empty(n, dtype=np.bool_)
     length = constants[0]
+    spray(moving, new_steps, out_state, prev_pose, geo, offsets, edges, length, weeds_xy,
+          weeds_along, row_start, max_lateral, detectable, seen, hit, pending, n_pending,
+          spray_params, spray_tally)
     account(out_state, prev_pose, geo, offsets, edges, length, weeds_xy, weeds_along,
             row_start, max_lateral, passed, treated, constants[1], a, constants[2],
             constants[3], damage_prev, damage_inside, counts, events, step_treated,
@@ -478,6 +725,7 @@ def step_task(state, heading, command, moving, old_steps, new_steps, row_of, tab
             out_truncated[i] = False
             out_success[i] = False
         fill_task_info(i, total, counts, events, info_rows, task_info)
+        fill_spray_info(i, spray_tally, task_info, SPRAY_INFO_ROW)
 
 
 # ----------------------------------------------------------------------- weeds

@@ -11,6 +11,13 @@ deviation sigma with probability ``erf(w / (2 sigma sqrt 2))`` for an array of w
 
 Spraying is on only inside a row and off in the headland, as the Asterix robot does
 (it stops spraying at the row end, turns, and resumes once aligned on the next row).
+
+:class:`DropOnDemand` models how such an array is driven (docs/herbicide.md): a
+detector ahead of the array finds each weed, and the nozzle over it opens for a short
+window at the time the weed should arrive under the array, dead-reckoned from the
+robot's speed at detection; a weed is hit if it is under an open nozzle when the array
+passes it, so the tracking between detection and arrival decides the hit rate, and the
+herbicide used is the open nozzles' width times the distance they were open.
 """
 
 from __future__ import annotations
@@ -18,6 +25,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -37,6 +45,22 @@ crop row" (the paper, sec. I); with the 1.4 cm lateral standard deviation of RTK
 field machines (Carballido et al. 2014) a 2.5 cm margin hits about 92 % (issue 10)."""
 DEFAULT_TRACK_WIDTH = 1.0
 """[m] distance between the drive wheels: the robot's width d = 1.0 m (the paper, sec. IV)."""
+DEFAULT_NOZZLE_COUNT = 6
+"""Nozzles across the array: 2.5 cm each on the 15 cm array, the spacing of the 24-nozzle
+research array of Deng, Lu and Brainard (Journal of the ASABE 69(1), 2026)."""
+DEFAULT_LOOK_AHEAD = 0.5
+"""[m] the detector's line ahead of the array (project choice)."""
+DEFAULT_DETECTION_RATE = 1.0
+"""Fraction of the weeds under the detector it detects (1: every weed, so the hit rate
+measures the tracking; the detection draws are then skipped)."""
+DEFAULT_LATENCY_S = 0.1
+"""[s] from a weed crossing the detector line to its detection being reported (project
+choice, compensated by default)."""
+DEFAULT_SPRAY_MARGIN = 0.025
+"""[m] a nozzle opens this distance (at the speed at detection) before and after the
+weed's predicted arrival: a 5 cm spray window per weed (project choice)."""
+MAX_NOZZLES = 1000
+"""Most nozzles across the array (a 6 mm grid on a 15 cm array is 25)."""
 DEFAULT_ROW_HALF_WIDTH = 0.05
 """[m] half-width of the crop strip a wheel must not touch (project choice: half the weed
 band)."""
@@ -116,6 +140,15 @@ def _kernels():  # the compiled row-crop kernels (imports Numba on first use)
     from rowbot_env.tasks.row_crop import row_crop_kernels as rowcrop_kernels
 
     return rowcrop_kernels
+
+
+def row_edges(field: CropField) -> np.ndarray:
+    """The lateral edges [m] of the rows' strips ``(n_rows + 1,)`` for
+    :func:`rowbot_env.tasks.row_crop.row_crop_kernels.row_at`: halfway between rows, half a
+    spacing (or, for one row, the headland) beyond the outer rows."""
+    off = np.asarray(field.offsets, dtype=np.float64)
+    half = field.min_spacing / 2.0 if field.n_rows > 1 else field.headland
+    return np.concatenate([[off[0] - half], (off[:-1] + off[1:]) / 2.0, [off[-1] + half]])
 
 
 def field_geometry(field: CropField | None) -> np.ndarray:
@@ -326,3 +359,167 @@ class CropDamage:
         new = self._run(h, psi, None, True)
         self.events += new
         return new
+
+
+def check_nozzle_count(value: Any) -> int:
+    """``value`` as a nozzle count, an integer from 1 to :data:`MAX_NOZZLES`;
+    ``ValueError`` naming ``nozzle_count`` otherwise."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not (
+            1 <= value <= MAX_NOZZLES):
+        raise ValueError(f"nozzle_count must be an integer from 1 to {MAX_NOZZLES}, got "
+                         f"{value!r}")
+    return int(value)
+
+
+def check_flag(name: str, value: Any) -> bool:
+    """``value`` if it is a bool; ``ValueError`` naming ``name`` otherwise."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{name} must be True or False, got {value!r}")
+    return bool(value)
+
+
+class DropOnDemand:
+    """Drop-on-demand spraying by a :class:`NozzleArray`'s weeds, for N robots.
+
+    The array of ``nozzles.width`` [m] is ``nozzle_count`` nozzles side by side, each
+    ``width / nozzle_count`` wide. A detector, a line ``look_ahead`` [m] ahead of h across
+    the heading and as wide as the array, sees each weed it crosses in a row; it detects
+    it with probability ``detection_rate`` (one uniform per weed drawn from the robot's
+    generator at :meth:`reset`, none at rate 0 or 1) and reports it ``latency_s`` [s]
+    later. The nozzle over the weed's detected lateral position then opens for the time
+    it should arrive under the array, dead-reckoned from the forward speed u at
+    detection: from ``t_a - margin / u`` to ``t_a + margin / u`` with ``t_a = t_seen +
+    look_ahead / u`` (plus the latency when ``latency_compensation`` is False), never
+    before the report. A weed is *hit* when the array's line crosses it, while h is in
+    its row, within the array's half width and under a nozzle open at that moment;
+    *detected* counts the weeds the detector found. The herbicide is accounted as area
+    [m^2]: each open nozzle's width times the distance travelled while it is open
+    (``sprayed_area``), against the whole array open while h is in a row
+    (``broadcast_area``, the broadcast pass over the same band).
+
+    The work is :func:`rowbot_env.tasks.row_crop.row_crop_kernels.spray` (compiled); the
+    row-crop task runs it inside its compiled step. Here, :meth:`update` runs it for
+    poses given by hand (tests, other simulators).
+
+    Arguments:
+        nozzles: the array and its weeds (with its ``field``).
+        dt: the period between :meth:`update` calls [s].
+        nozzle_count, look_ahead, detection_rate, latency_s, latency_compensation,
+        margin: as above.
+    """
+
+    def __init__(self, nozzles: NozzleArray, dt: float, nozzle_count: int = DEFAULT_NOZZLE_COUNT,
+                 look_ahead: float = DEFAULT_LOOK_AHEAD,
+                 detection_rate: float = DEFAULT_DETECTION_RATE,
+                 latency_s: float = DEFAULT_LATENCY_S, latency_compensation: bool = True,
+                 margin: float = DEFAULT_SPRAY_MARGIN) -> None:
+        if not isinstance(nozzles, NozzleArray) or nozzles.field is None:
+            raise TypeError(f"nozzles must be a NozzleArray with its field, got {nozzles!r}")
+        rate = positive_float("detection_rate", detection_rate, allow_zero=True)
+        if rate > 1.0:
+            raise ValueError(f"detection_rate must be from 0 to 1, got {detection_rate!r}")
+        self.nozzles = nozzles
+        self.field: CropField = nozzles.field
+        self.nozzle_count = check_nozzle_count(nozzle_count)
+        latency_compensation = check_flag("latency_compensation", latency_compensation)
+        self.detection_rate = rate
+        from rowbot_env.tasks.row_crop.row_crop_kernels import SPRAY_PARAMS
+
+        values = {"look_ahead": positive_float("look_ahead", look_ahead),
+                  "latency_s": positive_float("latency_s", latency_s, allow_zero=True),
+                  "compensated": float(bool(latency_compensation)),
+                  "margin": positive_float("margin", margin),
+                  "nozzle_width": nozzles.width / self.nozzle_count,
+                  "nozzle_count": float(self.nozzle_count), "half_width": nozzles.width / 2.0,
+                  "dt": positive_float("dt", dt), "detection_rate": rate}
+        self.params = np.array([values[k] for k in SPRAY_PARAMS])
+        self.edges = row_edges(self.field)
+        n = nozzles.n_robots
+        self.tally = np.zeros((n, 4))
+        self.n_pending = np.zeros(n, dtype=np.int64)
+        self.steps = np.zeros(n, dtype=np.int64)  # of :meth:`update`
+        self.detectable = np.zeros((n, 0), dtype=bool)
+        self.seen = np.zeros((n, 0), dtype=bool)
+        self.hit = np.zeros((n, 0), dtype=bool)
+        self.pending = np.zeros((n, 0, 3))
+        self.fit()
+        if rate in (0.0, 1.0):  # no draws: ready to run
+            self.reset()
+
+    @property
+    def nozzle_width(self) -> float:
+        """[m] the width of one nozzle."""
+        return float(self.params[4])
+
+    def fit(self) -> bool:
+        """Grow the per-weed arrays to the :class:`NozzleArray`'s (call after it widened);
+        returns whether they grew."""
+        pad = self.nozzles.row.shape[1] - self.seen.shape[1]
+        if pad <= 0:
+            return False
+        self.detectable = np.pad(self.detectable, ((0, 0), (0, pad)))
+        self.seen = np.pad(self.seen, ((0, 0), (0, pad)))
+        self.hit = np.pad(self.hit, ((0, 0), (0, pad)))
+        self.pending = np.pad(self.pending, ((0, 0), (0, pad), (0, 0)))
+        return True
+
+    def reset_rows(self, index: ArrayLike, rngs: Any = None) -> None:
+        """Robots ``index`` start over: nothing seen, hit, pending or sprayed; which weeds
+        will be detected drawn from ``rngs[i]`` (a sequence by robot, or a
+        ``numba.typed.List``; needed only for a detection rate strictly between 0 and 1)."""
+        from rowbot_env.tasks.row_crop.row_crop_kernels import reset_spray
+
+        self.fit()
+        rows = np.asarray(index, dtype=np.intp).reshape(-1)
+        if 0.0 < self.detection_rate < 1.0 and rngs is None:
+            raise ValueError("rngs (the robots' generators) are needed for a detection_rate "
+                             f"of {self.detection_rate!r}")
+        if rngs is not None and not hasattr(rngs, "_numba_type_"):
+            from numba.typed import List
+
+            typed = List()
+            for rng in rngs:
+                typed.append(rng)
+            rngs = typed
+        if rngs is None:
+            from numba.typed import List
+
+            rngs = List([np.random.default_rng(0)])  # never drawn from
+        reset_spray(rngs, rows, self.nozzles.total, self.detection_rate, self.detectable,
+                    self.seen, self.hit, self.n_pending, self.tally)
+        self.steps[rows] = 0
+
+    def reset(self, rngs: Any = None) -> None:
+        """:meth:`reset_rows` of every robot."""
+        self.reset_rows(np.arange(self.nozzles.n_robots), rngs)
+
+    def update(self, h_prev: np.ndarray, psi_prev: np.ndarray, h: np.ndarray,
+               psi: np.ndarray, speed: ArrayLike) -> None:
+        """One period from pose (``h_prev`` ``(N, 2)``, ``psi_prev``) to (``h``, ``psi``),
+        ``speed`` ``(N,)`` [m/s] the forward speed at its end (the dead reckoning's)."""
+        n = self.nozzles.n_robots
+        self.fit()
+        prev = np.column_stack([np.asarray(h_prev, dtype=np.float64).reshape(n, 2),
+                                np.asarray(psi_prev, dtype=np.float64).reshape(n)])
+        state = np.vstack([np.asarray(h, dtype=np.float64).reshape(n, 2).T,
+                           np.asarray(psi, dtype=np.float64).reshape(1, n),
+                           np.broadcast_to(np.asarray(speed, dtype=np.float64), (n,))[None]])
+        self.steps += 1
+        nz = self.nozzles
+        _kernels().spray(np.ones(n, dtype=np.bool_), self.steps, state, prev, nz.geometry,
+                         np.asarray(self.field.offsets, dtype=np.float64), self.edges,
+                         self.field.length, nz.xy, nz.along, nz.row_start, nz.max_lateral,
+                         self.detectable, self.seen, self.hit, self.pending, self.n_pending,
+                         self.params, self.tally)
+
+    def counts(self) -> dict[str, np.ndarray]:
+        """Per robot ``(N,)``: ``weeds_detected``, ``weeds_hit``, ``sprayed_area`` and
+        ``broadcast_area`` [m^2], ``saving`` (1 - sprayed / broadcast, NaN before any
+        broadcast)."""
+        from rowbot_env.tasks.row_crop.row_crop_kernels import SPRAY_TALLY
+
+        out = {k: self.tally[:, j].copy() for j, k in enumerate(SPRAY_TALLY)}
+        with np.errstate(invalid="ignore", divide="ignore"):
+            out["saving"] = np.where(out["broadcast_area"] > 0.0,
+                                     1.0 - out["sprayed_area"] / out["broadcast_area"], np.nan)
+        return out
