@@ -283,7 +283,10 @@ def run_episode(
         metrics = M.rowcrop_summary(
             task_data["row"][1:], task_data["lateral_error"][1:], last["weeds_total"],
             last["weeds_treated"], last["weeds_passed"], last["crop_damage"],
-            end_time=float(time[-1]), finished=finished, n_rows=len(task_data["row_lines"]))
+            end_time=float(time[-1]), finished=finished, n_rows=len(task_data["row_lines"]),
+            position=np.array([i["state"][:2] for i in infos[1:]], dtype=np.float64),
+            weeds_hit=last.get("weeds_hit"), sprayed_area=last.get("sprayed_area"),
+            broadcast_area=last.get("broadcast_area"))
     record = EpisodeRecord(
         policy=name if name is not None else getattr(policy, "__name__", type(policy).__name__),
         task=task_name,

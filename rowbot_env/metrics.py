@@ -196,6 +196,17 @@ ROWCROP_METRIC_INFO: dict[str, tuple[str, str]] = {
     "finished": ("-", "1 if the run ended at the route's end, else 0"),
     "lateral_rms_row{i}": ("m", "RMS lateral error inside row i (NaN if the run never "
                                 "drove it)"),
+    "row_entry_error": ("m", "mean |lateral error| over the samples of the first metre of "
+                             "path (ROW_ENTRY_M) in each row entered from the headland after "
+                             "a row (after each headland turn); NaN without such an entry"),
+    "hit_rate": ("-", "drop-on-demand spraying: weeds_hit / weeds_passed, the weeds under an "
+                      "open nozzle when the array passed them, of those it passed (the table "
+                      "shows %); NaN if none was passed"),
+    "herbicide_used": ("m^2", "area sprayed by the open nozzles, each nozzle's width times "
+                              "the distance travelled while open (info sprayed_area)"),
+    "herbicide_saving": ("-", "1 - herbicide_used / the broadcast pass's area (the whole "
+                              "array open while h is in a row; the table shows %); NaN "
+                              "without a broadcast area"),
 }
 """Name -> (unit, formula) of every metric :func:`rowcrop_summary` returns (per-row
 entries ``lateral_rms_row0``, ``lateral_rms_row1``, ... for each row of the field)."""
@@ -210,6 +221,40 @@ def _rows_series(row: ArrayLike, lateral_error: ArrayLike) -> tuple[NDArray[np.i
     if np.any(r != np.round(r)) or np.any(r < -1):
         raise ValueError("row must hold row indices >= 0 or -1 (headland)")
     return r.astype(np.int64), e
+
+
+ROW_ENTRY_M = 1.0
+"""[m] of path after a row entry over which :func:`row_entry_error` averages."""
+
+
+def row_entry_error(row: ArrayLike, lateral_error: ArrayLike, position: ArrayLike,
+                    distance: float = ROW_ENTRY_M) -> float:
+    """Mean |lateral error| [m] over the first ``distance`` [m] after each headland turn:
+    the samples from each entry into a row from the headland (a sample in a row after
+    one with ``row_k = -1``), once a row has been driven before (the start is not a
+    turn), while the sample stays in that row and the path length from the entry
+    sample (``position`` ``(T, 2)`` [m], e.g. h of the true state) is at most
+    ``distance``. NaN if the run made no such entry."""
+    r, e = _rows_series(row, lateral_error)
+    p = np.asarray(position, dtype=np.float64)
+    if p.shape != (r.size, 2) or not np.all(np.isfinite(p)):
+        raise ValueError(f"position must be finite with shape ({r.size}, 2) (x, y per "
+                         f"sample), got shape {p.shape}")
+    reach = float(distance)
+    if not (math.isfinite(reach) and reach > 0.0):
+        raise ValueError(f"distance must be a positive length [m], got {distance!r}")
+    path = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))])
+    picked: list[float] = []
+    driven, entry, start = False, -1, 0.0
+    for k in range(r.size):
+        if r[k] >= 0 and k > 0 and r[k - 1] < 0 and driven:
+            entry, start = int(r[k]), path[k]
+        if entry >= 0 and (r[k] != entry or path[k] - start > reach):
+            entry = -1
+        if entry >= 0:
+            picked.append(abs(e[k]))
+        driven = driven or r[k] >= 0
+    return float(np.mean(picked)) if picked else math.nan
 
 
 def lateral_per_row(row: ArrayLike, lateral_error: ArrayLike, n_rows: int) -> FloatArray:
@@ -236,6 +281,11 @@ def rowcrop_summary(
     end_time: float,
     finished: bool,
     n_rows: int,
+    *,
+    position: ArrayLike | None = None,
+    weeds_hit: float | None = None,
+    sprayed_area: float | None = None,
+    broadcast_area: float | None = None,
 ) -> dict[str, float]:
     """The row-crop metrics of :data:`ROWCROP_METRIC_INFO` for one run.
 
@@ -244,7 +294,10 @@ def rowcrop_summary(
     centre); the counts are those of the last ``info``; ``end_time`` [s] is the time of
     the last sample and ``finished`` whether the run ended at the route's end. The
     lateral statistics cover the samples inside rows only (NaN if there is none); a
-    field without weeds has ``weeds_treated`` = 1 (nothing was left)."""
+    field without weeds has ``weeds_treated`` = 1 (nothing was left). ``position``
+    ``(T, 2)`` [m] (h per sample) gives ``row_entry_error`` (:func:`row_entry_error`),
+    ``weeds_hit``, ``sprayed_area`` and ``broadcast_area`` (the last ``info``'s) the
+    drop-on-demand metrics; each is NaN without its inputs."""
     r, e = _rows_series(row, lateral_error)
     counts = {"weeds_total": weeds_total, "weeds_treated": weeds_treated,
               "weeds_passed": weeds_passed, "crop_damage": crop_damage}
@@ -271,9 +324,36 @@ def rowcrop_summary(
         "completion_time": end if finished else math.nan,
         "finished": float(bool(finished)),
     }
+    out.update(spray_summary(weeds_passed, weeds_hit, sprayed_area, broadcast_area))
+    out["row_entry_error"] = (row_entry_error(r, e, position) if position is not None
+                              else math.nan)
     for i, value in enumerate(lateral_per_row(r, e, n_rows)):
         out[f"lateral_rms_row{i}"] = float(value)
     return out
+
+
+def spray_summary(weeds_passed: float, weeds_hit: float | None, sprayed_area: float | None,
+                  broadcast_area: float | None) -> dict[str, float]:
+    """``hit_rate``, ``herbicide_used`` and ``herbicide_saving`` of
+    :data:`ROWCROP_METRIC_INFO` from the last ``info``'s counts (NaN for those whose
+    inputs are None)."""
+    values = {"weeds_hit": weeds_hit, "sprayed_area": sprayed_area,
+              "broadcast_area": broadcast_area}
+    for name, value in values.items():
+        if value is not None and not (math.isfinite(float(value)) and float(value) >= 0.0):
+            raise ValueError(f"{name} must be a number >= 0, got {value!r}")
+    if weeds_hit is not None and float(weeds_hit) > float(weeds_passed):
+        raise ValueError(f"weeds_hit must be at most weeds_passed = {weeds_passed!r}, got "
+                         f"{weeds_hit!r}")
+    passed = float(weeds_passed)
+    used = math.nan if sprayed_area is None else float(sprayed_area)
+    broadcast = math.nan if broadcast_area is None else float(broadcast_area)
+    return {
+        "hit_rate": (float(weeds_hit) / passed if weeds_hit is not None and passed
+                     else math.nan),
+        "herbicide_used": used,
+        "herbicide_saving": 1.0 - used / broadcast if broadcast > 0.0 else math.nan,
+    }
 
 
 def nan_mean_std(values: ArrayLike) -> tuple[float, float]:

@@ -573,14 +573,18 @@ ROWCROP_COLUMNS = (
     ("weeds_unreached", "of which not reached", 1.0, 1),
     ("lateral_rms", "lateral RMS [cm]", 100.0, 2),
     ("lateral_p95", "lateral p95 [cm]", 100.0, 2),
+    ("row_entry_error", "row entry [cm]", 100.0, 2),
+    ("hit_rate", "hit rate [%]", 100.0, 1),
+    ("herbicide_used", "herbicide [m²]", 1.0, 3),
+    ("herbicide_saving", "saving [%]", 100.0, 1),
     ("crop_damage", "crop damage", 1.0, 1),
     ("completion_time", "completion [s]", 1.0, 1),
     ("rms_error", "tracking RMS [cm]", 100.0, 2),
     ("effort", "effort", 1.0, 1),
     ("theta_err_final", "θ̂ err", 1.0, 3),
 )
-"""The row-crop table (:data:`rowbot_env.metrics.ROWCROP_METRIC_INFO`); ``finished``
-follows as a count. The tracking RMS is the distance to h_d(t), as the figure eight's."""
+"""The row-crop table (:data:`rowbot_env.metrics.ROWCROP_METRIC_INFO`; the herbicide
+is the drop-on-demand spraying's, docs/herbicide.md); ``finished`` follows as a count. The tracking RMS is the distance to h_d(t), as the figure eight's."""
 TASK_COLUMNS = {"row_crop": ROWCROP_COLUMNS}
 
 

@@ -5,7 +5,9 @@ row-crop environments (``rowbot_env.tasks.row_crop.row_crop_env``) drive it arou
 core (:class:`rowbot_env.simulation.core.TrackingCore`).
 
 Every random number comes from the robot's own generator (seeded by ``reset(seed=...)``):
-at reset the weeds, then per step the disturbance and the measurement noise.
+at reset the weeds and the GNSS error (then, only for a ``detection_rate`` strictly
+between 0 and 1, one uniform per weed: whether the detector will detect it), then per
+step the disturbance and the measurement noise.
 
 **The tank (eq. 2).** The robot's mass falls from ``mass_full_kg`` by ``tank_kg`` over
 the route (herbicide and fuel, the paper's sec. I). Theta follows eq. 2

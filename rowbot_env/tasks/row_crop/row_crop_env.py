@@ -227,8 +227,11 @@ class RowCropEnv(TaskAttributes, gym.Env[np.ndarray, np.ndarray]):
     and ``weeds_total``, ``weeds_passed``, ``weeds_treated``, ``weeds_missed``,
     ``crop_damage`` (events so far), ``row`` (-1 in the headland), ``lateral_error``
     (true signed offset from the row centre in a row, 0 in the headland), ``spraying``,
-    ``mass_kg`` and ``is_success`` (True at the step that ends the route on the field;
-    the key Stable-Baselines3's ``EvalCallback`` reads for its success rate).
+    ``mass_kg``, the drop-on-demand spraying's ``weeds_detected``, ``weeds_hit``,
+    ``sprayed_area`` and ``broadcast_area`` [m^2] (so far;
+    :class:`rowbot_env.tasks.row_crop.spray.DropOnDemand`, docs/herbicide.md) and
+    ``is_success`` (True at the step that ends the route on the field; the key
+    Stable-Baselines3's ``EvalCallback`` reads for its success rate).
 
     ## Arguments
 
@@ -244,6 +247,15 @@ class RowCropEnv(TaskAttributes, gym.Env[np.ndarray, np.ndarray]):
 
     ## Version History
 
+    * Both versions: the info gained the drop-on-demand spraying's counts (issue 17:
+      ``weeds_detected``, ``weeds_hit``, ``sprayed_area``, ``broadcast_area``; keywords
+      ``nozzle_count``, ``detector_look_ahead``, ``detection_rate``,
+      ``detector_latency_s``, ``latency_compensation``, ``spray_margin``). No new
+      version: observation, reward, dynamics and episode end are unchanged, and at the
+      default ``detection_rate`` of 1 (and at 0) the detector draws nothing, so every
+      seed gives the episode it gave before (tested against ``detection_rate=0``). A
+      rate strictly between 0 and 1 draws one uniform per weed at reset, after the
+      weeds and the GNSS error: the weeds stay, the later draws (drift, bumps, GNSS) move.
     * v1: the observation is invariant to the field's orientation and position
       (``observation_frame="body"``, as ``RowBot/FigureEight-v1``; issue 17: the direct
       agents trained on -v0 failed at every heading but the ones they were trained at),
