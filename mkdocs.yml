@@ -16,6 +16,7 @@ nav:
   - Home: index.md
   - Environments: environments.md
   - Invariant observation (-v1): invariant_observation.md
+  - Herbicide: herbicide.md
   - Baselines: controllers.md
   - Identification: identification.md
   - Study results: study.md

@@ -181,7 +181,8 @@ def test_the_detector_changes_no_reward_observation_or_state(env_id):
         assert i1["weeds_treated"] == i0["weeds_treated"]
         assert i0["sprayed_area"] == i0["weeds_detected"] == i0["weeds_hit"] == 0.0
     last = on[-1][2]
-    assert last["weeds_detected"] > 0 and 0 < last["weeds_hit"] <= last["weeds_passed"]
+    assert last["weeds_detected"] > 0 and 0 < last["weeds_hit"] <= last["weeds_treated"]
+    assert all(i["weeds_hit"] <= i["weeds_treated"] <= i["weeds_passed"] for _, _, i in on)
     assert 0 < last["sprayed_area"] < last["broadcast_area"] == off[-1][2]["broadcast_area"]
 
 

@@ -453,6 +453,8 @@ def spray_robot(t0: float, x0: float, y0: float, psi0: float, x1: float, y1: flo
                     n_pending = schedule(t0 + fraction * dt, lateral, speed, params, pending,
                                          n_pending)
     distance = math.hypot(x1 - x0, y1 - y0)
+    if not math.isfinite(distance):  # a diverged robot sprays nothing more
+        distance = 0.0
     tally[2] += params[4] * open_time(pending, n_pending, t0, t1, covered) * distance / dt
     along0, lat0 = to_field(x0, y0, geo)
     row = row_at(along0, lat0, length, edges)
