@@ -474,17 +474,13 @@ class DropOnDemand:
         if 0.0 < self.detection_rate < 1.0 and rngs is None:
             raise ValueError("rngs (the robots' generators) are needed for a detection_rate "
                              f"of {self.detection_rate!r}")
-        if rngs is not None and not hasattr(rngs, "_numba_type_"):
+        if rngs is None or not hasattr(rngs, "_numba_type_"):  # not yet a typed list
             from numba.typed import List
 
             typed = List()
-            for rng in rngs:
-                typed.append(rng)
+            for rng in [np.random.default_rng(0)] if rngs is None else rngs:
+                typed.append(rng)  # (the placeholder for no rngs is never drawn from)
             rngs = typed
-        if rngs is None:
-            from numba.typed import List
-
-            rngs = List([np.random.default_rng(0)])  # never drawn from
         reset_spray(rngs, rows, self.nozzles.total, self.detection_rate, self.detectable,
                     self.seen, self.hit, self.n_pending, self.tally)
         self.steps[rows] = 0
