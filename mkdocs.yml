@@ -17,6 +17,7 @@ nav:
   - Environments: environments.md
   - Invariant observation (-v1): invariant_observation.md
   - Levels (payload, speed, GNSS outages): levels.md
+  - Herbicide: herbicide.md
   - Baselines: controllers.md
   - Identification: identification.md
   - Study results: study.md
