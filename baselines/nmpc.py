@@ -15,21 +15,30 @@ the world pose, which it recovers from its own knowledge of h_d(t)::
     min   sum_k=1..N q |h_k - h_d(t + k dt)|^2 + r sum_k=0..N-1 |W (nu_k - nu_k-1)|^2
     s.t.  x_k+1 = F(x_k, nu_k; theta, a)            (the env's RK4 step, rowbot_env.symbolic)
           |nu_k| <= command_limit                    (the command box)
-          |u_dot(x_k, nu_k)| <= u_dot_max, |omega_dot(x_k, nu_k)| <= omega_dot_max
+          |u_k+1 - u_k| <= u_dot_max dt, |omega_k+1 - omega_k| <= omega_dot_max dt
 
 and applies ``nu_0``; ``nu_-1`` is the command applied over the last period
 (``last_command``), ``W = diag(1, 1/3)``. The acceleration limits of the dynamics preset
-are constraints on eq. 1's accelerations at the start of each period (where they are
-largest: within a period under a held command they decay); the prediction model is eq. 1
-without the saturation, which these constraints keep inactive, so the graph stays
-smooth. Multiple shooting on SX graphs (:mod:`rowbot_env.symbolic.casadi_model`), warm
+bound each period's change of the velocities (``accel_constraint="period"``): exactly
+what the saturated plant can do, since its accelerations never exceed the limits. The
+prediction model is eq. 1 without the saturation, so the graph stays smooth.
+``accel_constraint="start"`` bounds eq. 1's accelerations at the start of each period
+instead (where they are largest under a held command); it is the older choice and is
+too strict on a plant whose time constant ``theta2/theta6`` is shorter than ``dt`` (the
+wheelchairs: 0.02 s against 0.05 s): the accelerations at the start then decay within
+the period, the velocity change it allows is about ``theta2/theta6 / dt`` of the
+plant's, and the NMPC lost 3 of the 30 slow held-out plants that way
+(docs/comparison.md, "Why the known-θ NMPC lost held-out plants"). Multiple shooting on SX graphs (:mod:`rowbot_env.symbolic.casadi_model`), warm
 started from the previous solution shifted by one period, solved by one of:
 
 * ``solver="gauss_newton"`` (the default): CasADi's SQP method (``sqpmethod``) with the
   Gauss-Newton Hessian, the Hessian of the (quadratic) cost alone, which is constant
   and positive semi-definite, so no convexification and no second derivatives of the
   dynamics; its QPs solved by ``qrqp`` (``qpsol``: also ``"qpoases"``, ``"osqp"``), at
-  most ``max_iter = 3`` iterations per period (``max_iter = 1``: real-time iterations);
+  most ``max_iter = 3`` iterations per period (``max_iter = 1``: real-time iterations),
+  each a full step (no line search: ``sqpmethod``'s default of 3 backtracking trials
+  left the iterate stuck, a command held while the robot ran away, on a held-out
+  wheelchair; the shifted warm start is close, as in real-time iteration schemes);
 * ``solver="ipopt"``: IPOPT with the exact Hessian (30 iterations at most);
 * ``solver="sqp"``: the SQP method with the exact Hessian, regularised.
 
@@ -68,6 +77,9 @@ from rowbot_env.simulation.model import resolve_theta
 from rowbot_env.simulation.trajectories import Trajectory
 
 SOLVERS = ("gauss_newton", "ipopt", "sqp")
+ACCEL_CONSTRAINTS = ("period", "start")
+"""Where the acceleration limits apply (module docstring): the velocity change over each
+period (default) or eq. 1's accelerations at each period's start."""
 DEFAULT_MAX_ITER = {"gauss_newton": 3, "ipopt": 30, "sqp": 3}
 """Iterations per period of each solver unless ``max_iter`` says otherwise."""
 AT_REST = 1e-6
@@ -102,10 +114,11 @@ QP_OPTIONS: dict[str, dict[str, Any]] = {
 
 @functools.lru_cache(maxsize=16)
 def build_problem(dt: float, horizon: int, substeps: int, solver: str, max_iter: int,
-                  tolerance: float, jit: bool = False, qpsol: str = "qrqp"
-                  ) -> tuple[Any, dict[str, Any]]:
+                  tolerance: float, jit: bool = False, qpsol: str = "qrqp",
+                  accel_constraint: str = "period") -> tuple[Any, dict[str, Any]]:
     """The NLP solver and its sizes; parameters ``[x0 (5), reference (2 N), theta (6),
-    a, accel_limit (2), nu_prev (2), weights q, r]``. Cached: a CasADi solver keeps no
+    a, accel_limit (2), nu_prev (2), weights q, r]``; ``accel_constraint`` one of
+    :data:`ACCEL_CONSTRAINTS`. Cached: a CasADi solver keeps no
     state between calls (the warm start is passed in), so controllers of one problem
     share it (a study builds one per run)."""
     from rowbot_env.symbolic.casadi_model import Symbols, casadi_module, step_function
@@ -126,8 +139,11 @@ def build_problem(dt: float, horizon: int, substeps: int, solver: str, max_iter:
     for k in range(n):
         nu = U[:, k]
         u, w = x[3], x[4]
-        accels.append(ca.vertcat((t3 * w * w - t4 * u + nu[0]) / t1,
-                                 (-t5 * u * w - t6 * w + nu[1]) / t2))
+        if accel_constraint == "start":
+            accels.append(ca.vertcat((t3 * w * w - t4 * u + nu[0]) / t1,
+                                     (-t5 * u * w - t6 * w + nu[1]) / t2))
+        else:
+            accels.append((X[3:5, k] - x[3:5]) / dt)
         gaps.append(X[:, k] - step(x, nu, p.theta, p.a, free, ca.DM.zeros(4)))
         cost += q * ca.sumsqr(X[0:2, k] - ref[:, k]) + r * ca.sumsqr(weight * (nu - previous))
         x, previous = X[:, k], nu
@@ -144,6 +160,7 @@ def build_problem(dt: float, horizon: int, substeps: int, solver: str, max_iter:
         options = {"qpsol": qpsol, "print_time": False, "print_header": False,
                    "print_iteration": False, "print_status": False, "max_iter": max_iter,
                    "tol_pr": tolerance, "tol_du": tolerance, "error_on_fail": False,
+                   "max_iter_ls": 0,  # full steps (module docstring)
                    "qpsol_options": QP_OPTIONS[qpsol]}
         if solver == "gauss_newton":  # the cost's Hessian only (constant: cost quadratic)
             w, lam_f, lam_g = nlp["x"], ca.SX.sym("lam_f"), ca.SX.sym("lam_g", nlp["g"].shape[0])
@@ -181,6 +198,8 @@ class NMPCController(BaselineController):
             reads it); on a body-frame observation it recovers psi where the reference is
             at rest (:meth:`world_heading`).
         qpsol: the SQP methods' QP solver, one of :data:`QP_OPTIONS`.
+        accel_constraint: where ``accel_limit`` applies, one of :data:`ACCEL_CONSTRAINTS`
+            (module docstring).
     """
 
     name = "nmpc"
@@ -201,6 +220,7 @@ class NMPCController(BaselineController):
         jit: bool = False,
         preview_dt: float | None = None,
         qpsol: str = "qrqp",
+        accel_constraint: str = "period",
     ) -> None:
         super().__init__(context)
         self.preview_dt = None if preview_dt is None else positive_gain("preview_dt", preview_dt)
@@ -211,6 +231,9 @@ class NMPCController(BaselineController):
             raise ValueError(f"solver must be one of {list(SOLVERS)}, got {solver!r}")
         if isinstance(horizon, bool) or int(horizon) != horizon or horizon < 1:
             raise ValueError(f"horizon must be an integer >= 1, got {horizon!r}")
+        if accel_constraint not in ACCEL_CONSTRAINTS:
+            raise ValueError(f"accel_constraint must be one of {list(ACCEL_CONSTRAINTS)}, "
+                             f"got {accel_constraint!r}")
         if qpsol not in QP_OPTIONS:
             raise ValueError(f"qpsol must be one of {list(QP_OPTIONS)}, got {qpsol!r}")
         if max_iter is None:
@@ -228,7 +251,7 @@ class NMPCController(BaselineController):
         n_sub = int(substeps_for(self.theta[None], context.dt)[0])
         self.solver, sizes = build_problem(context.dt, self.horizon, n_sub, solver,
                                            int(max_iter), positive_gain("tolerance", tolerance),
-                                           bool(jit), qpsol)
+                                           bool(jit), qpsol, accel_constraint)
         n = self.horizon
         self._lbx = np.concatenate([np.full(5 * n, -np.inf),
                                     np.tile(-np.array(context.command_limit), n)])

@@ -87,8 +87,10 @@ def test_the_bench_times_both_solvers_and_their_tracking():
     assert "gauss_newton" in rows[0].name and "ipopt" in rows[1].name
     for r in rows:
         assert r.ours > 0 and 0 < r.notes["cpu_median_ms"] and r.notes["p95_ms"] >= r.ours
-    # the same tracking from both solvers (the quick run is the start transient)
-    assert abs(rows[0].notes["rms_cm"] - rows[1].notes["rms_cm"]) < 0.05
+    # the same tracking from both solvers (the quick run is the start transient, saturated:
+    # the 3 full Gauss-Newton steps per period stay 0.12 cm of 8.5 cm from IPOPT's
+    # converged solutions there, 1.4 %)
+    assert abs(rows[0].notes["rms_cm"] - rows[1].notes["rms_cm"]) < 0.15
     info = {k: "-" for k in ("cpu", "cores", "platform", "python", "numpy", "gymnasium",
                              "stable_baselines3", "torch", "load_average", "load_average_end")}
     report = bench.markdown(rows, missing, info, settings, "rowbot-bench")
@@ -178,3 +180,23 @@ def test_the_solver_study_times_every_variant(capsys):
     with pytest.raises(SystemExit):
         nmpc_solvers.main(["--steps", "0"])
     assert "--steps must be an integer >= 1, got 0" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("plant", [10, 54])
+def test_the_known_model_nmpc_keeps_the_stiff_held_out_wheelchairs(plant):
+    """Issue 18: the known-theta NMPC ran away on 3 of the 30 slow held-out plants, all
+    wheelchairs (theta2/theta6 about 0.02 s, under the 0.05 s period). Plant 10: the
+    acceleration limits at each period's start allowed about 40 % of the yaw-rate change
+    the plant can make (``accel_constraint="start"`` still loses it: runaway at step
+    745); plant 54 (the old default also lost it in the settled half, 46 cm): the SQP's
+    3-trial line search left the iterate stuck, the command held while the robot drove
+    off. With the velocity-change constraint and full steps both settle below 0.01 mm
+    (measured 0.017 and 0.015 mm)."""
+    from rowbot_agents.plants import plant_set
+
+    case = plant_set("held_out")[plant]
+    assert case.dynamics == "slow" and case.base.startswith("wheelchair")
+    out = run_episode(lambda env: rowbot_baselines.make("nmpc", env), seed=case.seed,
+                      env_kwargs=case.env_kwargs())
+    assert not out.terminated
+    assert out.metrics["settled_rms"] < 1e-4
