@@ -15,21 +15,25 @@ the world pose, which it recovers from its own knowledge of h_d(t)::
     min   sum_k=1..N q |h_k - h_d(t + k dt)|^2 + r sum_k=0..N-1 |W (nu_k - nu_k-1)|^2
     s.t.  x_k+1 = F(x_k, nu_k; theta, a)            (the env's RK4 step, rowbot_env.symbolic)
           |nu_k| <= command_limit                    (the command box)
-          |u_k+1 - u_k| <= u_dot_max dt, |omega_k+1 - omega_k| <= omega_dot_max dt
+          |u_dot(x_k, nu_k)| <= s_u u_dot_max, |omega_dot(x_k, nu_k)| <= s_omega omega_dot_max
 
 and applies ``nu_0``; ``nu_-1`` is the command applied over the last period
 (``last_command``), ``W = diag(1, 1/3)``. The acceleration limits of the dynamics preset
-bound each period's change of the velocities (``accel_constraint="period"``): exactly
-what the saturated plant can do, since its accelerations never exceed the limits. The
-prediction model is eq. 1 without the saturation, so the graph stays smooth.
-``accel_constraint="start"`` bounds eq. 1's accelerations at the start of each period
-instead (where they are largest under a held command); it is the older choice and is
-too strict on a plant whose time constant ``theta2/theta6`` is shorter than ``dt`` (the
-wheelchairs: 0.02 s against 0.05 s): the accelerations at the start then decay within
-the period, the velocity change it allows is about ``theta2/theta6 / dt`` of the
-plant's, and the NMPC lost 3 of the 30 slow held-out plants that way
-(docs/comparison.md, "Why the known-θ NMPC lost held-out plants"). Multiple shooting on SX graphs (:mod:`rowbot_env.symbolic.casadi_model`), warm
-started from the previous solution shifted by one period, solved by one of:
+are constraints on eq. 1's accelerations at the start of each period, where they are
+largest under a held command; the prediction model is eq. 1 without the saturation, so
+the graph stays smooth. Within a period those accelerations decay with eq. 1's time
+constants ``tau_u = theta1/theta4``, ``tau_omega = theta2/theta6``; the scale ``s = x /
+(1 - exp(-x))``, ``x = dt / tau`` (:meth:`NMPCController.period_scale`,
+``accel_constraint="period"``, the default) makes the bound the one under which the
+first-order part of eq. 1 changes the velocity by at most ``limit * dt`` over a period,
+what the saturated plant can do. ``s`` is about 1 for the paper's robot (``tau`` of
+0.5-1 s against the 0.05 s period) and 2.4 for a wheelchair's yaw rate (``tau_omega``
+about 0.02 s). ``accel_constraint="start"`` (``s = 1``) is the older choice: on a
+wheelchair it allows about ``tau_omega / dt`` of the yaw-rate change the plant can
+make, and the NMPC lost 3 of the 30 slow held-out plants that way (docs/comparison.md,
+"Why the known-θ NMPC lost held-out plants"). Multiple shooting on SX graphs
+(:mod:`rowbot_env.symbolic.casadi_model`), warm started from the previous solution
+shifted by one period, solved by one of:
 
 * ``solver="gauss_newton"`` (the default): CasADi's SQP method (``sqpmethod``) with the
   Gauss-Newton Hessian, the Hessian of the (quadratic) cost alone, which is constant
@@ -78,8 +82,9 @@ from rowbot_env.simulation.trajectories import Trajectory
 
 SOLVERS = ("gauss_newton", "ipopt", "sqp")
 ACCEL_CONSTRAINTS = ("period", "start")
-"""Where the acceleration limits apply (module docstring): the velocity change over each
-period (default) or eq. 1's accelerations at each period's start."""
+"""How the acceleration limits bound eq. 1's accelerations at each period's start
+(module docstring): scaled to the velocity change a period allows (default) or as
+they are."""
 DEFAULT_MAX_ITER = {"gauss_newton": 3, "ipopt": 30, "sqp": 3}
 """Iterations per period of each solver unless ``max_iter`` says otherwise."""
 AT_REST = 1e-6
@@ -114,11 +119,10 @@ QP_OPTIONS: dict[str, dict[str, Any]] = {
 
 @functools.lru_cache(maxsize=16)
 def build_problem(dt: float, horizon: int, substeps: int, solver: str, max_iter: int,
-                  tolerance: float, jit: bool = False, qpsol: str = "qrqp",
-                  accel_constraint: str = "period") -> tuple[Any, dict[str, Any]]:
+                  tolerance: float, jit: bool = False, qpsol: str = "qrqp"
+                  ) -> tuple[Any, dict[str, Any]]:
     """The NLP solver and its sizes; parameters ``[x0 (5), reference (2 N), theta (6),
-    a, accel_limit (2), nu_prev (2), weights q, r]``; ``accel_constraint`` one of
-    :data:`ACCEL_CONSTRAINTS`. Cached: a CasADi solver keeps no
+    a, accel_limit (2), nu_prev (2), weights q, r]``. Cached: a CasADi solver keeps no
     state between calls (the warm start is passed in), so controllers of one problem
     share it (a study builds one per run)."""
     from rowbot_env.symbolic.casadi_model import Symbols, casadi_module, step_function
@@ -139,11 +143,8 @@ def build_problem(dt: float, horizon: int, substeps: int, solver: str, max_iter:
     for k in range(n):
         nu = U[:, k]
         u, w = x[3], x[4]
-        if accel_constraint == "start":
-            accels.append(ca.vertcat((t3 * w * w - t4 * u + nu[0]) / t1,
-                                     (-t5 * u * w - t6 * w + nu[1]) / t2))
-        else:
-            accels.append((X[3:5, k] - x[3:5]) / dt)
+        accels.append(ca.vertcat((t3 * w * w - t4 * u + nu[0]) / t1,
+                                 (-t5 * u * w - t6 * w + nu[1]) / t2))
         gaps.append(X[:, k] - step(x, nu, p.theta, p.a, free, ca.DM.zeros(4)))
         cost += q * ca.sumsqr(X[0:2, k] - ref[:, k]) + r * ca.sumsqr(weight * (nu - previous))
         x, previous = X[:, k], nu
@@ -251,15 +252,15 @@ class NMPCController(BaselineController):
         n_sub = int(substeps_for(self.theta[None], context.dt)[0])
         self.solver, sizes = build_problem(context.dt, self.horizon, n_sub, solver,
                                            int(max_iter), positive_gain("tolerance", tolerance),
-                                           bool(jit), qpsol, accel_constraint)
+                                           bool(jit), qpsol)
         n = self.horizon
         self._lbx = np.concatenate([np.full(5 * n, -np.inf),
                                     np.tile(-np.array(context.command_limit), n)])
         self._ubx = -self._lbx[5 * n:]
         self._ubx = np.concatenate([np.full(5 * n, np.inf), self._ubx])
-        lim = np.tile(self.accel_limit, n)
-        self._lbg = np.concatenate([np.zeros(sizes["n_gaps"]), -lim])
-        self._ubg = np.concatenate([np.zeros(sizes["n_gaps"]), lim])
+        self.accel_constraint = accel_constraint
+        self._n_gaps = sizes["n_gaps"]
+        self._lbg, self._ubg = self.constraint_bounds(self.theta)
         self.memory = BatchMemory(steps=np.zeros(()), w=np.zeros(7 * n),
                                   lam_g=np.zeros(len(self._lbg)), lam_x=np.zeros(7 * n))
         self.last_stats: dict[str, Any] = {}
@@ -276,6 +277,28 @@ class NMPCController(BaselineController):
 
     def memories(self) -> tuple[BatchMemory, ...]:
         return (self.memory,)
+
+    def period_scale(self, theta: np.ndarray) -> np.ndarray:
+        """The factor ``x / (1 - exp(-x))``, ``x = dt / tau``, per velocity (``tau =
+        theta1/theta4, theta2/theta6``; 1 for ``accel_constraint="start"`` or a ``tau``
+        that is not a positive number): the start-of-period acceleration bound times it
+        lets eq. 1's first-order part change the velocity by ``accel_limit * dt`` over
+        the period (module docstring)."""
+        if self.accel_constraint == "start":
+            return np.ones(2)
+        scale = np.ones(2)
+        for j, (m, d) in enumerate(((theta[0], theta[3]), (theta[1], theta[5]))):
+            x = self.context.dt * d / m if m > 0 and d > 0 else 0.0
+            if math.isfinite(x) and x > 1e-9:
+                scale[j] = x / -math.expm1(-x)
+        return scale
+
+    def constraint_bounds(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``lbg, ubg`` of the NLP for the model ``theta``: the gaps 0, the accelerations
+        within ``accel_limit`` times :meth:`period_scale`."""
+        lim = np.tile(self.accel_limit * self.period_scale(theta), self.horizon)
+        return (np.concatenate([np.zeros(self._n_gaps), -lim]),
+                np.concatenate([np.zeros(self._n_gaps), lim]))
 
     def world_heading(self, fields: Fields, i: int, t: float) -> float:
         """psi [rad] of env ``i`` at time ``t`` from a body-frame observation: the angle
@@ -333,8 +356,10 @@ class NMPCController(BaselineController):
             params = np.concatenate([x0, ref.T.ravel(), theta[i], [self.context.a],
                                      self.accel_limit, fields["last_command"][i],
                                      self.weights])
+            lbg, ubg = (self._lbg, self._ubg) if theta[i] is self.theta or np.array_equal(
+                theta[i], self.theta) else self.constraint_bounds(theta[i])
             sol = self.solver(x0=mem["w"][i], p=params, lbx=self._lbx, ubx=self._ubx,
-                              lbg=self._lbg, ubg=self._ubg, lam_g0=mem["lam_g"][i],
+                              lbg=lbg, ubg=ubg, lam_g0=mem["lam_g"][i],
                               lam_x0=mem["lam_x"][i])
             mem["w"][i] = np.asarray(sol["x"]).ravel()
             mem["lam_g"][i] = np.asarray(sol["lam_g"]).ravel()

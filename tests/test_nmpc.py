@@ -186,11 +186,11 @@ def test_the_solver_study_times_every_variant(capsys):
 def test_the_known_model_nmpc_keeps_the_stiff_held_out_wheelchairs(plant):
     """Issue 18: the known-theta NMPC ran away on 3 of the 30 slow held-out plants, all
     wheelchairs (theta2/theta6 about 0.02 s, under the 0.05 s period). Plant 10: the
-    acceleration limits at each period's start allowed about 40 % of the yaw-rate change
-    the plant can make (``accel_constraint="start"`` still loses it: runaway at step
-    745); plant 54 (the old default also lost it in the settled half, 46 cm): the SQP's
-    3-trial line search left the iterate stuck, the command held while the robot drove
-    off. With the velocity-change constraint and full steps both settle below 0.01 mm
+    acceleration limits bounded at each period's start allowed about 40 % of the
+    yaw-rate change the plant can make (before the fix: runaway at step 745); plant 54
+    (before the fix: 46 cm settled; with the velocity-change bound alone: a runaway) the
+    SQP's 3-trial line search left the iterate stuck, the command held while the robot
+    drove off. With the velocity-change bound and full steps both settle below 0.01 mm
     (measured 0.017 and 0.015 mm)."""
     from rowbot_agents.plants import plant_set
 
