@@ -26,9 +26,9 @@ constants ``tau_u = theta1/theta4``, ``tau_omega = theta2/theta6``; the scale ``
 (1 - exp(-x))``, ``x = dt / tau`` (:meth:`NMPCController.period_scale`,
 ``accel_constraint="period"``, the default) makes the bound the one under which the
 first-order part of eq. 1 changes the velocity by at most ``limit * dt`` over a period,
-what the saturated plant can do. ``s`` is about 1 for the paper's robot (``tau`` of
-0.5-1 s against the 0.05 s period) and 2.4 for a wheelchair's yaw rate (``tau_omega``
-about 0.02 s). ``accel_constraint="start"`` (``s = 1``) is the older choice: on a
+what the saturated plant can do. ``s`` is 1.03-1.06 for the paper's robot (``tau`` of
+0.44-0.91 s against the 0.05 s period) and 2.1-2.8 for a wheelchair preset's yaw rate
+(``tau_omega`` 0.019-0.029 s). ``accel_constraint="start"`` (``s = 1``) is the older choice: on a
 wheelchair it allows about ``tau_omega / dt`` of the yaw-rate change the plant can
 make, and the NMPC lost 3 of the 30 slow held-out plants that way (docs/comparison.md,
 "Why the known-θ NMPC lost held-out plants"). Multiple shooting on SX graphs
