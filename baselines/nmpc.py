@@ -15,21 +15,34 @@ the world pose, which it recovers from its own knowledge of h_d(t)::
     min   sum_k=1..N q |h_k - h_d(t + k dt)|^2 + r sum_k=0..N-1 |W (nu_k - nu_k-1)|^2
     s.t.  x_k+1 = F(x_k, nu_k; theta, a)            (the env's RK4 step, rowbot_env.symbolic)
           |nu_k| <= command_limit                    (the command box)
-          |u_dot(x_k, nu_k)| <= u_dot_max, |omega_dot(x_k, nu_k)| <= omega_dot_max
+          |u_dot(x_k, nu_k)| <= s_u u_dot_max, |omega_dot(x_k, nu_k)| <= s_omega omega_dot_max
 
 and applies ``nu_0``; ``nu_-1`` is the command applied over the last period
 (``last_command``), ``W = diag(1, 1/3)``. The acceleration limits of the dynamics preset
-are constraints on eq. 1's accelerations at the start of each period (where they are
-largest: within a period under a held command they decay); the prediction model is eq. 1
-without the saturation, which these constraints keep inactive, so the graph stays
-smooth. Multiple shooting on SX graphs (:mod:`rowbot_env.symbolic.casadi_model`), warm
-started from the previous solution shifted by one period, solved by one of:
+are constraints on eq. 1's accelerations at the start of each period, where they are
+largest under a held command; the prediction model is eq. 1 without the saturation, so
+the graph stays smooth. Within a period those accelerations decay with eq. 1's time
+constants ``tau_u = theta1/theta4``, ``tau_omega = theta2/theta6``; the scale ``s = x /
+(1 - exp(-x))``, ``x = dt / tau`` (:meth:`NMPCController.period_scale`,
+``accel_constraint="period"``, the default) makes the bound the one under which the
+first-order part of eq. 1 changes the velocity by at most ``limit * dt`` over a period,
+what the saturated plant can do. ``s`` is 1.03-1.06 for the paper's robot (``tau`` of
+0.44-0.91 s against the 0.05 s period) and 2.1-2.8 for a wheelchair preset's yaw rate
+(``tau_omega`` 0.019-0.029 s). ``accel_constraint="start"`` (``s = 1``) is the older choice: on a
+wheelchair it allows about ``tau_omega / dt`` of the yaw-rate change the plant can
+make, and the NMPC lost 3 of the 30 slow held-out plants that way (docs/comparison.md,
+"Why the known-θ NMPC lost held-out plants"). Multiple shooting on SX graphs
+(:mod:`rowbot_env.symbolic.casadi_model`), warm started from the previous solution
+shifted by one period, solved by one of:
 
 * ``solver="gauss_newton"`` (the default): CasADi's SQP method (``sqpmethod``) with the
   Gauss-Newton Hessian, the Hessian of the (quadratic) cost alone, which is constant
   and positive semi-definite, so no convexification and no second derivatives of the
   dynamics; its QPs solved by ``qrqp`` (``qpsol``: also ``"qpoases"``, ``"osqp"``), at
-  most ``max_iter = 3`` iterations per period (``max_iter = 1``: real-time iterations);
+  most ``max_iter = 3`` iterations per period (``max_iter = 1``: real-time iterations),
+  each a full step (no line search: ``sqpmethod``'s default of 3 backtracking trials
+  left the iterate stuck, a command held while the robot ran away, on a held-out
+  wheelchair; the shifted warm start is close, as in real-time iteration schemes);
 * ``solver="ipopt"``: IPOPT with the exact Hessian (30 iterations at most);
 * ``solver="sqp"``: the SQP method with the exact Hessian, regularised.
 
@@ -68,6 +81,10 @@ from rowbot_env.simulation.model import resolve_theta
 from rowbot_env.simulation.trajectories import Trajectory
 
 SOLVERS = ("gauss_newton", "ipopt", "sqp")
+ACCEL_CONSTRAINTS = ("period", "start")
+"""How the acceleration limits bound eq. 1's accelerations at each period's start
+(module docstring): scaled to the velocity change a period allows (default) or as
+they are."""
 DEFAULT_MAX_ITER = {"gauss_newton": 3, "ipopt": 30, "sqp": 3}
 """Iterations per period of each solver unless ``max_iter`` says otherwise."""
 AT_REST = 1e-6
@@ -144,6 +161,7 @@ def build_problem(dt: float, horizon: int, substeps: int, solver: str, max_iter:
         options = {"qpsol": qpsol, "print_time": False, "print_header": False,
                    "print_iteration": False, "print_status": False, "max_iter": max_iter,
                    "tol_pr": tolerance, "tol_du": tolerance, "error_on_fail": False,
+                   "max_iter_ls": 0,  # full steps (module docstring)
                    "qpsol_options": QP_OPTIONS[qpsol]}
         if solver == "gauss_newton":  # the cost's Hessian only (constant: cost quadratic)
             w, lam_f, lam_g = nlp["x"], ca.SX.sym("lam_f"), ca.SX.sym("lam_g", nlp["g"].shape[0])
@@ -181,6 +199,8 @@ class NMPCController(BaselineController):
             reads it); on a body-frame observation it recovers psi where the reference is
             at rest (:meth:`world_heading`).
         qpsol: the SQP methods' QP solver, one of :data:`QP_OPTIONS`.
+        accel_constraint: where ``accel_limit`` applies, one of :data:`ACCEL_CONSTRAINTS`
+            (module docstring).
     """
 
     name = "nmpc"
@@ -201,6 +221,7 @@ class NMPCController(BaselineController):
         jit: bool = False,
         preview_dt: float | None = None,
         qpsol: str = "qrqp",
+        accel_constraint: str = "period",
     ) -> None:
         super().__init__(context)
         self.preview_dt = None if preview_dt is None else positive_gain("preview_dt", preview_dt)
@@ -211,6 +232,9 @@ class NMPCController(BaselineController):
             raise ValueError(f"solver must be one of {list(SOLVERS)}, got {solver!r}")
         if isinstance(horizon, bool) or int(horizon) != horizon or horizon < 1:
             raise ValueError(f"horizon must be an integer >= 1, got {horizon!r}")
+        if accel_constraint not in ACCEL_CONSTRAINTS:
+            raise ValueError(f"accel_constraint must be one of {list(ACCEL_CONSTRAINTS)}, "
+                             f"got {accel_constraint!r}")
         if qpsol not in QP_OPTIONS:
             raise ValueError(f"qpsol must be one of {list(QP_OPTIONS)}, got {qpsol!r}")
         if max_iter is None:
@@ -234,9 +258,9 @@ class NMPCController(BaselineController):
                                     np.tile(-np.array(context.command_limit), n)])
         self._ubx = -self._lbx[5 * n:]
         self._ubx = np.concatenate([np.full(5 * n, np.inf), self._ubx])
-        lim = np.tile(self.accel_limit, n)
-        self._lbg = np.concatenate([np.zeros(sizes["n_gaps"]), -lim])
-        self._ubg = np.concatenate([np.zeros(sizes["n_gaps"]), lim])
+        self.accel_constraint = accel_constraint
+        self._n_gaps = sizes["n_gaps"]
+        self._lbg, self._ubg = self.constraint_bounds(self.theta)
         self.memory = BatchMemory(steps=np.zeros(()), w=np.zeros(7 * n),
                                   lam_g=np.zeros(len(self._lbg)), lam_x=np.zeros(7 * n))
         self.last_stats: dict[str, Any] = {}
@@ -253,6 +277,28 @@ class NMPCController(BaselineController):
 
     def memories(self) -> tuple[BatchMemory, ...]:
         return (self.memory,)
+
+    def period_scale(self, theta: np.ndarray) -> np.ndarray:
+        """The factor ``x / (1 - exp(-x))``, ``x = dt / tau``, per velocity (``tau =
+        theta1/theta4, theta2/theta6``; 1 for ``accel_constraint="start"`` or a ``tau``
+        that is not a positive number): the start-of-period acceleration bound times it
+        lets eq. 1's first-order part change the velocity by ``accel_limit * dt`` over
+        the period (module docstring)."""
+        if self.accel_constraint == "start":
+            return np.ones(2)
+        scale = np.ones(2)
+        for j, (m, d) in enumerate(((theta[0], theta[3]), (theta[1], theta[5]))):
+            x = self.context.dt * d / m if m > 0 and d > 0 else 0.0
+            if math.isfinite(x) and x > 1e-9:
+                scale[j] = x / -math.expm1(-x)
+        return scale
+
+    def constraint_bounds(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``lbg, ubg`` of the NLP for the model ``theta``: the gaps 0, the accelerations
+        within ``accel_limit`` times :meth:`period_scale`."""
+        lim = np.tile(self.accel_limit * self.period_scale(theta), self.horizon)
+        return (np.concatenate([np.zeros(self._n_gaps), -lim]),
+                np.concatenate([np.zeros(self._n_gaps), lim]))
 
     def world_heading(self, fields: Fields, i: int, t: float) -> float:
         """psi [rad] of env ``i`` at time ``t`` from a body-frame observation: the angle
@@ -310,8 +356,10 @@ class NMPCController(BaselineController):
             params = np.concatenate([x0, ref.T.ravel(), theta[i], [self.context.a],
                                      self.accel_limit, fields["last_command"][i],
                                      self.weights])
+            lbg, ubg = (self._lbg, self._ubg) if theta[i] is self.theta or np.array_equal(
+                theta[i], self.theta) else self.constraint_bounds(theta[i])
             sol = self.solver(x0=mem["w"][i], p=params, lbx=self._lbx, ubx=self._ubx,
-                              lbg=self._lbg, ubg=self._ubg, lam_g0=mem["lam_g"][i],
+                              lbg=lbg, ubg=ubg, lam_g0=mem["lam_g"][i],
                               lam_x0=mem["lam_x"][i])
             mem["w"][i] = np.asarray(sol["x"]).ravel()
             mem["lam_g"][i] = np.asarray(sol["lam_g"]).ravel()
