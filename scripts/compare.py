@@ -402,6 +402,11 @@ def parse_settings(argv: Sequence[str] | None, controllers: Mapping[str, Control
     for seed in seeds:
         if seed < 0:
             parser.error(f"--seeds must be integers >= 0, got {seed}")
+    if args.plants != "nominal" and (args.seeds or args.dynamics):
+        given = " and ".join(f"--{k}" for k in ("seeds", "dynamics") if getattr(args, k))
+        parser.error(f"{given} choose the nominal runs; --plants {args.plants} fixes its own "
+                     f"plants, dynamics and starts (rowbot_agents.plants.plant_set, "
+                     f"rowbot_agents.field_sets.field_set): drop {given} or --plants")
     if not 0 <= args.delay <= MAX_DELAY_PERIODS:
         parser.error(f"--delay must be an integer from 0 to {MAX_DELAY_PERIODS} control "
                      f"periods (0 to 2 s at the 0.05 s period), got {args.delay!r}")

@@ -172,6 +172,18 @@ def test_compare_refuses_meaningless_run_lengths_and_delays(argv, match, capsys,
     assert match in err
 
 
+@pytest.mark.parametrize("argv, match", [
+    (["--plants", "held_out", "--seeds", "3"], "--seeds choose the nominal runs; --plants "
+     "held_out fixes its own plants, dynamics and starts"),
+    (["--plants", "validation", "--dynamics", "fast"], "drop --dynamics or --plants"),
+    (["--plants", "held_out", "--seeds", "1", "--dynamics", "slow"], "--seeds and --dynamics"),
+])
+def test_compare_refuses_seeds_and_dynamics_a_plant_set_would_ignore(argv, match, capsys, no_run,
+                                                                     tmp_path):
+    err = _refused(["--no-progress", *argv, "--out", str(tmp_path / "o")], capsys, no_run)
+    assert match in err
+
+
 # ------------------------------------------------ 2. code executed from a config file
 EXPLOIT = ("[c for c in ().__class__.__base__.__subclasses__() if c.__name__ == "
            "'catch_warnings'][0]()._module.__builtins__['__import__']('os')"
