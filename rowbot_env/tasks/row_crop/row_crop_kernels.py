@@ -175,26 +175,35 @@ def line_crossing(px: float, py: float, x0: float, y0: float, c0: float, s0: flo
 def sweep_row(x0: float, y0: float, c0: float, s0: float, x1: float, y1: float, c1: float,
               s1: float, row: int, geo: np.ndarray, offsets: np.ndarray, xy: np.ndarray,
               along: np.ndarray, start: int, stop: int, max_lateral: float,
-              half_width: float, passed: np.ndarray, treated: np.ndarray) -> tuple[int, int]:
+              half_width: float, count: bool, passed: np.ndarray, treated: np.ndarray,
+              hits: bool, hit: np.ndarray, pending: np.ndarray, n_pending: int,
+              params: np.ndarray, t0: float, tally: np.ndarray) -> tuple[int, int]:
     """The nozzle array's line (through h, across the heading ``(c, s)``) moving from
     pose 0 to pose 1 over the weeds ``start:stop`` of ``row`` (sorted by ``along``;
     the candidates of :func:`candidate_range`): a weed is passed where the line crosses
     it (:func:`line_crossing`), treated if its lateral position at that crossing is
-    within ``half_width``. Updates the sticky flags; returns the numbers newly passed
-    and newly treated."""
+    within ``half_width``. With ``count``, updates the sticky flags ``passed``,
+    ``treated``; returns the numbers newly passed and newly treated. With ``hits``, in
+    the same sweep, the drop-on-demand hits of the crossings (:func:`hit_test`; skipped
+    while no nozzle window is pending, as none can be open): one pass over the weeds
+    for both."""
     lo_j, hi_j = candidate_range(x0, y0, c0, s0, x1, y1, c1, s1, row, geo, offsets, along,
                                  start, stop, max_lateral)
     new_passed, new_treated = 0, 0
+    hits = hits and n_pending > 0
     for j in range(lo_j, hi_j):
-        crossed, _, lateral = line_crossing(xy[j, 0], xy[j, 1], x0, y0, c0, s0, x1, y1, c1,
-                                            s1)
+        crossed, fraction, lateral = line_crossing(xy[j, 0], xy[j, 1], x0, y0, c0, s0, x1,
+                                                   y1, c1, s1)
         if crossed:
-            if not passed[j]:
-                passed[j] = True
-                new_passed += 1
-            if abs(lateral) <= half_width and not treated[j]:
-                treated[j] = True
-                new_treated += 1
+            if count:
+                if not passed[j]:
+                    passed[j] = True
+                    new_passed += 1
+                if abs(lateral) <= half_width and not treated[j]:
+                    treated[j] = True
+                    new_treated += 1
+            if hits:
+                hit_test(j, fraction, lateral, hit, pending, n_pending, params, t0, tally)
     return new_passed, new_treated
 
 
@@ -247,32 +256,52 @@ def account(state: np.ndarray, prev_pose: np.ndarray, geo: np.ndarray, offsets: 
             crop_half_width: float, damage_prev: np.ndarray, damage_inside: np.ndarray,
             counts: np.ndarray, events_so_far: np.ndarray, step_treated: np.ndarray,
             step_damage: np.ndarray, headland: float, side_margin: float,
-            outside: np.ndarray) -> None:  # pragma: no cover
-    """Account for the step every robot just made (true states: rows 0-2 of ``state``
+            outside: np.ndarray, moving: np.ndarray, steps: np.ndarray,
+            detectable: np.ndarray, seen: np.ndarray, hit: np.ndarray, pending: np.ndarray,
+            n_pending: np.ndarray, spray_params: np.ndarray,
+            spray_tally: np.ndarray) -> None:  # pragma: no cover
+    """Account for the step every robot just made (true states: rows 0-3 of ``state``
     ``(k, N)``): the nozzles spray the row h is in at the step's start, else at its end
     (neither row end is lost to a step straddling it), off in the headland; the wheels'
     crop damage. ``counts`` ``(N, 2+)``: passed, treated weeds so far, and
     ``events_so_far`` ``(N,)`` the damage events (updated); ``step_treated``,
     ``step_damage`` ``(N,)``: this step's; ``prev_pose`` ``(N, 3)`` becomes the pose;
     ``outside`` ``(N,)``: whether h has left the field (beyond ``headland`` of the row
-    ends, ``side_margin`` of the outer rows)."""
+    ends, ``side_margin`` of the outer rows).
+
+    With it, the drop-on-demand spraying of each ``moving`` robot for the step that
+    ends at step ``steps[i]`` (the numbers of :func:`spray`, the arguments from
+    ``detectable`` on): its detection and herbicide (:func:`detect_and_dose`), and its
+    hits in the same sweep of the array's line over the weeds (:func:`sweep_row`), so
+    the weeds under the array are visited once for both."""
+    covered = np.empty(int(spray_params[5]))
+    dt = spray_params[7]
     for i in range(state.shape[1]):
         x1, y1, psi1 = state[0, i], state[1, i], state[2, i]
         x0, y0, psi0 = prev_pose[i, 0], prev_pose[i, 1], prev_pose[i, 2]
-        along0, lat0 = to_field(x0, y0, geo)
-        row = row_at(along0, lat0, length, edges)
-        if row < 0:
-            along1, lat1 = to_field(x1, y1, geo)
-            row = row_at(along1, lat1, length, edges)
+        row = spray_row_of(x0, y0, x1, y1, geo, length, edges)
+        c0, s0 = math.cos(psi0), math.sin(psi0)
         c1, s1 = math.cos(psi1), math.sin(psi1)
+        sprays = moving[i]
+        t0 = (steps[i] - 1) * dt
+        waiting = n_pending[i]
+        if sprays:
+            waiting = detect_and_dose(
+                t0, x0, y0, c0, s0, x1, y1, c1, s1, state[3, i], row, geo, offsets, edges,
+                length, weeds_xy[i], weeds_along[i], row_start[i], max_lateral[i],
+                detectable[i], seen[i], pending[i], waiting, spray_params, spray_tally[i],
+                covered)
         new_treated = 0
         if row >= 0:
             new_passed, new_treated = sweep_row(
-                x0, y0, math.cos(psi0), math.sin(psi0), x1, y1, c1, s1, row, geo, offsets,
-                weeds_xy[i], weeds_along[i], row_start[i, row], row_start[i, row + 1],
-                max_lateral[i, row], half_width, passed[i], treated[i])
+                x0, y0, c0, s0, x1, y1, c1, s1, row, geo, offsets, weeds_xy[i],
+                weeds_along[i], row_start[i, row], row_start[i, row + 1],
+                max_lateral[i, row], half_width, True, passed[i], treated[i], sprays, hit[i],
+                pending[i], waiting, spray_params, t0, spray_tally[i])
             counts[i, 0] += new_passed
             counts[i, 1] += new_treated
+        if sprays:
+            n_pending[i] = expire(pending[i], waiting, t0 + dt) if waiting > 0 else 0
         events = damage_step(x1, y1, c1, s1, a, half_track, crop_half_width, geo, offsets,
                              length, damage_prev[i], damage_inside[i], True)
         events_so_far[i] += events
@@ -293,6 +322,8 @@ def sweep(h0: np.ndarray, psi0: np.ndarray, h1: np.ndarray, psi1: np.ndarray, ro
     """:func:`sweep_row` of every robot from pose 0 (``h0`` ``(N, 2)``, ``psi0``) to pose
     1 over the row ``row[i]`` it sprays (-1: spraying off); ``counts`` ``(N, 2)`` passed,
     treated so far (updated), ``step_treated`` this step's."""
+    no_pending = np.empty((0, 3))  # (no drop-on-demand hits here)
+    no_params = np.empty(0)
     for i in range(h0.shape[0]):
         r = row[i]
         step_treated[i] = 0
@@ -302,7 +333,8 @@ def sweep(h0: np.ndarray, psi0: np.ndarray, h1: np.ndarray, psi1: np.ndarray, ro
             h0[i, 0], h0[i, 1], math.cos(psi0[i]), math.sin(psi0[i]), h1[i, 0], h1[i, 1],
             math.cos(psi1[i]), math.sin(psi1[i]), r, geo, offsets, weeds_xy[i],
             weeds_along[i], row_start[i, r], row_start[i, r + 1], max_lateral[i, r],
-            half_width, passed[i], treated[i])
+            half_width, True, passed[i], treated[i], False, passed[i], no_pending, 0,
+            no_params, 0.0, no_params)
         counts[i, 0] += new_passed
         counts[i, 1] += new_treated
         step_treated[i] = new_treated
@@ -409,6 +441,75 @@ def expire(pending: np.ndarray, n_pending: int, t: float) -> int:
     return kept
 
 
+@register_jitable(inline="always")
+def hit_test(j: int, fraction: float, lateral: float, hit: np.ndarray, pending: np.ndarray,
+             n_pending: int, params: np.ndarray, t0: float,
+             tally: np.ndarray) -> None:  # pragma: no cover (compiled)
+    """The array's line crossed weed ``j`` at ``fraction`` of the step that starts at
+    ``t0``, ``lateral`` along the line: hit (sticky, counted in ``tally[1]``) if within
+    the array's half width and under a nozzle open at that moment (:func:`is_open`)."""
+    half_width = params[6]
+    if not hit[j] and abs(lateral) <= half_width and is_open(
+            pending, n_pending, nozzle_of(lateral, half_width, params[4], int(params[5])),
+            t0 + fraction * params[7]):
+        hit[j] = True
+        tally[1] += 1.0
+
+
+@register_jitable
+def spray_row_of(x0: float, y0: float, x1: float, y1: float, geo: np.ndarray,
+                 length: float, edges: np.ndarray) -> int:
+    """The row sprayed over a step of h from ``(x0, y0)`` to ``(x1, y1)``: the row h is
+    in at the start, else at the end, -1 (off) in the headland."""
+    along0, lat0 = to_field(x0, y0, geo)
+    row = row_at(along0, lat0, length, edges)
+    if row < 0:
+        along1, lat1 = to_field(x1, y1, geo)
+        row = row_at(along1, lat1, length, edges)
+    return row
+
+
+@register_jitable(inline="always")
+def detect_and_dose(t0: float, x0: float, y0: float, c0: float, s0: float, x1: float,
+                    y1: float, c1: float, s1: float, speed: float, row: int,
+                    geo: np.ndarray, offsets: np.ndarray, edges: np.ndarray, length: float,
+                    xy: np.ndarray, along: np.ndarray, row_start: np.ndarray,
+                    max_lateral: np.ndarray, detectable: np.ndarray, seen: np.ndarray,
+                    pending: np.ndarray, n_pending: int, params: np.ndarray,
+                    tally: np.ndarray, covered: np.ndarray) -> int:  # pragma: no cover
+    """Steps 1 and 2 of :func:`spray_robot` (detection, herbicide) of one robot's step;
+    ``row``: the row h sprays (:func:`spray_row_of`). Returns the new number of pending
+    windows."""
+    dt = params[7]
+    look, half_width = params[0], params[6]
+    dx0, dy0, dx1, dy1 = x0 + look * c0, y0 + look * s0, x1 + look * c1, y1 + look * s1
+    row_d = spray_row_of(dx0, dy0, dx1, dy1, geo, length, edges)
+    if row_d >= 0:
+        lo, hi = candidate_range(dx0, dy0, c0, s0, dx1, dy1, c1, s1, row_d, geo, offsets,
+                                 along, row_start[row_d], row_start[row_d + 1],
+                                 max_lateral[row_d])
+        for j in range(lo, hi):
+            if seen[j]:  # (a weed is seen once: its crossing need not be computed again)
+                continue
+            crossed, fraction, lateral = line_crossing(xy[j, 0], xy[j, 1], dx0, dy0, c0, s0,
+                                                       dx1, dy1, c1, s1)
+            if crossed:
+                seen[j] = True
+                if detectable[j] and abs(lateral) <= half_width:
+                    tally[0] += 1.0
+                    n_pending = schedule(t0 + fraction * dt, lateral, speed, params, pending,
+                                         n_pending)
+    distance = math.hypot(x1 - x0, y1 - y0)
+    if not math.isfinite(distance):  # a diverged robot sprays nothing more
+        distance = 0.0
+    if n_pending > 0:  # (no window pending: no nozzle open, nothing to add)
+        tally[2] += params[4] * open_time(pending, n_pending, t0, t0 + dt,
+                                          covered) * distance / dt
+    if row >= 0:
+        tally[3] += 2.0 * half_width * distance
+    return n_pending
+
+
 @register_jitable
 def spray_robot(t0: float, x0: float, y0: float, psi0: float, x1: float, y1: float,
                 psi1: float, speed: float, geo: np.ndarray, offsets: np.ndarray,
@@ -430,53 +531,22 @@ def spray_robot(t0: float, x0: float, y0: float, psi0: float, x1: float, y1: flo
        travelled while h is in a row (the rule of :func:`account`).
     3. The hits: a weed the array's line crosses (:func:`sweep_row`'s crossing, the
        row of :func:`account`) within the half width is hit if the nozzle over its
-       position at the crossing is open at the crossing's time.
-    4. Windows closed before the step's end are dropped (:func:`expire`)."""
-    dt = params[7]
-    t1 = t0 + dt
+       position at the crossing is open at the crossing's time (:func:`hit_test`).
+    4. Windows closed before the step's end are dropped (:func:`expire`).
+
+    :func:`account` does the same inside its own sweep of the array's line (one pass
+    over the weeds for the nozzles' accounting and the hits); this is for poses given
+    by hand (:func:`spray`)."""
     c0, s0, c1, s1 = math.cos(psi0), math.sin(psi0), math.cos(psi1), math.sin(psi1)
-    look, half_width = params[0], params[6]
-    count = int(params[5])
-    dx0, dy0, dx1, dy1 = x0 + look * c0, y0 + look * s0, x1 + look * c1, y1 + look * s1
-    along_d, lat_d = to_field(dx0, dy0, geo)
-    row = row_at(along_d, lat_d, length, edges)
-    if row < 0:
-        along_d, lat_d = to_field(dx1, dy1, geo)
-        row = row_at(along_d, lat_d, length, edges)
+    row = spray_row_of(x0, y0, x1, y1, geo, length, edges)
+    n_pending = detect_and_dose(t0, x0, y0, c0, s0, x1, y1, c1, s1, speed, row, geo,
+                                offsets, edges, length, xy, along, row_start, max_lateral,
+                                detectable, seen, pending, n_pending, params, tally, covered)
     if row >= 0:
-        lo, hi = candidate_range(dx0, dy0, c0, s0, dx1, dy1, c1, s1, row, geo, offsets,
-                                 along, row_start[row], row_start[row + 1], max_lateral[row])
-        for j in range(lo, hi):
-            crossed, fraction, lateral = line_crossing(xy[j, 0], xy[j, 1], dx0, dy0, c0, s0,
-                                                       dx1, dy1, c1, s1)
-            if crossed and not seen[j]:
-                seen[j] = True
-                if detectable[j] and abs(lateral) <= half_width:
-                    tally[0] += 1.0
-                    n_pending = schedule(t0 + fraction * dt, lateral, speed, params, pending,
-                                         n_pending)
-    distance = math.hypot(x1 - x0, y1 - y0)
-    if not math.isfinite(distance):  # a diverged robot sprays nothing more
-        distance = 0.0
-    tally[2] += params[4] * open_time(pending, n_pending, t0, t1, covered) * distance / dt
-    along0, lat0 = to_field(x0, y0, geo)
-    row = row_at(along0, lat0, length, edges)
-    if row < 0:
-        along1, lat1 = to_field(x1, y1, geo)
-        row = row_at(along1, lat1, length, edges)
-    if row >= 0:
-        tally[3] += 2.0 * half_width * distance
-        lo, hi = candidate_range(x0, y0, c0, s0, x1, y1, c1, s1, row, geo, offsets, along,
-                                 row_start[row], row_start[row + 1], max_lateral[row])
-        for j in range(lo, hi):
-            crossed, fraction, lateral = line_crossing(xy[j, 0], xy[j, 1], x0, y0, c0, s0,
-                                                       x1, y1, c1, s1)
-            if crossed and not hit[j] and abs(lateral) <= half_width and is_open(
-                    pending, n_pending, nozzle_of(lateral, half_width, params[4], count),
-                    t0 + fraction * dt):
-                hit[j] = True
-                tally[1] += 1.0
-    return expire(pending, n_pending, t1)
+        sweep_row(x0, y0, c0, s0, x1, y1, c1, s1, row, geo, offsets, xy, along,
+                  row_start[row], row_start[row + 1], max_lateral[row], params[6], False,
+                  hit, hit, True, hit, pending, n_pending, params, t0, tally)
+    return expire(pending, n_pending, t0 + params[7]) if n_pending > 0 else 0
 
 
 @numba.njit(cache=False)
@@ -488,8 +558,7 @@ def spray(active: np.ndarray, steps: np.ndarray, state: np.ndarray, prev_pose: n
           tally: np.ndarray) -> None:  # pragma: no cover (compiled)
     """:func:`spray_robot` of every ``active`` robot for the step that ends at step
     ``steps[i]`` (time ``steps[i] * dt``), from ``prev_pose[i]`` (x, y, psi) to the
-    state ``state[:, i]`` (x, y, psi, u: rows 0-3); ``prev_pose`` is not changed
-    (:func:`account` moves it on)."""
+    state ``state[:, i]`` (x, y, psi, u: rows 0-3); ``prev_pose`` is not changed."""
     covered = np.empty(int(params[5]))
     dt = params[7]
     for i in range(state.shape[1]):
@@ -680,10 +749,10 @@ def step_task(state, heading, command, moving, old_steps, new_steps, row_of, tab
     2. every robot's step and tracking outputs as the core's loop computes them
        (:func:`rowbot_env.simulation.compiled_batch.step_robots`; its arguments are
        ``state`` to ``rewards``, a robot that is not moving stays at its start);
-    3. the drop-on-demand spraying of the moving robots (:func:`spray`: detection,
-       nozzle windows, herbicide, hits; the arguments from ``detectable`` on), the
-       accounting of the step (:func:`account`: nozzles, crop damage, leaving the
-       field), the GNSS errors one period on (moving robots, Gauss-Markov with the
+    3. the accounting of the step (:func:`account`: nozzles, crop damage, leaving the
+       field) with, in the same sweep over the weeds, the drop-on-demand spraying of
+       the moving robots (detection, nozzle windows, herbicide, hits: the numbers of
+       :func:`spray`; the arguments from ``detectable`` on), the GNSS errors one period on (moving robots, Gauss-Markov with the
        noise's columns 5-7), with ``outage_params[0]`` set the GNSS outages' drift
        added to them (:func:`gnss_outages`, its draws after the step's others), the
        observation from the measured pose and the true pose's info rows
@@ -755,13 +824,11 @@ def step_task(state, heading, command, moving, old_steps, new_steps, row_of, tab
     step_damage = np.empty(n, dtype=np.int64)
     outside = np.empty(n, dtype=np.bool_)
     length = constants[0]
-    spray(moving, new_steps, out_state, prev_pose, geo, offsets, edges, length, weeds_xy,
-          weeds_along, row_start, max_lateral, detectable, seen, hit, pending, n_pending,
-          spray_params, spray_tally)
     account(out_state, prev_pose, geo, offsets, edges, length, weeds_xy, weeds_along,
             row_start, max_lateral, passed, treated, constants[1], a, constants[2],
             constants[3], damage_prev, damage_inside, counts, events, step_treated,
-            step_damage, constants[4], constants[5], outside)
+            step_damage, constants[4], constants[5], outside, moving, new_steps,
+            detectable, seen, hit, pending, n_pending, spray_params, spray_tally)
     decay, spread = constants[6], constants[7]
     for i in range(n):
         if moving[i]:
