@@ -398,7 +398,9 @@ class DropOnDemand:
     (``broadcast_area``, the broadcast pass over the same band).
 
     The work is :func:`rowbot_env.tasks.row_crop.row_crop_kernels.spray` (compiled); the
-    row-crop task runs it inside its compiled step. Here, :meth:`update` runs it for
+    row-crop task's compiled step does the same inside its accounting of the step
+    (:func:`rowbot_env.tasks.row_crop.row_crop_kernels.account`, one sweep over the
+    weeds for the nozzles' accounting and the hits). Here, :meth:`update` runs it for
     poses given by hand (tests, other simulators).
 
     Arguments:
