@@ -48,7 +48,7 @@ import numpy as np
 
 from rowbot_env import ROW_CROP_ID, ROW_CROP_V1_ID, CropField
 from rowbot_env.validation import integer
-from .plants import DEFAULT_DYNAMICS, MAX_TRAINING_SEED, sample_plant
+from .plants import DEFAULT_DYNAMICS, MAX_TRAINING_SEED, next_case, sample_plant
 
 FIELD_GROUPS: tuple[str, ...] = ("plant", "turned", "layout", "slope")
 """The case groups (see the module docstring); curved rows would be one more."""
@@ -279,18 +279,13 @@ class RandomField(gym.Wrapper):
         self._rng: np.random.Generator | None = None
         self.case: FieldCase | None = None
 
+    def _draw(self, rng: np.random.Generator) -> FieldCase:
+        """A case of a group drawn uniformly (:func:`sample_field_case`)."""
+        return sample_field_case(rng, self._groups[int(rng.integers(len(self._groups)))])
+
     def reset(self, *, seed: int | None = None,
               options: Mapping[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
-        if self.cases is not None:
-            case = self.cases[self._next % len(self.cases)]
-            self._next += self._stride
-        else:
-            if seed is not None:
-                self._rng = np.random.default_rng([int(seed), 0xF1E1D])
-            elif self._rng is None:
-                self._rng = np.random.default_rng()
-            case = sample_field_case(self._rng, self._groups[int(self._rng.integers(
-                len(self._groups)))])
+        case = next_case(self, self.cases, seed, 0xF1E1D, self._draw)
         _replace_base_env(self.env, gym.make(self._env_id, **self._kwargs,
                                              **case.env_kwargs()).unwrapped)
         self.case = case

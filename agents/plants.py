@@ -142,6 +142,24 @@ def plant_set(name: str) -> list[PlantCase]:
 
 
 # ------------------------------------------------------------------------ wrapper
+def next_case(wrapper: Any, fixed: Sequence[Any] | None, seed: int | None, salt: int,
+              draw: Callable[[np.random.Generator], Any]) -> Any:
+    """The case the next episode of a randomising wrapper (:class:`RandomPlant`,
+    :class:`rowbot_agents.field_sets.RandomField`) runs: with a ``fixed`` set, case
+    ``wrapper._next`` modulo its length, then ``wrapper._next += wrapper._stride``; else
+    ``draw(wrapper._rng)``, the generator seeded by ``reset(seed=s)`` as
+    ``default_rng([s, salt])`` (unseeded if the first reset gives no seed)."""
+    if fixed is not None:
+        case = fixed[wrapper._next % len(fixed)]
+        wrapper._next += wrapper._stride
+        return case
+    if seed is not None:
+        wrapper._rng = np.random.default_rng([int(seed), salt])
+    elif wrapper._rng is None:
+        wrapper._rng = np.random.default_rng()
+    return draw(wrapper._rng)
+
+
 class RandomPlant(gym.Wrapper):
     """A new plant at every episode (domain randomisation), or a fixed plant set in turn.
 
@@ -194,15 +212,7 @@ class RandomPlant(gym.Wrapper):
 
     def reset(self, *, seed: int | None = None,
               options: Mapping[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
-        if self.plants is not None:
-            plant = self.plants[self._next % len(self.plants)]
-            self._next += self._stride
-        else:
-            if seed is not None:
-                self._rng = np.random.default_rng([int(seed), 0x91A47])
-            elif self._rng is None:
-                self._rng = np.random.default_rng()
-            plant = self._sampler(self._rng)
+        plant = next_case(self, self.plants, seed, 0x91A47, self._sampler)
         # the environment gym.make builds with these keywords, without building it
         self.env.unwrapped.configure_plant(**plant.env_kwargs())
         self.plant = plant
