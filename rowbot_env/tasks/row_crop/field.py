@@ -7,6 +7,12 @@ Two frames are used:
   driving direction of the rows (start to end), ``lateral`` to the left of it. Row ``i``
   is the segment ``along in [0, length]`` at ``lateral = offsets[i]``.
 
+A **curved field** (``curve``, issue 17) has row 0's centre line a smooth curve and every
+row the parallel curve at its offset; its field frame is curvilinear: ``along`` the
+station of a point's foot on the centre line, ``lateral`` the signed normal distance
+from it (:mod:`rowbot_env.tasks.row_crop.centre_line`). Everything computed in the field
+frame (rows, lateral errors, weeds by ``along``) is then the same for both kinds.
+
 Defaults follow the virtual_maize_field benchmark (Gazebo, the Field Robot Event's
 simulator): 0.75 m between rows and a 2 m headland. Its rows are 12 m long; the default
 here is 10 m (issue 10: "4 rows of 10-12 m", so that a study run stays short).
@@ -20,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rowbot_env.tasks.row_crop import centre_line
 from rowbot_env.validation import float_vector, positive_float
 
 DEFAULT_ROWS = 4
@@ -39,6 +46,26 @@ GENERATE_SPACING_SD = 0.01
 GENERATE_SPACING_CLIP = 0.03
 """[m] the gap jitter is clipped to +- this."""
 _TOL = 1e-6  # [m] / [rad] geometric tolerance for a user's row lines
+POLYLINE_TOL = 0.02
+"""[m] how far a user's curved row (:meth:`CropField.from_lines`) may stray from the
+parallel curve of row 0's spline, and its ends from row 0's ends' normals."""
+CURVE_KNOT_STEP = 0.25
+"""[m] station between the knots of a generated curve (:meth:`CropField.sinusoidal`): a
+sine of wavelength >= 5 m is interpolated within about 1e-4 m."""
+GENERATE_HALF_WAVES = (1, 2, 3)
+"""Half waves of :meth:`CropField.generate_curved`'s sine per row, drawn uniformly
+(project choice: one bend to three; a whole number of half waves puts the sine's
+inflections, curvature 0, at the row ends, as the natural spline has them)."""
+GENERATE_AMPLITUDE_RANGE = (0.1, 0.4)
+"""[m] amplitude of :meth:`CropField.generate_curved`'s sine (project choice)."""
+
+
+def _has_polyline(lines: object) -> bool:
+    """Whether any row of ``lines`` has more than two points (a curved field)."""
+    try:
+        return any(len(line) > 2 for line in lines)  # type: ignore[attr-defined, arg-type]
+    except TypeError:
+        return False
 
 # Bounds of a field (issue 19: a row of 1e6 m took a minute and 3 GB, every weed of the
 # field being held): long field rows are 1-2 km; the total bounds the weeds held (about
@@ -78,7 +105,15 @@ class CropField:
         length: row length [m] > 0.
         headland: depth [m] > 0 of the headland beyond each row end.
         origin: world position [m] of the start of row 0.
-        heading: world direction [rad] of the rows (start to end).
+        heading: world direction [rad] of the rows (start to end); of a curved field,
+            its straight axis (the stations' direction).
+        curve: ``None`` (straight rows) or the knots ``((u_0, v_0), ..., (u_K, v_K))``
+            [m] of row 0's centre line in the frame of ``origin`` and ``heading``
+            (station ``u`` along the heading, deviation ``v`` to its left), K >= 1:
+            stations strictly increasing from ``u_0 = 0`` to ``u_K = length``,
+            ``v_0 = 0``; the centre line is the natural cubic spline through them
+            (:mod:`~rowbot_env.tasks.row_crop.centre_line`, its bounds on slope and
+            curvature). Build one with :meth:`sinusoidal` or :meth:`from_lines`.
     """
 
     offsets: tuple[float, ...] = tuple(i * DEFAULT_ROW_SPACING for i in range(DEFAULT_ROWS))
@@ -86,6 +121,7 @@ class CropField:
     headland: float = DEFAULT_HEADLAND
     origin: tuple[float, float] = (0.0, 0.0)
     heading: float = 0.0
+    curve: tuple[tuple[float, float], ...] | None = None
 
     def __post_init__(self) -> None:
         offsets = np.asarray(self.offsets, dtype=np.float64).reshape(-1)
@@ -104,6 +140,55 @@ class CropField:
         object.__setattr__(self, "origin", float_vector("origin", self.origin, 2))
         object.__setattr__(self, "heading", float_vector("heading", [self.heading], 1)[0])
         self._check_size()
+        if self.curve is not None:
+            object.__setattr__(self, "curve", self._checked_curve(self.curve))
+
+    def _checked_curve(self, curve: object) -> tuple[tuple[float, float], ...]:
+        """The knots of ``curve`` as floats, else ``ValueError`` naming ``curve``, the
+        value and what is valid."""
+        try:
+            pts = np.asarray(curve, dtype=np.float64)
+        except (TypeError, ValueError):
+            pts = np.empty(0)
+        if pts.ndim != 2 or pts.shape[1] != 2 or pts.shape[0] < 2:
+            raise ValueError(f"curve must be None or at least 2 knots ((u, v), ...) [m], "
+                             f"got {curve!r}")
+        if not np.all(np.isfinite(pts)):
+            raise ValueError(f"curve must hold finite numbers, got {curve!r}")
+        if pts[0, 0] != 0.0 or pts[0, 1] != 0.0:
+            raise ValueError(f"curve must start at the field's origin, knot (0, 0), got "
+                             f"{tuple(pts[0])!r}")
+        steps = np.diff(pts[:, 0])
+        if np.any(steps <= 0.0):
+            i = int(np.argmax(steps <= 0.0))
+            raise ValueError(f"curve's stations must increase strictly (the centre line is "
+                             f"a graph over the heading), got {pts[i, 0]!r} then "
+                             f"{pts[i + 1, 0]!r} m at knots {i} and {i + 1}")
+        if abs(pts[-1, 0] - self.length) > _TOL:
+            raise ValueError(f"curve's last station must be the row length {self.length:g} "
+                             f"m, got {pts[-1, 0]!r}")
+        pts[-1, 0] = self.length
+        knots = tuple((float(u), float(v)) for u, v in pts)
+        stations, coef = centre_line.natural_spline(knots)
+        centre_line.check_bounds(stations, coef, self.lateral_extent)
+        return knots
+
+    @property
+    def lateral_extent(self) -> float:
+        """[m] farthest lateral distance of the field from row 0's centre line: the last
+        row's offset plus the headland beside it (the side margin of :meth:`contains`)."""
+        return max(self.offsets[-1], 0.0) + self.headland
+
+    @property
+    def curved(self) -> bool:
+        """Whether the rows are curves (``curve`` given)."""
+        return self.curve is not None
+
+    def spline(self) -> tuple[np.ndarray, np.ndarray]:
+        """Stations and coefficients of the centre line's spline (curved fields)."""
+        if self.curve is None:
+            raise ValueError("spline: this field's rows are straight (curve is None)")
+        return centre_line.natural_spline(self.curve)
 
     def _check_size(self) -> None:
         """``ValueError`` naming the quantity, its value and the bound for a field larger
@@ -152,7 +237,18 @@ class CropField:
         perpendicular to them, have the same length (within 1e-6 m / rad), and be listed
         from right to left (each row to the left of the previous, looking from start to
         end); reverse the list, or swap every start and end, if yours run the other way.
+
+        Curved rows: polylines ``[((x0, y0), (x1, y1), (x2, y2), ...), ...]`` (any row
+        with more than two points makes the field curved). Row 0's polyline is the
+        centre line: the field's heading is its chord (first to last point), its
+        vertices the knots of the spline (:attr:`curve`; stations increasing along the
+        chord). Every other row must be a parallel curve: its vertices within
+        :data:`POLYLINE_TOL` of one normal distance from the spline, its ends within
+        that of row 0's ends' normals; what it cannot do (rows that are not parallel,
+        curves beyond the slope and curvature bounds) is refused, naming the row.
         """
+        if _has_polyline(lines):
+            return cls._from_polylines(lines, headland)
         pts = np.asarray(lines, dtype=np.float64)
         if pts.ndim != 3 or pts.shape[1:] != (2, 2) or pts.shape[0] < 1:
             raise ValueError(f"lines must be a list of ((x0, y0), (x1, y1)) with at least one "
@@ -185,6 +281,119 @@ class CropField:
         lateral[0] = 0.0
         return cls(tuple(lateral.tolist()), float(lengths[0]), headland,
                    (float(pts[0, 0, 0]), float(pts[0, 0, 1])), heading)
+
+    @classmethod
+    def _from_polylines(cls, lines: Sequence[Sequence[Sequence[float]]],
+                        headland: float) -> CropField:
+        """:meth:`from_lines` of curved rows (see there)."""
+        rows = []
+        for i, line in enumerate(lines):
+            try:
+                pts = np.asarray(line, dtype=np.float64)
+            except (TypeError, ValueError):
+                pts = np.empty(0)
+            if pts.ndim != 2 or pts.shape[1] != 2 or pts.shape[0] < 2:
+                raise ValueError(f"lines: row {i} must be a polyline ((x0, y0), (x1, y1), "
+                                 f"...) of at least 2 points, got {line!r}")
+            if not np.all(np.isfinite(pts)):
+                raise ValueError(f"lines: row {i} must hold finite numbers")
+            rows.append(pts)
+        first = rows[0]
+        chord = first[-1] - first[0]
+        if math.hypot(*chord) <= 0.0:
+            raise ValueError("lines: row 0 starts and ends at the same point")
+        heading = math.atan2(chord[1], chord[0])
+        t = np.array([math.cos(heading), math.sin(heading)])
+        n = np.array([-t[1], t[0]])
+        rel = first - first[0]
+        knots = np.stack([rel @ t, rel @ n], axis=-1)
+        knots[0] = 0.0
+        steps = np.diff(knots[:, 0])
+        if np.any(steps <= 0.0):
+            k = int(np.argmax(steps <= 0.0))
+            raise ValueError(f"lines: row 0's points must advance along its chord (first "
+                             f"to last point; the centre line must be a graph over it), "
+                             f"points {k} and {k + 1} are at chord positions "
+                             f"{knots[k, 0]:.6g} and {knots[k + 1, 0]:.6g} m")
+        length = float(knots[-1, 0])
+        origin = (float(first[0, 0]), float(first[0, 1]))
+        curve = tuple((float(u), float(v)) for u, v in knots)
+        probe = cls((0.0,), length, headland, origin, heading, curve)
+        offsets = [0.0]
+        for i, pts in enumerate(rows[1:], start=1):
+            fl = probe.to_field(pts)
+            offset = float(np.mean(fl[:, 1]))
+            worst = float(np.max(np.abs(fl[:, 1] - offset)))
+            if worst > POLYLINE_TOL:
+                raise ValueError(f"lines: row {i} is not parallel to row 0's curve: its "
+                                 f"points' normal distances from it spread by {worst:.4g} m "
+                                 f"around {offset:.4g} m (at most {POLYLINE_TOL:g} m)")
+            ends = (fl[0, 0], fl[-1, 0] - length)
+            if max(abs(ends[0]), abs(ends[1])) > POLYLINE_TOL:
+                raise ValueError(f"lines: row {i} must start and end on the normals of row "
+                                 f"0's ends (within {POLYLINE_TOL:g} m), its ends are "
+                                 f"{ends[0]:.4g} and {ends[1]:.4g} m off them")
+            if offset <= offsets[-1]:
+                raise ValueError(f"lines: rows must be listed right to left (each left of "
+                                 f"the previous, looking from start to end); row {i} is at "
+                                 f"{offset:.4g} m from row 0, row {i - 1} at "
+                                 f"{offsets[-1]:.4g} m")
+            offsets.append(offset)
+        return cls(tuple(offsets), length, headland, origin, heading, curve)
+
+    @classmethod
+    def sinusoidal(
+        cls,
+        amplitude: float,
+        wavelength: float,
+        n_rows: int = DEFAULT_ROWS,
+        length: float = DEFAULT_ROW_LENGTH,
+        spacing: float = DEFAULT_ROW_SPACING,
+        headland: float = DEFAULT_HEADLAND,
+        origin: Sequence[float] = (0.0, 0.0),
+        heading: float = 0.0,
+    ) -> CropField:
+        """:meth:`regular` rows following a sine (virtual_maize_field's sinusoidal row
+        segments): row 0's centre line ``v = amplitude sin(2 pi u / wavelength)`` [m],
+        sampled every :data:`CURVE_KNOT_STEP` m of station and interpolated by the
+        natural spline (:attr:`curve`; its curvature 0 at both row ends, so a whole
+        number of half waves per row fits it best). ``ValueError``
+        (naming ``curve``) beyond the slope and curvature bounds."""
+        amplitude = float_vector("amplitude", [amplitude], 1)[0]
+        wavelength = positive_float("wavelength", wavelength)
+        return cls.regular(n_rows, length, spacing, headland, origin,
+                           heading)._with_sine(amplitude, wavelength)
+
+    def _with_sine(self, amplitude: float, wavelength: float) -> CropField:
+        """This field with row 0's centre line ``amplitude sin(2 pi u / wavelength)``."""
+        u = np.linspace(0.0, self.length, math.ceil(self.length / CURVE_KNOT_STEP) + 1)
+        v = amplitude * np.sin(2.0 * math.pi * u / wavelength)
+        v[0] = 0.0
+        return CropField(self.offsets, self.length, self.headland, self.origin, self.heading,
+                         tuple(zip(u.tolist(), v.tolist())))
+
+    @classmethod
+    def generate_curved(
+        cls,
+        rng: np.random.Generator,
+        n_rows: int = DEFAULT_ROWS,
+        spacing: float = DEFAULT_ROW_SPACING,
+        headland: float = DEFAULT_HEADLAND,
+    ) -> CropField:
+        """A curved field drawn from ``rng``: :meth:`generate`'s draws (the same
+        numbers first), then a sine of a number of half waves per row drawn from
+        :data:`GENERATE_HALF_WAVES`, its amplitude uniform in
+        :data:`GENERATE_AMPLITUDE_RANGE` with a random sign, capped at 90 % of what the
+        curvature bound allows for this field (:meth:`sinusoidal`)."""
+        field = cls.generate(rng, n_rows, spacing, headland)
+        wavelength = 2.0 * field.length / GENERATE_HALF_WAVES[
+            int(rng.integers(len(GENERATE_HALF_WAVES)))]
+        amplitude = rng.uniform(*GENERATE_AMPLITUDE_RANGE) * (1.0 if rng.random() < 0.5
+                                                                else -1.0)
+        bound = 0.9 * centre_line.MAX_CURVATURE_EXTENT / (
+            field.lateral_extent * (2.0 * math.pi / wavelength) ** 2)
+        return field._with_sine(math.copysign(min(abs(amplitude), bound), amplitude),
+                                wavelength)
 
     @classmethod
     def generate(
@@ -234,11 +443,17 @@ class CropField:
     def to_field(self, xy: np.ndarray) -> np.ndarray:
         """World points ``(..., 2)`` [m] to field-frame (along, lateral) ``(..., 2)``."""
         rel = np.asarray(xy, dtype=np.float64) - np.asarray(self.origin)
-        return np.stack([rel @ self.direction, rel @ self.normal], axis=-1)
+        along, lateral = rel @ self.direction, rel @ self.normal
+        if self.curve is not None:
+            along, lateral = centre_line.project(*self.spline(), along, lateral)
+        return np.stack([along, lateral], axis=-1)
 
     def to_world(self, fl: np.ndarray) -> np.ndarray:
         """Field-frame points (along, lateral) ``(..., 2)`` [m] to the world frame."""
         fl = np.asarray(fl, dtype=np.float64)
+        if self.curve is not None:
+            x, y = centre_line.unproject(*self.spline(), fl[..., 0], fl[..., 1])
+            fl = np.stack([x, y], axis=-1)
         return (np.asarray(self.origin) + fl[..., :1] * self.direction
                 + fl[..., 1:2] * self.normal)
 
@@ -250,8 +465,19 @@ class CropField:
         return self.to_world(np.array([0.0, off])), self.to_world(np.array([self.length, off]))
 
     def row_lines(self) -> np.ndarray:
-        """All row centre lines, world frame, shape ``(n_rows, 2, 2)`` (start, end)."""
+        """All row centre lines, world frame, shape ``(n_rows, 2, 2)`` (start, end; of
+        a curved field its rows' ends, :meth:`row_polylines` their shape)."""
         return np.stack([np.stack(self.row_line(i)) for i in range(self.n_rows)])
+
+    def row_polylines(self, step: float = 0.1) -> np.ndarray:
+        """All row centre lines as world polylines ``(n_rows, n, 2)`` [m], points about
+        ``step`` [m] of station apart (two points, the ends, for straight rows)."""
+        step = positive_float("step", step)
+        n = 2 if self.curve is None else max(2, math.ceil(self.length / step) + 1)
+        along = np.linspace(0.0, self.length, n)
+        fl = np.stack(np.broadcast_arrays(along[None, :], np.asarray(self.offsets)[:, None]),
+                      axis=-1)
+        return self.to_world(fl)
 
     def lateral_offset(self, row: np.ndarray, xy: np.ndarray) -> np.ndarray:
         """Signed distance [m] of world points ``xy`` ``(..., 2)`` to the centre line of

@@ -59,6 +59,7 @@ import numpy as np
 
 from rowbot_env._typing import FloatArray
 
+from rowbot_env.tasks.row_crop import centre_line
 from rowbot_env.tasks.row_crop.field import CropField
 from rowbot_env.simulation.trajectories import ComponentsOf, ScalarComponents, Trajectory
 from rowbot_env.tasks.row_crop.turns import GL_NODES, Piece, advance, integrate, quarter_tangent, turn_pieces
@@ -86,6 +87,9 @@ DEFAULT_WORKING_SPEED = 0.5
 DEFAULT_CLOTHOID_RATIO = 0.5
 """Clothoid length / turn radius (project choice: each clothoid turns 0.25 rad)."""
 TURN_PATTERNS = ("auto", "u", "omega")
+CURVE_TABLE_STEP = 0.25
+"""[m] station between the entries of a curved row's arc-length table (the start of
+:meth:`RowRoute._station`'s Newton steps)."""
 
 
 
@@ -324,6 +328,10 @@ class RowRoute(Trajectory):
         self._row = arr[:, 5].astype(int)
         self._dir = arr[:, 6].astype(int)
         n = len(plan)
+        self._curved: np.ndarray | None = None
+        if f.curve is not None:
+            self._store_times(*self._curved_tables(plan), k0, k1, v0, v1)
+            return
         x0, y0, th0 = np.empty(n), np.empty(n), np.empty(n)
         state = (-plan[0][0], 0.0, 0.0)  # field frame: the start ramp ends at row 0's start
         for j, p in enumerate(plan):
@@ -340,8 +348,14 @@ class RowRoute(Trajectory):
                 th0[j] = 0.0 if self._dir[j] > 0 else math.pi
                 state = (start + self._dir[j] * p[0], y0[j], th0[j])
         world = f.to_world(np.stack([x0, y0], -1))
-        self._x0, self._y0 = world[:, 0], world[:, 1]
-        self._th0 = th0 + f.heading
+        self._store_times(length, world[:, 0], world[:, 1], th0 + f.heading, k0, k1, v0, v1)
+
+    def _store_times(self, length: np.ndarray, x0: np.ndarray, y0: np.ndarray,
+                     th0: np.ndarray, k0: np.ndarray, k1: np.ndarray, v0: np.ndarray,
+                     v1: np.ndarray) -> None:
+        """The segment tables (world frame: start point, heading) and the timing."""
+        self._x0, self._y0 = x0, y0
+        self._th0 = th0
         self._k0, self._dk, self._len = k0, (k1 - k0) / length, length
         self._s0 = np.concatenate([[0.0], np.cumsum(length)[:-1]])
         self._v0, self._dv = v0, v1 - v0
@@ -351,6 +365,138 @@ class RowRoute(Trajectory):
         self.duration_s = float(np.sum(self._tau))
         self._lists = {k: getattr(self, k).tolist() for k in (
             "_t0", "_tau", "_v0", "_dv", "_s0", "_x0", "_y0", "_th0", "_k0", "_dk")}
+
+    # ----------------------------------------------------------- curved rows
+    def _curved_tables(self, plan: list[tuple[float, float, float, float, float, int, int]]
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Segment lengths and world start poses of a curved field's route: each row
+        piece follows its row's parallel curve by arc length (:meth:`_row_curve`), the
+        headland pieces start from the pose where the previous piece ends (the turns in
+        the frame of the rows' end tangents)."""
+        f = self.field
+        n = len(plan)
+        length = np.array([p[0] for p in plan], dtype=np.float64)
+        x0, y0, th0 = np.zeros(n), np.zeros(n), np.zeros(n)
+        self._curved = self._row >= 0
+        self._off = np.zeros(n)
+        self._stations: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        u = 0.0
+        x, y, th = self._row_pose(0, 0.0, 1)
+        state = (x - plan[0][0] * math.cos(th), y - plan[0][0] * math.sin(th), th)
+        for j, p in enumerate(plan):
+            row, direction = int(self._row[j]), int(self._dir[j])
+            if row < 0:
+                x0[j], y0[j], th0[j] = state
+                state = advance(state, [p[:3]])
+                continue
+            if not (j and self._row[j - 1] == row):
+                u = 0.0 if direction > 0 else f.length
+                want = self._row_pose(row, u, direction)
+                err = math.hypot(state[0] - want[0], state[1] - want[1])
+                assert err < 1e-6, f"route misses row {row} by {err} m"
+            u_end = u + direction * p[0]
+            self._off[j] = f.offsets[row]
+            grid = np.linspace(u, u_end, max(2, math.ceil(p[0] / CURVE_TABLE_STEP) + 1))
+            sigma = np.concatenate([[0.0], np.cumsum(self._arc(j, grid[:-1], grid[1:]))])
+            self._stations[j] = (grid, sigma)
+            length[j] = float(sigma[-1])
+            x0[j], y0[j], th0[j] = self._row_pose(row, u, direction)
+            state = self._row_pose(row, u_end, direction)
+            u = u_end
+        self._check_curved_rows(length)
+        return length, x0, y0, th0
+
+    def _row_pose(self, row: int, u: float, direction: int) -> tuple[float, float, float]:
+        """World position and driving heading on ``row`` at station ``u``."""
+        x, y, dx, dy, _, _ = self._row_curve(float(self.field.offsets[row]), np.array(u))
+        return float(x), float(y), math.atan2(direction * dy, direction * dx)
+
+    def _row_curve(self, off: np.ndarray | float, u: np.ndarray) -> tuple[np.ndarray, ...]:
+        """World position and its first and second derivatives with respect to the
+        station ``u`` of the parallel curve ``P(u) = c(u) + off N(u)`` at offset ``off``
+        from the centre line, in closed form from the spline: ``P' = (1, f') m``,
+        ``P'' = (0, f'') m + (1, f') m'``, ``m = 1 - off kappa`` (the centre line's
+        curvature ``kappa = f'' / r^3``, ``r = sqrt(1 + f'^2)``), rotated into the world
+        frame. Returns ``x, y, dx, dy, ddx, ddy``."""
+        f = self.field
+        v, f1, f2, f3 = centre_line.evaluate(*f.spline(), u)
+        r = np.sqrt(1.0 + f1 * f1)
+        q = f2 / r ** 3
+        dq = f3 / r ** 3 - 3.0 * f2 * f2 * f1 / r ** 5
+        m, dm = 1.0 - off * q, -off * dq
+        sx, sy = u - off * f1 / r, v + off / r
+        dx, dy = m, f1 * m
+        ddx, ddy = dm, f2 * m + f1 * dm
+        d, nrm = f.direction, f.normal
+        return (f.origin[0] + sx * d[0] + sy * nrm[0], f.origin[1] + sx * d[1] + sy * nrm[1],
+                dx * d[0] + dy * nrm[0], dx * d[1] + dy * nrm[1],
+                ddx * d[0] + ddy * nrm[0], ddx * d[1] + ddy * nrm[1])
+
+    def _arc(self, j: int, u0: np.ndarray, u1: np.ndarray) -> np.ndarray:
+        """Arc lengths [m] of row piece ``j``'s curve from stations ``u0`` to ``u1``
+        (24-point Gauss-Legendre quadrature of ``|P'(u)|``)."""
+        nodes = np.asarray([g for g, _ in GL_NODES])
+        weights = np.asarray([w for _, w in GL_NODES])
+        u0, u1 = np.asarray(u0)[..., None], np.asarray(u1)[..., None]
+        dx, dy = self._row_curve(self._off[j], u0 + (u1 - u0) * nodes)[2:4]
+        return np.sum(np.abs(u1 - u0) * weights * np.hypot(dx, dy), axis=-1)
+
+    def _station(self, j: int, sigma: np.ndarray) -> np.ndarray:
+        """Station of row piece ``j`` at arc length ``sigma`` [m] from its start: the
+        table's interpolation refined by Newton steps on the exact arc length."""
+        grid, table = self._stations[j]
+        sigma = np.clip(sigma, 0.0, table[-1])
+        k = np.clip(np.searchsorted(table, sigma, side="right") - 1, 0, len(grid) - 2)
+        u = np.interp(sigma, table, grid)
+        sign = 1.0 if grid[-1] > grid[0] else -1.0
+        for _ in range(4):
+            dx, dy = self._row_curve(self._off[j], u)[2:4]
+            u = u - sign * (table[k] + self._arc(j, grid[k], u) - sigma) / np.hypot(dx, dy)
+        return u
+
+    def _check_curved_rows(self, length: np.ndarray) -> None:
+        """``ValueError`` naming ``field.curve`` if a curved row's yaw rate ``kappa v``
+        at the rows' top speed exceeds ``margin * limits.yaw_rate``."""
+        lim = self.limits
+        top = max(self.row_speeds)
+        kappa = 0.0
+        for j in self._stations:
+            grid = np.linspace(self._stations[j][0][0], self._stations[j][0][-1], 257)
+            _, _, dx, dy, ddx, ddy = self._row_curve(self._off[j], grid)
+            kappa = max(kappa, float(np.max(np.abs(dx * ddy - dy * ddx)
+                                            / np.hypot(dx, dy) ** 3)))
+        if kappa * top > lim.margin * lim.yaw_rate:
+            raise ValueError(f"field.curve: the curved rows need a yaw rate of "
+                             f"{kappa * top:.4g} rad/s at {top:.4g} m/s, above margin * "
+                             f"limits.yaw_rate = {lim.margin * lim.yaw_rate:.4g} rad/s; "
+                             f"lower working_speed or use a gentler curve")
+
+    def _curved_at(self, s: np.ndarray, j: np.ndarray) -> tuple[np.ndarray, ...] | None:
+        """On a curved field, the mask of the curved row pieces among segments ``j`` and
+        at arc lengths ``s`` there the world position, unit tangent ``dP/dsigma`` and
+        ``d2P/dsigma2 = (P'' - T (T . P'')) / |P'|^2`` (by arc length; zeros off the
+        rows); None on a straight field."""
+        if self._curved is None:
+            return None
+        shape = np.shape(s)
+        s, j = np.atleast_1d(s), np.atleast_1d(j)
+        mask = self._curved[j]
+        out = np.zeros((6,) + s.shape)
+        for jj in np.unique(j[mask]):
+            at = j == jj
+            u = self._station(int(jj), s[at] - self._s0[jj])
+            x, y, dx, dy, ddx, ddy = self._row_curve(self._off[jj], u)
+            speed = np.hypot(dx, dy)
+            grid = self._stations[int(jj)][0]
+            sign = 1.0 if grid[-1] > grid[0] else -1.0  # the driving direction
+            tx, ty = sign * dx / speed, sign * dy / speed
+            along = tx * ddx + ty * ddy
+            values = (x, y, tx, ty, (ddx - tx * along) / speed ** 2,
+                      (ddy - ty * along) / speed ** 2)
+            for row, value in zip(out, values):
+                row[at] = value
+        mask, out = mask.reshape(shape), out.reshape((6,) + shape)
+        return (mask, *out)
 
     # ----------------------------------------------------------- evaluation
     def progress(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -380,16 +526,35 @@ class RowRoute(Trajectory):
         sig = s - self._s0[j]
         k0, dk = self._k0[j], self._dk[j]
         x, y = integrate(self._x0[j], self._y0[j], self._th0[j], k0, dk, sig)
-        return cast(FloatArray, x), cast(FloatArray, y), self._th0[j] + sig * (k0 + dk * sig / 2.0), k0 + dk * sig
+        th, k = self._th0[j] + sig * (k0 + dk * sig / 2.0), k0 + dk * sig
+        curved = self._curved_at(s, j)
+        if curved is not None:  # the curved rows' pieces
+            mask, cx, cy, dx, dy, ddx, ddy = curved
+            x, y = np.where(mask, cx, x), np.where(mask, cy, y)
+            th = np.where(mask, np.arctan2(dy, dx), th)
+            k = np.where(mask, dx * ddy - dy * ddx, k)  # (|T| = 1: the curvature)
+        return cast(FloatArray, x), cast(FloatArray, y), th, k
 
     def evaluate(self, t: np.ndarray) -> ComponentsOf[FloatArray]:
         s, sd, sdd = self.progress(t)
         x, y, th, k = self.geometry(s)
         c, sn = np.cos(th), np.sin(th)
-        return (x, y, c * sd, sn * sd, c * sdd - sn * k * sd * sd, sn * sdd + c * k * sd * sd)
+        out = (x, y, c * sd, sn * sd, c * sdd - sn * k * sd * sd, sn * sdd + c * k * sd * sd)
+        curved = self._curved_at(np.clip(s, 0.0, self.length_m),
+                                 self.segment_at(np.clip(s, 0.0, self.length_m)))
+        if curved is None:
+            return out
+        # on a curved row: velocity P' s_dot, acceleration P'' s_dot^2 + P' s_ddot
+        mask, _, _, dx, dy, ddx, ddy = curved
+        exact = (dx * sd, dy * sd, ddx * sd * sd + dx * sdd, ddy * sd * sd + dy * sdd)
+        return (x, y, *(np.where(mask, e, o) for e, o in zip(exact, out[2:])))
 
     def evaluate_scalar(self, t: float) -> ScalarComponents:
-        """:meth:`evaluate` at one time, as Python floats (the same formulas in ``math``)."""
+        """:meth:`evaluate` at one time, as Python floats (the same formulas in ``math``;
+        on a curved field :meth:`evaluate` itself, so that the single and the vector
+        environments' references agree bit for bit)."""
+        if self._curved is not None:
+            return super().evaluate_scalar(t)
         L, t = self._lists, float(t)
         tc = min(max(t, 0.0), self.duration_s)
         j = max(bisect_right(L["_t0"], tc) - 1, 0)
@@ -427,8 +592,13 @@ class RowRoute(Trajectory):
         s, sd, sdd = self.progress(t)
         j = self.segment_at(s)
         k = self.geometry(s)[3]
+        dk = self._dk[j]
+        if self._curved is not None:  # kappa' of the curved rows by a central difference
+            step = 1e-4
+            dk = np.where(self._curved[j], (self.geometry(s + step)[3]
+                                            - self.geometry(s - step)[3]) / (2 * step), dk)
         return {"u": sd, "omega": k * sd, "u_dot": sdd,
-                "omega_dot": self._dk[j] * sd * sd + k * sdd, "kappa": k}
+                "omega_dot": dk * sd * sd + k * sdd, "kappa": k}
 
     # ----------------------------------------------------------- rows
     def row_at(self, s: np.ndarray) -> np.ndarray:

@@ -37,6 +37,7 @@ from numba.extending import register_jitable
 from rowbot_env.simulation.compiled_batch import step_robots
 from rowbot_env.simulation.dynamics import bounded, plant_coefficients
 from rowbot_env.simulation.tracking_outputs import tracking_outputs
+from rowbot_env.tasks.row_crop.centre_line import NEWTON_STEPS, NEWTON_TOL
 
 NOISE_WIDTH = 8
 """Random numbers per robot and step, in the order they are drawn from the robot's
@@ -52,6 +53,13 @@ weed's stored along-row position and its world position)."""
 
 # geometry rows of the ``geo`` array: origin x, y; direction x, y; normal x, y
 GEO_SIZE = 6
+CURVED_ALIGNED_MIN = 0.6
+"""|cos| of the angle between heading and a curved field's straight axis above which
+(at both ends of the step, one sign) the sweep over a curved row is bounded by an
+along-row window: then (``|tan| <= 4/3``, the centre line's slope at most 0.5) the line
+across the heading crosses each row once; below it every weed of the row is tested."""
+CURVED_WINDOW_M = 0.05
+"""[m] the along-row window of a curved row is widened by this beyond its bound."""
 
 @register_jitable(inline="always")
 def draw_noise(rng: Any, row: np.ndarray) -> None:  # pragma: no cover (compiled)
@@ -69,11 +77,72 @@ def draw_noise(rng: Any, row: np.ndarray) -> None:  # pragma: no cover (compiled
 
 # --------------------------------------------------------------------- geometry
 @register_jitable
+def curve_at(u: float, geo: np.ndarray) -> tuple[float, float, float]:
+    """A curved field's centre line at station ``u`` [m] (``geo``: the layout of
+    :data:`rowbot_env.tasks.row_crop.centre_line.CURVE_HEADER`): ``f, f', f''`` of its
+    spline, the end tangents beyond the ends (the numbers of ``centre_line.evaluate``)."""
+    count = int(geo[GEO_SIZE])
+    first = GEO_SIZE + 1
+    end = geo[first + count]
+    uc = min(max(u, 0.0), end)
+    lo, hi = 0, count - 1  # the last interval whose start is <= uc
+    while lo < hi:
+        mid = (lo + hi + 1) // 2
+        if geo[first + mid] <= uc:
+            lo = mid
+        else:
+            hi = mid - 1
+    t = uc - geo[first + lo]
+    base = first + count + 1 + 4 * lo
+    a, b, c, d = geo[base], geo[base + 1], geo[base + 2], geo[base + 3]
+    f = a + t * (b + t * (c + t * d))
+    f1 = b + t * (2.0 * c + 3.0 * d * t)
+    beyond = max(u - end, 0.0) + min(u, 0.0)
+    if beyond != 0.0:
+        return f + f1 * beyond, f1, 0.0
+    return f, f1, 2.0 * c + 6.0 * d * t
+
+
+@register_jitable
+def curved_to_field(x: float, y: float, geo: np.ndarray) -> tuple[float, float]:
+    """World point to a curved field's frame: the station of its foot on the centre
+    line (Newton's method from the straight station) and its signed normal distance."""
+    rx = x - geo[0]
+    ry = y - geo[1]
+    sx = rx * geo[2] + ry * geo[3]
+    sy = rx * geo[4] + ry * geo[5]
+    u = sx
+    for _ in range(NEWTON_STEPS):
+        f, f1, f2 = curve_at(u, geo)
+        step = ((u - sx) + (f - sy) * f1) / (1.0 + f1 * f1 + (f - sy) * f2)
+        u -= step
+        if not abs(step) > NEWTON_TOL:
+            break
+    f, f1, _ = curve_at(u, geo)
+    return u, ((sy - f) - (sx - u) * f1) / math.sqrt(1.0 + f1 * f1)
+
+
+@register_jitable
 def to_field(x: float, y: float, geo: np.ndarray) -> tuple[float, float]:
-    """World point to field frame ``(along, lateral)`` [m]."""
+    """World point to field frame ``(along, lateral)`` [m] (of a curved field, whose
+    ``geo`` is longer than :data:`GEO_SIZE`: :func:`curved_to_field`)."""
+    if geo.shape[0] > GEO_SIZE:
+        return curved_to_field(x, y, geo)
     rx = x - geo[0]
     ry = y - geo[1]
     return rx * geo[2] + ry * geo[3], rx * geo[4] + ry * geo[5]
+
+
+@register_jitable
+def to_world(along: float, lateral: float, geo: np.ndarray) -> tuple[float, float]:
+    """Field frame ``(along, lateral)`` [m] to a world point (of a curved field: the
+    centre line's point at station ``along`` plus ``lateral`` along its normal)."""
+    if geo.shape[0] > GEO_SIZE:
+        f, f1, _ = curve_at(along, geo)
+        r = math.sqrt(1.0 + f1 * f1)
+        along, lateral = along - lateral * f1 / r, f + lateral / r
+    return (geo[0] + along * geo[2] + lateral * geo[4],
+            geo[1] + along * geo[3] + lateral * geo[5])
 
 
 @register_jitable
@@ -130,6 +199,9 @@ def candidate_range(x0: float, y0: float, c0: float, s0: float, x1: float, y1: f
     where ``A_k + B_k s + C_k l > 0`` (``B_k = d . f_k``); with both ``B_k`` of one sign
     and at least :data:`ALIGNED_MIN`, the sign can only change for ``s`` between the two
     poses' roots, widened by the lateral spread."""
+    if geo.shape[0] > GEO_SIZE:
+        return curved_candidates(x0, y0, c0, s0, x1, y1, c1, s1, row, geo, offsets, along,
+                                 start, stop, max_lateral)
     lo_j, hi_j = start, stop
     b0 = geo[2] * c0 + geo[3] * s0
     b1 = geo[2] * c1 + geo[3] * s1
@@ -150,6 +222,48 @@ def candidate_range(x0: float, y0: float, c0: float, s0: float, x1: float, y1: f
         lo_j = first_at_least(along, start, stop, low - margin)
         hi_j = first_at_least(along, lo_j, stop, high + margin)
     return lo_j, hi_j
+
+
+@register_jitable
+def curved_reach(x: float, y: float, c: float, s: float, offset: float,
+                 max_lateral: float, geo: np.ndarray) -> tuple[float, float]:
+    """A pose's station ``a`` on a curved field and the half-width [m] of stations
+    around it where its line across the heading can meet the weeds of the row at
+    ``offset`` (``|lateral - offset| <= max_lateral``): the lateral distance ``D`` to
+    cover over the rate at which the line gains lateral distance (the cosine between
+    heading and the local tangent, at least 0.1), times 3 for the station's stretch
+    across a curve (at most 1 / (1 - 0.8) on the field, a few tenths on its rows) and
+    the row's bend, plus :data:`CURVED_WINDOW_M`."""
+    a, lat = curved_to_field(x, y, geo)
+    _, f1, _ = curve_at(a, geo)
+    r = math.sqrt(1.0 + f1 * f1)
+    rate = abs(((geo[2] + f1 * geo[4]) * c + (geo[3] + f1 * geo[5]) * s) / r)
+    reach = (abs(lat - offset) + max_lateral) / max(rate, 0.1)
+    return a, 3.0 * reach + CURVED_WINDOW_M
+
+
+@register_jitable
+def curved_candidates(x0: float, y0: float, c0: float, s0: float, x1: float, y1: float,
+                      c1: float, s1: float, row: int, geo: np.ndarray, offsets: np.ndarray,
+                      along: np.ndarray, start: int, stop: int,
+                      max_lateral: float) -> tuple[int, int]:
+    """:func:`candidate_range` of a curved row: with both headings within
+    :data:`CURVED_ALIGNED_MIN` of the field's axis (one sign), the weeds whose station
+    lies between the poses' stations widened by their reach (:func:`curved_reach`);
+    else every weed of the row."""
+    b0 = geo[2] * c0 + geo[3] * s0
+    b1 = geo[2] * c1 + geo[3] * s1
+    if not ((b0 >= CURVED_ALIGNED_MIN and b1 >= CURVED_ALIGNED_MIN)
+            or (b0 <= -CURVED_ALIGNED_MIN and b1 <= -CURVED_ALIGNED_MIN)):
+        return start, stop
+    a0, w0 = curved_reach(x0, y0, c0, s0, offsets[row], max_lateral, geo)
+    a1, w1 = curved_reach(x1, y1, c1, s1, offsets[row], max_lateral, geo)
+    low = min(a0 - w0, a1 - w1)
+    high = max(a0 + w0, a1 + w1)
+    if not (low <= high):  # NaN (a diverged robot): every weed of the row
+        return start, stop
+    lo_j = first_at_least(along, start, stop, low)
+    return lo_j, first_at_least(along, lo_j, stop, high)
 
 
 @register_jitable
@@ -1039,8 +1153,7 @@ def reset_robots(rngs, index, counts, starts, columns, length, half_band, geo, o
                 s_along, s_lateral = along[src], lateral[src]
                 offset = offsets[r] + s_lateral
                 dst = first + q
-                weeds_xy[i, dst, 0] = geo[0] + s_along * geo[2] + offset * geo[4]
-                weeds_xy[i, dst, 1] = geo[1] + s_along * geo[3] + offset * geo[5]
+                weeds_xy[i, dst, 0], weeds_xy[i, dst, 1] = to_world(s_along, offset, geo)
                 weeds_row[i, dst] = r
                 weeds_along[i, dst] = s_along
                 valid[i, dst] = True

@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from rowbot_env.tasks.row_crop.centre_line import geometry_array
 from rowbot_env.tasks.row_crop.field import CropField
 from rowbot_env.tasks.row_crop.route import DEFAULT_A
 from rowbot_env.validation import positive_float
@@ -153,10 +154,13 @@ def row_edges(field: CropField) -> np.ndarray:
 
 def field_geometry(field: CropField | None) -> np.ndarray:
     """``(origin x, y, direction x, y, normal x, y)`` of ``field`` for the compiled
-    kernels; zeros without a field (every weed of a sprayed row is then tested)."""
+    kernels, followed for a curved field by its centre line's spline
+    (:func:`rowbot_env.tasks.row_crop.centre_line.geometry_array`); zeros without a
+    field (every weed of a sprayed row is then tested)."""
     if field is None:
         return np.zeros(6)
-    return np.array([*field.origin, *field.direction, *field.normal], dtype=np.float64)
+    straight = np.array([*field.origin, *field.direction, *field.normal], dtype=np.float64)
+    return straight if field.curve is None else geometry_array(straight, *field.spline())
 
 
 class NozzleArray:
