@@ -60,6 +60,20 @@ GENERATE_AMPLITUDE_RANGE = (0.1, 0.4)
 """[m] amplitude of :meth:`CropField.generate_curved`'s sine (project choice)."""
 
 
+def _points(name: str, value: object, valid: str) -> np.ndarray:
+    """``value`` as finite points ``(n >= 2, 2)``, else ``ValueError`` naming ``name``,
+    the value and what is ``valid``."""
+    try:
+        pts = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        pts = np.empty(0)
+    if pts.ndim != 2 or pts.shape[1] != 2 or pts.shape[0] < 2:
+        raise ValueError(f"{name} must be {valid}, got {value!r}")
+    if not np.all(np.isfinite(pts)):
+        raise ValueError(f"{name} must hold finite numbers, got {value!r}")
+    return pts
+
+
 def _has_polyline(lines: object) -> bool:
     """Whether any row of ``lines`` has more than two points (a curved field)."""
     try:
@@ -146,15 +160,7 @@ class CropField:
     def _checked_curve(self, curve: object) -> tuple[tuple[float, float], ...]:
         """The knots of ``curve`` as floats, else ``ValueError`` naming ``curve``, the
         value and what is valid."""
-        try:
-            pts = np.asarray(curve, dtype=np.float64)
-        except (TypeError, ValueError):
-            pts = np.empty(0)
-        if pts.ndim != 2 or pts.shape[1] != 2 or pts.shape[0] < 2:
-            raise ValueError(f"curve must be None or at least 2 knots ((u, v), ...) [m], "
-                             f"got {curve!r}")
-        if not np.all(np.isfinite(pts)):
-            raise ValueError(f"curve must hold finite numbers, got {curve!r}")
+        pts = _points("curve", curve, "None or at least 2 knots ((u, v), ...) [m]")
         if pts[0, 0] != 0.0 or pts[0, 1] != 0.0:
             raise ValueError(f"curve must start at the field's origin, knot (0, 0), got "
                              f"{tuple(pts[0])!r}")
@@ -288,16 +294,8 @@ class CropField:
         """:meth:`from_lines` of curved rows (see there)."""
         rows = []
         for i, line in enumerate(lines):
-            try:
-                pts = np.asarray(line, dtype=np.float64)
-            except (TypeError, ValueError):
-                pts = np.empty(0)
-            if pts.ndim != 2 or pts.shape[1] != 2 or pts.shape[0] < 2:
-                raise ValueError(f"lines: row {i} must be a polyline ((x0, y0), (x1, y1), "
-                                 f"...) of at least 2 points, got {line!r}")
-            if not np.all(np.isfinite(pts)):
-                raise ValueError(f"lines: row {i} must hold finite numbers")
-            rows.append(pts)
+            rows.append(_points(f"lines: row {i}", line,
+                                "a polyline ((x0, y0), (x1, y1), ...) of at least 2 points"))
         first = rows[0]
         chord = first[-1] - first[0]
         if math.hypot(*chord) <= 0.0:
