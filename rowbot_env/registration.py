@@ -71,6 +71,9 @@ LEVELS: dict[str, dict] = {
                               "payload_change": "fills", **TOP_SPEED},
     # RTK correction outages: one every two minutes on average, each a minute long
     "RowBot/RowCropOutage-v1": {"gnss_outage_rate_hz": 1.0 / 120.0, "gnss_outage_s": 60.0},
+    # curved rows (issue 17): the default field's 4 rows along one full sine wave of
+    # 0.3 m amplitude over their 10 m (virtual_maize_field's sinusoidal rows)
+    "RowBot/RowCropCurved-v1": {"field": {"amplitude": 0.3, "wavelength": 10.0}},
 }
 """Named levels (docs/levels.md): keyword sets of ``RowBot/RowCrop-v1`` combining the
 realities of issue 17 part 2, registered as ids of their own (and ``gym.make(level_id,

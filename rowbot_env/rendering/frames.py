@@ -296,7 +296,7 @@ def field_canvas(field: CropField, route: np.ndarray, size: int = 900,
     """The canvas of a row-crop frame: the field (row lines and route) with ``margin``
     metres around it (wide enough for the robot's wheels on the outer rows), ``size``
     pixels along its longer side (the frame's width for a field longer than wide)."""
-    lines = field.row_lines()  # (R, 2, 2)
+    lines = field.row_polylines()  # (R, n, 2): n = 2 (the ends) for straight rows
     corners = np.concatenate([lines.reshape(-1, 2), np.asarray(route).reshape(-1, 2)])
     bounds = (corners[:, 0].min() - margin, corners[:, 0].max() + margin,
               corners[:, 1].min() - margin, corners[:, 1].max() + margin)
@@ -325,8 +325,8 @@ def draw_field_scene(
     bar."""
     canvas = field_canvas(field, route, size, max(0.25, track_width / 2 + 0.1))
     canvas.image[:] = SOIL_COLOR
-    for start, end in field.row_lines():
-        canvas.polyline(np.stack([start, end]), ROW_COLOR, 2)
+    for row in field.row_polylines():
+        canvas.polyline(row, ROW_COLOR, 2)
     canvas.polyline(np.asarray(route), ROUTE_COLOR, 1)
     if len(travelled_path):
         canvas.polyline(np.asarray(travelled_path), PATH_COLOR, 1)

@@ -163,16 +163,16 @@ class CropField:
         pts = _points("curve", curve, "None or at least 2 knots ((u, v), ...) [m]")
         if pts[0, 0] != 0.0 or pts[0, 1] != 0.0:
             raise ValueError(f"curve must start at the field's origin, knot (0, 0), got "
-                             f"{tuple(pts[0])!r}")
+                             f"{tuple(pts[0].tolist())!r}")
         steps = np.diff(pts[:, 0])
         if np.any(steps <= 0.0):
             i = int(np.argmax(steps <= 0.0))
             raise ValueError(f"curve's stations must increase strictly (the centre line is "
-                             f"a graph over the heading), got {pts[i, 0]!r} then "
-                             f"{pts[i + 1, 0]!r} m at knots {i} and {i + 1}")
+                             f"a graph over the heading), got {float(pts[i, 0])!r} then "
+                             f"{float(pts[i + 1, 0])!r} m at knots {i} and {i + 1}")
         if abs(pts[-1, 0] - self.length) > _TOL:
             raise ValueError(f"curve's last station must be the row length {self.length:g} "
-                             f"m, got {pts[-1, 0]!r}")
+                             f"m, got {float(pts[-1, 0])!r}")
         pts[-1, 0] = self.length
         knots = tuple((float(u), float(v)) for u, v in pts)
         stations, coef = centre_line.natural_spline(knots)

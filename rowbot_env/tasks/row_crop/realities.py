@@ -173,7 +173,8 @@ def rowcrop_config() -> dict[str, Any]:
     return {
         # --- field and route ---
         "field": None,  # None (4 rows x 10 m, 0.75 m apart, 2 m headland), a CropField,
-        # or a dict of CropField.regular keywords (n_rows, length, spacing, headland)
+        # or a dict of CropField.regular keywords (n_rows, length, spacing, headland),
+        # or, with amplitude and wavelength, of CropField.sinusoidal's (curved rows)
         "field_seed": None,  # int: the field drawn by CropField.generate from this seed
         "working_speed": 0.5,  # [m/s] along the rows
         # None, or K >= 2 factors of working_speed at equally spaced points along each row
@@ -318,7 +319,8 @@ def build_spec(cfg: dict[str, Any], limits: Any) -> RowCropSpec:
         field = CropField.regular()
     elif isinstance(field, dict):
         try:
-            field = CropField.regular(**field)
+            field = (CropField.sinusoidal(**field) if "amplitude" in field
+                     else CropField.regular(**field))
         except TypeError as why:
             raise ValueError(f"field keywords are invalid: {why}") from None
     elif not isinstance(field, CropField):

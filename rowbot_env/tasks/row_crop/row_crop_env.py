@@ -158,6 +158,13 @@ class RowCropEnv(RowCropAttributes, TrackingEnv):
       seed gives the episode it gave before (tested against ``detection_rate=0``). A
       rate strictly between 0 and 1 draws one uniform per weed at reset, after the
       weeds and the GNSS error: the weeds stay, the later draws (drift, bumps, GNSS) move.
+    * Curved rows (issue 17): ``field`` may be a curved :class:`CropField` (``curve``:
+      row 0's centre line a spline, every row its parallel curve; the field frame
+      curvilinear, the lateral error the normal distance from the row's curve) or a
+      dict of ``CropField.sinusoidal`` keywords; the level ``RowBot/RowCropCurved-v1``
+      is -v1 on such a field. No new version of -v0 / -v1: a straight field (every
+      default) gives bit for bit the episodes it gave before (the straight code is
+      unchanged; tested), and a curved field was refused before.
     * v1: the observation is invariant to the field's orientation and position
       (``observation_frame="body"``, as ``RowBot/FigureEight-v1``; issue 17: the direct
       agents trained on -v0 failed at every heading but the ones they were trained at),
