@@ -17,8 +17,8 @@ The cases come in groups (:data:`FIELD_GROUPS`), each varying one thing beside t
 * ``layout``: a drawn number of rows, row length and spacing, at a drawn heading;
 * ``slope``: the default field on a drawn lateral slope, at a drawn heading.
 
-Curved rows are not a group: :class:`rowbot_env.CropField` has straight rows only. The hook:
-:attr:`FieldCase.curvature` (0 here, refused otherwise until a curved field exists) and a
+Curved rows (``CropField(curve=...)``) are not a group yet. The hook:
+:attr:`FieldCase.curvature` (0 here, refused otherwise until a curved group exists) and a
 group added to :data:`FIELD_GROUPS` with its draw in :func:`sample_field_case`.
 
 Three disjoint uses, with disjoint seeds (as :mod:`rowbot_agents.plants` for the figure eight):
@@ -89,8 +89,8 @@ class FieldCase:
         dynamics: a preset of :data:`rowbot_env.DYNAMICS_PRESETS`.
         seed: the ``reset(seed=...)`` of the start, the realities and the weeds.
         base: the preset θ was drawn around.
-        curvature: [1/m] of the rows: 0 (straight), the only rows
-            :class:`rowbot_env.CropField` has; the hook for curved rows.
+        curvature: [1/m] of the rows: 0 (straight); the hook for a group of curved
+            rows (``CropField(curve=...)``, docs/levels.md), which no case has yet.
     """
 
     group: str
@@ -110,7 +110,7 @@ class FieldCase:
         if self.group not in FIELD_GROUPS:
             raise ValueError(f"group must be one of {list(FIELD_GROUPS)}, got {self.group!r}")
         if self.curvature != 0.0:
-            raise ValueError(f"curvature must be 0 (CropField has straight rows only), got "
+            raise ValueError(f"curvature must be 0 (no group of curved rows yet), got "
                              f"{self.curvature!r}")
 
     def field_kwargs(self) -> dict[str, Any]:

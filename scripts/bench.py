@@ -311,13 +311,20 @@ def best_step_rates(runners: Sequence[DrivenRunner], repeats: int) -> list[float
     return best
 
 
-def field_run_cpu_s(seed: int) -> tuple[float, int, float]:
-    """CPU seconds of one whole default-field run of the single row-crop env driven by
-    :data:`FIELD_CONTROLLER` (the controller included), after a warm-up run; its steps;
-    and the CPU seconds of that run spent in the controller's ``predict``."""
+CURVED_FIELD = {"amplitude": 0.3, "wavelength": 10.0}
+"""The curved field of the "curved-field run" row: the default field's rows along one
+sine wave (the ``field`` of ``RowBot/RowCropCurved-v1``)."""
+
+
+def field_run_cpu_s(seed: int, field: dict[str, float] | None = None
+                    ) -> tuple[float, int, float]:
+    """CPU seconds of one whole run of the single row-crop env on the default field (or
+    ``field``, the env's ``field`` keyword) driven by :data:`FIELD_CONTROLLER` (the
+    controller included), after a warm-up run; its steps; and the CPU seconds of that
+    run spent in the controller's ``predict``."""
     from rowbot_baselines import make
 
-    env = gym.make(ROW_CROP_ID)
+    env = gym.make(ROW_CROP_ID, field=field)
     controller = make(FIELD_CONTROLLER, env)
 
     def run() -> tuple[int, float]:
@@ -382,6 +389,13 @@ def bench_row_crop(s: BenchSettings) -> list[Row]:
                         target="rowcrop_field",
                         notes={"controller_s_cpu": in_controller,
                                "controller_share": in_controller / cpu}))
+        curved, curved_steps, curved_controller = field_run_cpu_s(s.seed, CURVED_FIELD)
+        rows.append(Row("rowcrop", f"one curved-field run (field={CURVED_FIELD}), single "
+                        f"env + {FIELD_CONTROLLER} ({curved_steps} steps)", 1, curved,
+                        unit="s CPU",
+                        notes={"controller_s_cpu": curved_controller,
+                               "per_step_vs_straight": (curved / curved_steps)
+                               / (cpu / field_steps)}))
     return rows
 
 
@@ -578,6 +592,11 @@ def markdown(rows: Sequence[Row], missing: Sequence[str], info: dict[str, Any],
                      f"{field_run.notes['controller_s_cpu']:.3f} s "
                      f"({100 * field_run.notes['controller_share']:.0f} %) in the "
                      f"controller's predict.")
+    curved_run = next((r for r in rows if "per_step_vs_straight" in r.notes), None)
+    if curved_run:
+        lines.append(f"Curved-field run: {curved_run.ours:.3f} s CPU, "
+                     f"{curved_run.notes['per_step_vs_straight']:.2f} x the default "
+                     f"field's CPU per step.")
     imp = next((r for r in rows if r.section == "import"), None)
     if imp:
         n = imp.notes

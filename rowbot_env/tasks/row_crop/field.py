@@ -77,7 +77,7 @@ def _points(name: str, value: object, valid: str) -> np.ndarray:
 def _has_polyline(lines: object) -> bool:
     """Whether any row of ``lines`` has more than two points (a curved field)."""
     try:
-        return any(len(line) > 2 for line in lines)  # type: ignore[attr-defined, arg-type]
+        return any(len(line) > 2 for line in lines)  # type: ignore[attr-defined]
     except TypeError:
         return False
 
