@@ -379,7 +379,7 @@ class RowRoute(Trajectory):
         x0, y0, th0 = np.zeros(n), np.zeros(n), np.zeros(n)
         self._curved = self._row >= 0
         self._off = np.zeros(n)
-        self._stations: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._stations: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         u = 0.0
         x, y, th = self._row_pose(0, 0.0, 1)
         state = (x - plan[0][0] * math.cos(th), y - plan[0][0] * math.sin(th), th)
@@ -398,7 +398,8 @@ class RowRoute(Trajectory):
             self._off[j] = f.offsets[row]
             grid = np.linspace(u, u_end, max(2, math.ceil(p[0] / CURVE_TABLE_STEP) + 1))
             sigma = np.concatenate([[0.0], np.cumsum(self._arc(j, grid[:-1], grid[1:]))])
-            self._stations[j] = (grid, sigma)
+            dx, dy = self._row_curve(self._off[j], grid)[2:4]
+            self._stations[j] = (grid, sigma, direction / np.hypot(dx, dy))  # du/dsigma
             length[j] = float(sigma[-1])
             x0[j], y0[j], th0[j] = self._row_pose(row, u, direction)
             state = self._row_pose(row, u_end, direction)
@@ -443,16 +444,19 @@ class RowRoute(Trajectory):
 
     def _station(self, j: int, sigma: np.ndarray) -> np.ndarray:
         """Station of row piece ``j`` at arc length ``sigma`` [m] from its start: the
-        table's interpolation refined by Newton steps on the exact arc length."""
-        grid, table = self._stations[j]
+        table's cubic Hermite interpolation (stations and ``du/dsigma`` at its nodes,
+        about 1e-9 m) refined by one Newton step on the exact arc length."""
+        grid, table, slope = self._stations[j]
         sigma = np.clip(sigma, 0.0, table[-1])
         k = np.clip(np.searchsorted(table, sigma, side="right") - 1, 0, len(grid) - 2)
-        u = np.interp(sigma, table, grid)
+        h = table[k + 1] - table[k]
+        w = (sigma - table[k]) / h
+        w2, w3 = w * w, w * w * w
+        u = ((2 * w3 - 3 * w2 + 1) * grid[k] + (w3 - 2 * w2 + w) * h * slope[k]
+             + (3 * w2 - 2 * w3) * grid[k + 1] + (w3 - w2) * h * slope[k + 1])
+        dx, dy = self._row_curve(self._off[j], u)[2:4]
         sign = 1.0 if grid[-1] > grid[0] else -1.0
-        for _ in range(4):
-            dx, dy = self._row_curve(self._off[j], u)[2:4]
-            u = u - sign * (table[k] + self._arc(j, grid[k], u) - sigma) / np.hypot(dx, dy)
-        return u
+        return u - sign * (table[k] + self._arc(j, grid[k], u) - sigma) / np.hypot(dx, dy)
 
     def _check_curved_rows(self, length: np.ndarray) -> None:
         """``ValueError`` naming ``field.curve`` if a curved row's yaw rate ``kappa v``
@@ -523,11 +527,16 @@ class RowRoute(Trajectory):
         ``s`` [m] (clipped to the route)."""
         s = np.clip(np.asarray(s, dtype=np.float64), 0.0, self.length_m)
         j = self.segment_at(s)
+        return self._geometry(s, j, self._curved_at(s, j))
+
+    def _geometry(self, s: np.ndarray, j: np.ndarray, curved: tuple[np.ndarray, ...] | None
+                  ) -> tuple[np.ndarray, ...]:
+        """:meth:`geometry` at the clipped ``s`` of segments ``j``, ``curved`` the
+        :meth:`_curved_at` there."""
         sig = s - self._s0[j]
         k0, dk = self._k0[j], self._dk[j]
         x, y = integrate(self._x0[j], self._y0[j], self._th0[j], k0, dk, sig)
         th, k = self._th0[j] + sig * (k0 + dk * sig / 2.0), k0 + dk * sig
-        curved = self._curved_at(s, j)
         if curved is not None:  # the curved rows' pieces
             mask, cx, cy, dx, dy, ddx, ddy = curved
             x, y = np.where(mask, cx, x), np.where(mask, cy, y)
@@ -537,12 +546,16 @@ class RowRoute(Trajectory):
 
     def evaluate(self, t: np.ndarray) -> ComponentsOf[FloatArray]:
         s, sd, sdd = self.progress(t)
-        x, y, th, k = self.geometry(s)
+        if self._curved is None:
+            x, y, th, k = self.geometry(s)
+        else:
+            s = np.clip(np.asarray(s, dtype=np.float64), 0.0, self.length_m)
+            j = self.segment_at(s)
+            curved = self._curved_at(s, j)
+            x, y, th, k = self._geometry(s, j, curved)
         c, sn = np.cos(th), np.sin(th)
         out = (x, y, c * sd, sn * sd, c * sdd - sn * k * sd * sd, sn * sdd + c * k * sd * sd)
-        curved = self._curved_at(np.clip(s, 0.0, self.length_m),
-                                 self.segment_at(np.clip(s, 0.0, self.length_m)))
-        if curved is None:
+        if self._curved is None or curved is None:
             return out
         # on a curved row: velocity P' s_dot, acceleration P'' s_dot^2 + P' s_ddot
         mask, _, _, dx, dy, ddx, ddy = curved
