@@ -15,11 +15,14 @@ The cases come in groups (:data:`FIELD_GROUPS`), each varying one thing beside t
   trained on), θ and dynamics drawn;
 * ``turned``: the default field turned to a drawn heading and moved to a drawn origin;
 * ``layout``: a drawn number of rows, row length and spacing, at a drawn heading;
-* ``slope``: the default field on a drawn lateral slope, at a drawn heading.
+* ``slope``: the default field on a drawn lateral slope, at a drawn heading;
+* ``curved``: the default field's rows following a sine
+  (:meth:`rowbot_env.CropField.sinusoidal`, virtual_maize_field's curved rows), its
+  number of half waves per row and amplitude drawn as
+  :meth:`rowbot_env.CropField.generate_curved` draws them, at a drawn heading.
 
-Curved rows (``CropField(curve=...)``) are not a group yet. The hook:
-:attr:`FieldCase.curvature` (0 here, refused otherwise until a curved group exists) and a
-group added to :data:`FIELD_GROUPS` with its draw in :func:`sample_field_case`.
+``curved`` is the last group, so the cases of the other groups (drawn first, from the
+same generator) are the ones the sets held before it was added.
 
 Three disjoint uses, with disjoint seeds (as :mod:`rowbot_agents.plants` for the figure eight):
 
@@ -50,8 +53,10 @@ from rowbot_env import ROW_CROP_ID, ROW_CROP_V1_ID, CropField
 from rowbot_env.validation import integer
 from .plants import DEFAULT_DYNAMICS, MAX_TRAINING_SEED, next_case, sample_plant
 
-FIELD_GROUPS: tuple[str, ...] = ("plant", "turned", "layout", "slope")
-"""The case groups (see the module docstring); curved rows would be one more."""
+FIELD_GROUPS: tuple[str, ...] = ("plant", "turned", "layout", "slope", "curved")
+"""The case groups (see the module docstring)."""
+STRAIGHT_GROUPS: tuple[str, ...] = FIELD_GROUPS[:4]
+"""The groups before ``curved`` was added: what the configs that name them trained on."""
 ROWS_RANGE = (2, 6)
 """Number of rows of a ``layout`` case (uniform, both ends included)."""
 LENGTH_RANGE = (5.0, 12.0)
@@ -89,8 +94,9 @@ class FieldCase:
         dynamics: a preset of :data:`rowbot_env.DYNAMICS_PRESETS`.
         seed: the ``reset(seed=...)`` of the start, the realities and the weeds.
         base: the preset θ was drawn around.
-        curvature: [1/m] of the rows: 0 (straight); the hook for a group of curved
-            rows (``CropField(curve=...)``, docs/levels.md), which no case has yet.
+        amplitude, wavelength: [m] the sine row 0's centre line follows
+            (:meth:`rowbot_env.CropField.sinusoidal`); both 0: straight rows. Only a
+            ``curved`` case has them.
     """
 
     group: str
@@ -104,22 +110,32 @@ class FieldCase:
     dynamics: str
     seed: int
     base: str = ""
-    curvature: float = 0.0
+    amplitude: float = 0.0
+    wavelength: float = 0.0
 
     def __post_init__(self) -> None:
         if self.group not in FIELD_GROUPS:
             raise ValueError(f"group must be one of {list(FIELD_GROUPS)}, got {self.group!r}")
-        if self.curvature != 0.0:
-            raise ValueError(f"curvature must be 0 (no group of curved rows yet), got "
-                             f"{self.curvature!r}")
+        curved = self.group == "curved"
+        if curved != (self.amplitude != 0.0) or curved != (self.wavelength > 0.0):
+            raise ValueError(
+                f"amplitude and wavelength must both be non-zero (wavelength > 0) for a "
+                f"'curved' case and both 0 otherwise, got amplitude={self.amplitude!r}, "
+                f"wavelength={self.wavelength!r} for group {self.group!r}")
 
     def field_kwargs(self) -> dict[str, Any]:
-        """The ``CropField.regular`` keywords of the field (the row-crop ``field`` keyword)."""
-        return {"n_rows": self.n_rows, "length": self.length, "spacing": self.spacing,
-                "heading": self.heading, "origin": tuple(self.origin)}
+        """The row-crop ``field`` keyword: ``CropField.regular``'s keywords, with
+        ``amplitude`` and ``wavelength`` (``CropField.sinusoidal``'s) on a curved case."""
+        kwargs = {"n_rows": self.n_rows, "length": self.length, "spacing": self.spacing,
+                  "heading": self.heading, "origin": tuple(self.origin)}
+        if self.group == "curved":
+            kwargs.update(amplitude=self.amplitude, wavelength=self.wavelength)
+        return kwargs
 
     def field(self) -> CropField:
-        return CropField.regular(**self.field_kwargs())
+        kwargs = self.field_kwargs()
+        return (CropField.sinusoidal(**kwargs) if "amplitude" in kwargs
+                else CropField.regular(**kwargs))
 
     def env_kwargs(self) -> dict[str, Any]:
         """The ``gym.make`` keywords of this case (``field``, ``slope_rad``, ``theta``,
@@ -130,13 +146,16 @@ class FieldCase:
     def key(self) -> tuple[Any, ...]:
         """What makes the case: the field, slope, plant and start seed (not its name)."""
         return (self.n_rows, self.length, self.spacing, self.heading, tuple(self.origin),
-                self.slope_rad, tuple(self.theta), self.dynamics, self.seed, self.curvature)
+                self.slope_rad, tuple(self.theta), self.dynamics, self.seed, self.amplitude,
+                self.wavelength)
 
     def describe(self) -> str:
         """A short description for a table: rows, heading, slope and the plant."""
-        return (f"{self.n_rows} x {self.length:.1f} m, {self.spacing:.2f} m apart, heading "
-                f"{math.degrees(self.heading):.0f}°, slope {self.slope_rad:.2f} rad, θ around "
-                f"{self.base}, {self.dynamics}")
+        sine = (f", rows on a sine of {self.amplitude:+.2f} m, wavelength "
+                f"{self.wavelength:.2f} m" if self.group == "curved" else "")
+        return (f"{self.n_rows} x {self.length:.1f} m, {self.spacing:.2f} m apart{sine}, "
+                f"heading {math.degrees(self.heading):.0f}°, slope {self.slope_rad:.2f} rad, "
+                f"θ around {self.base}, {self.dynamics}")
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -193,9 +212,13 @@ def sample_field_case(rng: np.random.Generator, group: str | None = None,
             raise RuntimeError("no layout RowBot/RowCrop-v1 accepts in SPACING_RANGE")
     elif group == "slope":
         slope = round(float(rng.uniform(*SLOPE_RANGE)), 4)
+    amplitude = wavelength = 0.0
+    if group == "curved":
+        amplitude, wavelength = CropField.regular(n_rows, length, spacing).draw_sine(rng)
+        amplitude, wavelength = round(amplitude, 4), round(wavelength, 4)
     plant = sample_plant(rng, dynamics=dynamics, seed=seed)
     return FieldCase(group, n_rows, length, spacing, heading, origin, slope, plant.theta,
-                     plant.dynamics, plant.seed, plant.base)
+                     plant.dynamics, plant.seed, plant.base, amplitude, wavelength)
 
 
 def field_set(name: str) -> list[FieldCase]:

@@ -51,8 +51,19 @@ def test_field_sets_are_fixed_grouped_and_disjoint():
         assert (c.group == "slope") == (c.slope_rad > 0)
         assert (c.group in ("plant", "slope", "turned")) <= (field.offsets == default.offsets)
         assert (c.group == "turned") == (field.origin != (0.0, 0.0))
+        assert (c.group == "curved") == field.curved
     assert any(c.field().offsets != default.offsets for c in held if c.group == "layout")
     assert len({c.base for c in held}) > 3  # θ drawn around several presets
+
+
+def test_adding_the_curved_group_kept_the_straight_cases():
+    """``curved`` is drawn last, so the straight cases are those the shipped cards list
+    (ppo_rowcrop_v1's card was written before the group existed)."""
+    card = (ROOT / "agents" / "pretrained" / "ppo_rowcrop_v1.md").read_text()
+    straight = [c for c in F.field_set("held_out") if c.group in F.STRAIGHT_GROUPS]
+    assert len(straight) == 3 * len(F.STRAIGHT_GROUPS)
+    for c in straight:
+        assert f"* {c.describe()}, seed {c.seed}" in card
 
 
 def test_every_case_is_a_valid_v1_field_and_the_check_refuses_others():
@@ -70,10 +81,12 @@ def test_bad_arguments_are_refused_with_a_message():
     with pytest.raises(ValueError, match="unknown row-crop field set 'test'"):
         F.field_set("test")
     with pytest.raises(ValueError, match="group must be one of"):
-        F.sample_field_case(np.random.default_rng(0), "curved")
-    with pytest.raises(ValueError, match="curvature must be 0"):
+        F.sample_field_case(np.random.default_rng(0), "hills")
+    with pytest.raises(ValueError, match="amplitude and wavelength must both be non-zero"):
         F.FieldCase("plant", 4, 10.0, 0.75, 0.0, (0.0, 0.0), 0.0, (1.0,) * 6, "slow", 0,
-                    curvature=0.1)
+                    amplitude=0.1, wavelength=10.0)
+    with pytest.raises(ValueError, match="amplitude and wavelength must both be non-zero"):
+        F.FieldCase("curved", 4, 10.0, 0.75, 0.0, (0.0, 0.0), 0.0, (1.0,) * 6, "slow", 0)
     with pytest.raises(TypeError, match="RandomField needs an environment of"):
         F.RandomField(gym.make(rowbot_env.FIGURE_EIGHT_ID))
     with pytest.raises(ValueError, match="groups must be a non-empty list"):
@@ -127,7 +140,7 @@ def test_random_field_draws_by_its_seed_and_runs_a_fixed_set_in_turn():
     val = F.field_set("validation")
     env = F.RandomField(gym.make(rowbot_env.ROW_CROP_V1_ID), cases="validation", index=1,
                         stride=2)
-    for k in (1, 3, 1):
+    for k in [(1 + 2 * j) % len(val) for j in range(len(val) + 1)]:  # in turn, wrapping
         _, info = env.reset(seed=123)
         assert info["field_case"] == val[k].as_dict()
         assert env.unwrapped.route.field == val[k].field()

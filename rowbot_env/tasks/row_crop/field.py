@@ -384,14 +384,21 @@ class CropField:
         :data:`GENERATE_AMPLITUDE_RANGE` with a random sign, capped at 90 % of what the
         curvature bound allows for this field (:meth:`sinusoidal`)."""
         field = cls.generate(rng, n_rows, spacing, headland)
-        wavelength = 2.0 * field.length / GENERATE_HALF_WAVES[
+        return field._with_sine(*field.draw_sine(rng))
+
+    def draw_sine(self, rng: np.random.Generator) -> tuple[float, float]:
+        """``(amplitude, wavelength)`` [m] of a sine for this field's rows drawn from
+        ``rng`` (:meth:`generate_curved`'s draw): a number of half waves per row from
+        :data:`GENERATE_HALF_WAVES`, the amplitude uniform in
+        :data:`GENERATE_AMPLITUDE_RANGE` with a random sign, capped at 90 % of what the
+        curvature bound allows for this field."""
+        wavelength = 2.0 * self.length / GENERATE_HALF_WAVES[
             int(rng.integers(len(GENERATE_HALF_WAVES)))]
         amplitude = rng.uniform(*GENERATE_AMPLITUDE_RANGE) * (1.0 if rng.random() < 0.5
                                                                 else -1.0)
         bound = 0.9 * centre_line.MAX_CURVATURE_EXTENT / (
-            field.lateral_extent * (2.0 * math.pi / wavelength) ** 2)
-        return field._with_sine(math.copysign(min(abs(amplitude), bound), amplitude),
-                                wavelength)
+            self.lateral_extent * (2.0 * math.pi / wavelength) ** 2)
+        return math.copysign(min(abs(amplitude), bound), amplitude), wavelength
 
     @classmethod
     def generate(
