@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import math
 
-import numba
 from numba.extending import register_jitable
 
 from rowbot_env.simulation.dynamics import (
@@ -33,6 +32,7 @@ from rowbot_env.simulation.dynamics import (
     rates,
     rk4,
 )
+from rowbot_env.simulation.numba_cache import njit as cached_njit
 from rowbot_env.simulation.tracking_outputs import OUTPUT_FORMULAS, reward, tracking_outputs
 
 for _formula in SCALAR_FORMULAS:
@@ -40,7 +40,7 @@ for _formula in SCALAR_FORMULAS:
 for _output in OUTPUT_FORMULAS:  # they take arrays: inlined, no call per robot
     register_jitable(inline="always")(_output)
 
-_jit = numba.njit(cache=False, fastmath=False, error_model="numpy")
+_jit = cached_njit(fastmath=False, error_model="numpy")  # keyed by all sources (numba_cache)
 
 @_jit
 def integrate(state, heading, command, coef, a, h, n, out):  # pragma: no cover (compiled)

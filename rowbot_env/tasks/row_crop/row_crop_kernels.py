@@ -26,7 +26,6 @@ import inspect
 import math
 from typing import Any
 
-import numba
 import numpy as np
 from numba.core import types
 from numba.experimental import structref
@@ -36,6 +35,7 @@ from numba.extending import register_jitable
 # tracking_outputs and the rest) with register_jitable, once, in one place.
 from rowbot_env.simulation.compiled_batch import step_robots
 from rowbot_env.simulation.dynamics import bounded, plant_coefficients
+from rowbot_env.simulation.numba_cache import njit as cached_njit
 from rowbot_env.simulation.tracking_outputs import tracking_outputs
 
 NOISE_WIDTH = 8
@@ -248,7 +248,7 @@ def damage_step(x: float, y: float, c: float, s: float, a: float, half_track: fl
 
 
 # ------------------------------------------------------------------ batch loops
-@numba.njit(cache=False)
+@cached_njit()
 def account(state: np.ndarray, prev_pose: np.ndarray, geo: np.ndarray, offsets: np.ndarray,
             edges: np.ndarray, length: float, weeds_xy: np.ndarray, weeds_along: np.ndarray,
             row_start: np.ndarray, max_lateral: np.ndarray, passed: np.ndarray,
@@ -313,7 +313,7 @@ def account(state: np.ndarray, prev_pose: np.ndarray, geo: np.ndarray, offsets: 
         prev_pose[i, 0], prev_pose[i, 1], prev_pose[i, 2] = x1, y1, psi1
 
 
-@numba.njit(cache=False)
+@cached_njit()
 def sweep(h0: np.ndarray, psi0: np.ndarray, h1: np.ndarray, psi1: np.ndarray, row: np.ndarray,
           geo: np.ndarray, offsets: np.ndarray, weeds_xy: np.ndarray, weeds_along: np.ndarray,
           row_start: np.ndarray, max_lateral: np.ndarray, half_width: float,
@@ -340,7 +340,7 @@ def sweep(h0: np.ndarray, psi0: np.ndarray, h1: np.ndarray, psi1: np.ndarray, ro
         step_treated[i] = new_treated
 
 
-@numba.njit(cache=False)
+@cached_njit()
 def damage(h: np.ndarray, psi: np.ndarray, geo: np.ndarray, offsets: np.ndarray,
            length: float, a: float, half_track: float, crop_half_width: float,
            damage_prev: np.ndarray, damage_inside: np.ndarray, count: bool,
@@ -549,7 +549,7 @@ def spray_robot(t0: float, x0: float, y0: float, psi0: float, x1: float, y1: flo
     return expire(pending, n_pending, t0 + params[7]) if n_pending > 0 else 0
 
 
-@numba.njit(cache=False)
+@cached_njit()
 def spray(active: np.ndarray, steps: np.ndarray, state: np.ndarray, prev_pose: np.ndarray,
           geo: np.ndarray, offsets: np.ndarray, edges: np.ndarray, length: float,
           weeds_xy: np.ndarray, weeds_along: np.ndarray, row_start: np.ndarray,
@@ -571,7 +571,7 @@ def spray(active: np.ndarray, steps: np.ndarray, state: np.ndarray, prev_pose: n
             seen[i], hit[i], pending[i], n_pending[i], params, tally[i], covered)
 
 
-@numba.njit(cache=False)
+@cached_njit()
 def reset_spray(rngs: Any, index: np.ndarray, total: np.ndarray, rate: float,
                 detectable: np.ndarray, seen: np.ndarray, hit: np.ndarray,
                 n_pending: np.ndarray, tally: np.ndarray) -> None:  # pragma: no cover
@@ -602,7 +602,7 @@ def fill_spray_info(i: int, tally: np.ndarray, task_info: np.ndarray,
         task_info[first + k, i] = tally[i, k]
 
 
-@numba.njit(cache=False)
+@cached_njit()
 def observe(index: np.ndarray, state: np.ndarray, command: np.ndarray, diverged: np.ndarray,
             gnss: np.ndarray, table: np.ndarray, steps: np.ndarray, safe: float,
             geo: np.ndarray, offsets: np.ndarray, edges: np.ndarray, length: float, dt: float,
@@ -726,7 +726,7 @@ def fill_task_info(i: int, total: np.ndarray, counts: np.ndarray, events: np.nda
         task_info[5 + k, i] = info_rows[k, i]
 
 
-@numba.njit(cache=False)
+@cached_njit()
 def step_task(state, heading, command, moving, old_steps, new_steps, row_of, table,
               episode_steps, out_state, out_command, core_obs, reference, error, rewards, obs,
               out_reward, out_terminated, out_truncated, out_success, task_info,
@@ -929,7 +929,8 @@ def _packed_step() -> Any:
     source = _PACKED_SOURCE.format(
         parameters=", ".join(parameters), per_step=", ".join(PER_STEP_ARGUMENTS),
         persistent=", ".join(f"persistent.{name}" for name in PERSISTENT_ARGUMENTS))
-    namespace = {"step_task": step_task, "fill_info_columns": fill_info_columns}
+    namespace = {"step_task": step_task, "fill_info_columns": fill_info_columns,
+                 "__name__": __name__}  # its __module__: where numba_cache keeps it
     exec(compile(source, f"<step_packed of {__name__}>", "exec"), namespace)
     function = namespace["step_packed"]
     function.__doc__ = (
@@ -938,7 +939,7 @@ def _packed_step() -> Any:
         ":class:`StepPersistent` (the numbers of a direct call); then, "
         "if ``info_columns`` has rows (``(26, N)``; ``(0, N)``: none), the core's info "
         "numbers of every robot (:func:`fill_info_columns`).")
-    return numba.njit(cache=False)(function)
+    return cached_njit()(function)  # exec'd: cached next to this module (numba_cache)
 
 
 step_packed = _packed_step()
@@ -972,7 +973,7 @@ def stable_order(values: np.ndarray, start: int, count: int, keys: np.ndarray,
         order[j + 1] = q
 
 
-@numba.njit(cache=False)
+@cached_njit()
 def draw_weed_counts(rngs: Any, index: np.ndarray, mean: float,
                      counts: np.ndarray) -> None:  # pragma: no cover (compiled)
     """The first draws of robots ``index`` starting an episode: their weeds' Poisson
@@ -984,7 +985,7 @@ def draw_weed_counts(rngs: Any, index: np.ndarray, mean: float,
             counts[j, r] = rng.poisson(mean)
 
 
-@numba.njit(cache=False)
+@cached_njit()
 def reset_robots(rngs, index, counts, starts, columns, length, half_band, geo, offsets,
                  weeds_xy, weeds_row, weeds_along, valid, passed, treated, row_start,
                  max_lateral, tally, total, gnss, gnss_std, base_theta, base_delta, drift,
@@ -1066,7 +1067,7 @@ def reset_robots(rngs, index, counts, starts, columns, length, half_band, geo, o
                     False)
 
 
-@numba.njit(cache=False)
+@cached_njit()
 def reset_outputs(index, state, command, diverged, gnss, table, steps, safe, geo, offsets,
                   edges, length, dt, mass_params, obs, info_rows, total, counts, events,
                   task_info, success, body):  # pragma: no cover (compiled)
