@@ -87,6 +87,12 @@ ACCEL_CONSTRAINTS = ("period", "start")
 they are."""
 DEFAULT_MAX_ITER = {"gauss_newton": 3, "ipopt": 30, "sqp": 3}
 """Iterations per period of each solver unless ``max_iter`` says otherwise."""
+DEFAULT_TOLERANCE = {"gauss_newton": 1e-5, "ipopt": 1e-8, "sqp": 1e-8}
+"""The solver's tolerance unless ``tolerance`` says otherwise. The Gauss-Newton SQP's
+1e-5 bounds the gaps of the shooting nodes (m, rad, m/s) and the dual infeasibility:
+at 1e-8 the row crop's periods took 3 iterations (99.5 % of them at the cap, the
+realities' noise moving each period's start off the predicted one), at 1e-5 about 2.1,
+for the same tracking (docs/comparison.md, "The NMPC's iterations")."""
 AT_REST = 1e-6
 """[m/s, m/s^2, m] below this a vector's direction is round-off (:meth:`NMPCController.world_heading`
 looks at the next one)."""
@@ -179,6 +185,27 @@ def build_problem(dt: float, horizon: int, substeps: int, solver: str, max_iter:
     return nlp_solver, {"n_gaps": 5 * n, "n_x": 5 * n}
 
 
+STAGE_WIDTHS = (5, 2)
+"""The NLP's variables (and their bounds' multipliers ``lam_x``) are ``horizon`` states of
+5 then ``horizon`` commands of 2; its constraints (``lam_g``) ``horizon`` gaps of 5 then
+``horizon`` acceleration pairs of 2: blocks of stages, stage-major."""
+
+
+def shift_stages(values: np.ndarray, widths: Sequence[int], horizon: int) -> np.ndarray:
+    """``values``, blocks of ``horizon`` stages of ``widths[b]`` numbers each (stage-major,
+    :data:`STAGE_WIDTHS`), every block shifted by one stage, its last stage repeated: the
+    warm start of the next period from this one's solution, for the primal variables and
+    for the multipliers alike (shifting only the former left the QP's multipliers one
+    stage off: the real-time iteration, ``max_iter=1``, then missed 22 weeds of the row
+    crop's seed 0 against 1 with them shifted too, docs/comparison.md)."""
+    out, start = [], 0
+    for width in widths:
+        block = values[start:start + width * horizon].reshape(horizon, width)
+        out.append(np.vstack([block[1:], block[-1:]]).ravel())
+        start += width * horizon
+    return np.concatenate(out)
+
+
 class NMPCController(BaselineController):
     """The NMPC of the module docstring with a fixed model ``theta``.
 
@@ -193,7 +220,7 @@ class NMPCController(BaselineController):
         r: weight of the command changes, > 0.
         solver: ``"gauss_newton"`` (default), ``"ipopt"`` or ``"sqp"`` (module docstring).
         max_iter: iterations per period, >= 1 (default :data:`DEFAULT_MAX_ITER`).
-        tolerance: the solver's tolerance, > 0.
+        tolerance: the solver's tolerance, > 0 (default :data:`DEFAULT_TOLERANCE`).
         jit: compile the NLP's functions with the system C compiler (CasADi's JIT).
         preview_dt: spacing [s] of the observation's preview points (:meth:`from_env`
             reads it); on a body-frame observation it recovers psi where the reference is
@@ -217,7 +244,7 @@ class NMPCController(BaselineController):
         r: float = 0.01,
         solver: str = "gauss_newton",
         max_iter: int | None = None,
-        tolerance: float = 1e-8,
+        tolerance: float | None = None,
         jit: bool = False,
         preview_dt: float | None = None,
         qpsol: str = "qrqp",
@@ -239,6 +266,8 @@ class NMPCController(BaselineController):
             raise ValueError(f"qpsol must be one of {list(QP_OPTIONS)}, got {qpsol!r}")
         if max_iter is None:
             max_iter = DEFAULT_MAX_ITER[solver]
+        if tolerance is None:
+            tolerance = DEFAULT_TOLERANCE[solver]
         if isinstance(max_iter, bool) or int(max_iter) != max_iter or max_iter < 1:
             raise ValueError(f"max_iter must be an integer >= 1, got {max_iter!r}")
         self.trajectory = trajectory
@@ -348,11 +377,9 @@ class NMPCController(BaselineController):
             if fresh[i]:  # the robot held where it is, the last command repeated
                 mem["w"][i] = np.concatenate([np.tile(x0, n),
                                               np.tile(fields["last_command"][i], n)])
-            else:  # the previous solution shifted by one period
-                w = mem["w"][i]
-                xs, us = w[:5 * n].reshape(n, 5), w[5 * n:].reshape(n, 2)
-                mem["w"][i] = np.concatenate([np.vstack([xs[1:], xs[-1:]]).ravel(),
-                                              np.vstack([us[1:], us[-1:]]).ravel()])
+            else:  # the previous solution and its multipliers shifted by one period
+                for key in ("w", "lam_x", "lam_g"):
+                    mem[key][i] = shift_stages(mem[key][i], STAGE_WIDTHS, n)
             params = np.concatenate([x0, ref.T.ravel(), theta[i], [self.context.a],
                                      self.accel_limit, fields["last_command"][i],
                                      self.weights])

@@ -4,8 +4,11 @@ Runs every paper baseline (kinematic, dynamic with θ̂0, dynamic with the true 
 adaptive dynamic, MRAC), pure pursuit and every shipped learned agent on each task, over
 several seeds, all through one evaluation harness (:mod:`rowbot_agents.evaluation`): the figure
 eight under the slow and the fast dynamics for two laps, the row crop over its whole
-default field to the route's end (:data:`STUDY_PLANS`). Writes to ``--out`` (default
-``results/``):
+default field to the route's end (:data:`STUDY_PLANS`) on ``RowBot/RowCrop-v1``, the
+agents trained on -v0 on -v0 from the same seeds (:data:`STUDY_ROW_CROP`, issue 17).
+The runs go to as many local processes as this one may use (``--workers``; the tables
+are the same byte for byte for any number), and ``--profile`` adds ``profile.md``, the
+CPU of each controller on each task. Writes to ``--out`` (default ``results/``):
 
 * ``table.md``, ``table.csv``: one row per task, dynamics and controller, every metric of
   :mod:`rowbot_env.metrics` as mean ± std over the seeds; ``runs.csv``: one row per run;
@@ -47,7 +50,7 @@ import platform
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from functools import partial
 from pathlib import Path
 from typing import Any
@@ -317,9 +320,17 @@ def build_parser(controllers: Sequence[str], tasks: Sequence[str]) -> argparse.A
     parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     parser.add_argument("--workers", type=int, default=None, metavar="N",
-                        help="run the study's runs in N local processes (default 1: this "
-                             "one); with --ray and no address, the CPUs of the local Ray. "
-                             "The tables are the same byte for byte")
+                        help=f"run the study's runs in N local processes (default: the "
+                             f"CPUs this process may use, {usable_cpus()} here; 1: "
+                             f"in this process alone); with --ray and no address, the "
+                             f"CPUs of the local Ray (default: all). The tables are the "
+                             f"same byte for byte for any N")
+    parser.add_argument("--profile", action="store_true",
+                        help="also write profile.md: the CPU seconds of each controller on "
+                             "each task (the runs' own process time, summed over their "
+                             "seeds and dynamics; the first run of a process includes the "
+                             "Numba compilation), printed after the table. Timings are not "
+                             "deterministic, so they are in no other file")
     parser.add_argument("--ray", nargs="?", const="", default=None, metavar="ADDRESS",
                         help="run the study's runs as Ray tasks: on the cluster at ADDRESS "
                              "('auto', ray://HOST:10001), or on a local Ray when no address "
@@ -477,6 +488,7 @@ class Run:
     duration: float | None = None
     env_kwargs: Mapping[str, Any] = field(default_factory=dict)
     plant: int | None = None  # its index in the plant set; None: the nominal plant
+    table: str | None = None  # the task of its table, if not ``task`` (STUDY_ROW_CROP)
 
     def describe(self) -> str:
         where = f"plant {self.plant}" if self.plant is not None else f"{self.dynamics} dynamics"
@@ -500,10 +512,12 @@ def study_runs(settings: StudySettings, plants: str,
     if plants == "nominal":
         for task in settings.tasks:
             plan = settings.plan(task)
+            ran_on = study_task_ids(task, task_policies)
             for dynamics in plan.dynamics:
-                for name in task_policies(task):
-                    runs += [Run(task, name, int(seed), check_dynamics(dynamics), plan.duration,
-                                 settings.env_kwargs(task)) for seed in plan.seeds]
+                for name, on in ran_on.items():
+                    runs += [Run(on, name, int(seed), check_dynamics(dynamics), plan.duration,
+                                 settings.env_kwargs(task), table=task)
+                             for seed in plan.seeds]
     else:
         from rowbot_agents.plants import plant_set
 
@@ -517,6 +531,33 @@ def study_runs(settings: StudySettings, plants: str,
                 runs += [Run(task, name, case.seed, None, settings.duration, case.env_kwargs(), k)
                          for k, case in enumerate(chosen)]
     return runs
+
+
+STUDY_ROW_CROP = ("row_crop", "row_crop_v1")
+"""The study's row crop (issue 17): its table ``row_crop`` holds every controller on
+``RowBot/RowCrop-v1`` (the body-frame observation) but the agents that see only -v0's,
+which run on ``RowBot/RowCrop-v0`` from the same seeds: the same field, plant and start,
+since the two ids differ only in the observation (column "ran on")."""
+
+
+def study_task_ids(task: str, task_policies: Callable[[str], Mapping[str, Any]]
+                   ) -> dict[str, str]:
+    """Policy name -> the task it runs on for the study's task ``task``: ``task`` itself,
+    but for the study's row crop (:data:`STUDY_ROW_CROP`) ``row_crop_v1`` for every
+    policy that can see its observation and ``row_crop`` for an agent of -v0 only."""
+    if task != STUDY_ROW_CROP[0]:
+        return {name: task for name in task_policies(task)}
+    on_v1 = task_policies(STUDY_ROW_CROP[1])
+    names = dict.fromkeys([*task_policies(task), *on_v1])
+    return {name: STUDY_ROW_CROP[1] if name in on_v1 else task for name in names}
+
+
+def as_study_task(run: Run, record: EpisodeRecord) -> EpisodeRecord:
+    """``record`` of ``run`` filed under the task of its table (``run.table``: the study's
+    row crop on -v1 under ``row_crop``); its ``env_id`` keeps what it ran on."""
+    if run.table is None or run.table == record.task:
+        return record
+    return replace(record, task=run.table)
 
 
 def field_set_runs(plants: str, task_policies: Callable[[str], Mapping[str, Any]],
@@ -580,6 +621,38 @@ def run_study_run(context: RunContext, run: Run) -> EpisodeRecord:
     if run.plant is not None:
         record.config["plant"] = run.plant
     return record
+
+
+def timed_study_run(context: RunContext, run: Run) -> tuple[EpisodeRecord, float, float]:
+    """:func:`run_study_run` with the CPU seconds (``time.process_time`` of the process
+    that ran it) and the wall seconds it took, for ``--profile``."""
+    cpu, wall = time.process_time(), time.perf_counter()
+    record = run_study_run(context, run)
+    return record, time.process_time() - cpu, time.perf_counter() - wall
+
+
+def profile_table(runs: Sequence[Run], cpu: Sequence[float], wall: Sequence[float],
+                  labels: Mapping[str, str]) -> str:
+    """The ``--profile`` breakdown: one row per task and controller (in the order of the
+    runs) with its runs, their CPU seconds in total, per run (mean and the largest) and
+    its share of the study's CPU and the runs' wall seconds (more than the CPU on a
+    loaded machine), then the total."""
+    groups: dict[tuple[str, str], list[int]] = {}
+    for i, run in enumerate(runs):
+        groups.setdefault((run.task, run.policy), []).append(i)
+    total = float(sum(cpu))
+    lines = ["| task | controller | runs | CPU [s] | CPU per run [s] | largest [s] | "
+             "share [%] | wall [s] |", "|---|---|---|---|---|---|---|---|"]
+    for (task, policy), idx in sorted(groups.items(), key=lambda g: -sum(cpu[i] for i in g[1])):
+        seconds = [cpu[i] for i in idx]
+        lines.append(f"| {task} | {labels.get(policy, policy)} | {len(idx)} | "
+                     f"{sum(seconds):.1f} | {sum(seconds) / len(idx):.2f} | "
+                     f"{max(seconds):.2f} | {100 * sum(seconds) / total if total else 0:.1f} | "
+                     f"{sum(wall[i] for i in idx):.1f} |")
+    lines.append(f"| all | | {len(runs)} | {total:.1f} | "
+                 f"{total / max(len(runs), 1):.2f} | {max(cpu, default=0.0):.2f} | 100 | "
+                 f"{sum(wall):.1f} |")
+    return "\n".join(lines)
 
 
 # ------------------------------------------------------------------------ tables
@@ -682,11 +755,14 @@ def markdown_table(rows: Sequence[Mapping[str, Any]], labels: Mapping[str, str],
                    columns: Sequence[tuple[str, str, float, int]] = TABLE_COLUMNS) -> str:
     finished = any("finished" in r for r in rows)
     ratios = [(m, h) for m, h in RATIO_COLUMNS if any(f"{m}_vs_reference" in r for r in rows)]
-    header = (["task", "dynamics", "controller"] + [h for _, h, _, _ in columns]
+    ran_on = len({r.get("ran_on") for r in rows}) > 1  # the study's row crop: -v0 and -v1
+    header = (["task", "dynamics", "controller"] + (["ran on"] if ran_on else [])
+              + [h for _, h, _, _ in columns]
               + [h for _, h in ratios] + (["finished"] if finished else []) + ["failed"])
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for r in reference_first(rows):
         cells = [r["task"], str(r["dynamics"]), labels.get(r["policy"], r["policy"])]
+        cells += [str(r.get("ran_on", "")).split("/")[-1]] if ran_on else []
         cells += [_pm(r, m, s, d) for m, _, s, d in columns]
         cells += [_ratio(r.get(f"{m}_vs_reference")) for m, _ in ratios]
         if finished:
@@ -734,7 +810,7 @@ def write_csv(path: Path, rows: Sequence[Mapping[str, Any]]) -> None:
 
 def run_rows(records: Sequence[EpisodeRecord]) -> list[dict[str, Any]]:
     return [{"task": r.task, "dynamics": r.dynamics, "policy": r.policy, "seed": r.seed,
-             "steps": r.steps, "duration_s": r.steps * r.dt, "terminated": r.terminated,
+             "ran_on": r.env_id, "steps": r.steps, "duration_s": r.steps * r.dt, "terminated": r.terminated,
              **r.metrics} for r in records]
 
 
@@ -835,6 +911,29 @@ def _json_safe(value: Any) -> Any:
     return value
 
 
+def usable_cpus() -> int:
+    """The CPUs this process may run on (``os.sched_getaffinity``, else ``os.cpu_count()``)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def default_workers() -> int:
+    """The local worker processes of a study unless ``--workers`` says otherwise:
+    :func:`usable_cpus` (a study of 410 runs spends about 1 s per worker starting it)."""
+    return usable_cpus()
+
+
+def workers(args: argparse.Namespace) -> int:
+    """The ``workers`` of :func:`rowbot_scripts.parallel.map_runs` for the command line
+    ``args``: ``--workers``, else :func:`default_workers` for local processes and 1 with
+    ``--ray`` (a local Ray then takes all its CPUs)."""
+    if args.workers is not None:
+        return int(args.workers)
+    return 1 if args.ray is not None else default_workers()
+
+
 def machine() -> str:
     return (f"{platform.machine()}, {os.cpu_count()} cores, {platform.system()} "
             f"{platform.release()}, Python {platform.python_version()}, NumPy {np.__version__}")
@@ -889,6 +988,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     publish(out, final, marker=MARKER, command="rowbot-compare")
 
     print(report)
+    if args.profile:
+        print((final / "profile.md").read_text())
     print("Wrote " + ", ".join(str(final / name) for name in written))
     print(f"{n_runs} runs in {time.perf_counter() - started:.1f} s wall time on {machine()}.")
     return 0
@@ -926,13 +1027,24 @@ def _run_and_write(settings: StudySettings, args: argparse.Namespace,
         def failure(run: Run, message: str) -> None:
             bar.write(f"rowbot-compare: run {run.describe()} failed: {message}", file=sys.stderr)
 
-        records = map_runs(partial(run_study_run, RunContext(
+        timed = map_runs(partial(timed_study_run, RunContext(
             tuple(args.agent), settings.tolerance, settings.delay)), runs,
-            workers=args.workers or 1, ray=args.ray, on_result=lambda _, r: progress(r),
+            workers=workers(args), ray=args.ray, on_result=lambda _, r: progress(r[0]),
             on_failure=failure, describe=Run.describe)
+    records = [as_study_task(run, r) for run, (r, _, _) in zip(runs, timed)]
+    if args.profile:
+        (out / "profile.md").write_text(
+            f"# CPU per controller and task\n\n{len(runs)} runs in "
+            f"{workers(args) if args.ray is None else 'Ray'} worker(s) on {machine()}; "
+            f"CPU: each run's process time [s].\n\n"
+            + profile_table(runs, [c for _, c, _ in timed], [w for _, _, w in timed], labels)
+            + "\n")
     for r in records:
         add_theta_metrics(r)
     rows = aggregate(records)
+    ran_on = {r.key: r.env_id for r in records}
+    for row in rows:  # the study's row crop: -v1 but for the -v0 agents
+        row["ran_on"] = ran_on[(row["task"], row["dynamics"], row["policy"])]
     add_reference_ratios(rows)
 
     from .findings import check_task_findings, findings_markdown
@@ -950,8 +1062,12 @@ def _run_and_write(settings: StudySettings, args: argparse.Namespace,
         for task in settings.tasks:
             recs = [r for r in records if r.task == task]
             plan = settings.plan(task)
+            ids = list(dict.fromkeys(r.env_id for r in recs))
             sections += ["", f"## {task}", "", f"Seeds {list(plan.seeds)}; dynamics "
                          f"{list(plan.dynamics)}; run length {run_length(recs, plan)}"
+                         + (f"; on {' and '.join(ids)} (column 'ran on': the agents trained "
+                            f"on -v0 run there, with the same field and start)"
+                            if len(ids) > 1 else f"; on {ids[0]}" if ids else "")
                          + (f"; environment {plan.env_kwargs}" if plan.env_kwargs else "")
                          + ".",
                          "", markdown_table([r for r in rows if r["task"] == task], labels,
@@ -997,7 +1113,8 @@ def _run_and_write(settings: StudySettings, args: argparse.Namespace,
     if settings.figures and set(agents) & set(settings.controllers):
         figures += learning_curves(out, [n for n in settings.controllers if n in agents])
     return report, [p.name for p in [out / "table.md", out / "table.csv", out / "runs.csv",
-                                      out / "results.json", *map(Path, figures)]], n_runs
+                                      out / "results.json", *map(Path, figures)]
+                     + ([out / "profile.md"] if args.profile else [])], n_runs
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -137,7 +137,7 @@ def _compare(out: Path, *extra: str) -> bytes:
 
 
 def test_compare_workers_and_ray_give_the_serial_tables_byte_for_byte(tmp_path):
-    serial = _compare(tmp_path / "serial")
+    serial = _compare(tmp_path / "serial", "--workers", "1")  # the default: the usable CPUs
     assert _compare(tmp_path / "workers", "--workers", "2") == serial
     pytest.importorskip("ray")
     assert _compare(tmp_path / "ray", "--ray", "--workers", "2") == serial
@@ -146,7 +146,8 @@ def test_compare_workers_and_ray_give_the_serial_tables_byte_for_byte(tmp_path):
 def test_compare_plant_sets_map_alike(tmp_path):
     args = ["--plants", "validation", "--duration", "2", "--tasks", "figure_eight",
             "--controllers", "kinematic", "mrac"]
-    assert _compare(tmp_path / "a", *args) == _compare(tmp_path / "b", *args, "--workers", "2")
+    assert (_compare(tmp_path / "a", *args, "--workers", "1")
+            == _compare(tmp_path / "b", *args, "--workers", "2"))
 
 
 def test_a_failed_item_is_reported_and_the_others_run():
