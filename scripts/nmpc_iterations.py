@@ -3,8 +3,8 @@ in tracking (docs/comparison.md, "The NMPC's iterations").
 
 For each variant (the NMPC's gains, :data:`VARIANTS`) and each task: the known-θ NMPC
 (``rowbot_baselines.make("nmpc", env, **gains)``) through
-:func:`rowbot_agents.evaluation.run_episode` on the row crop's default field (slow
-dynamics, every reality on) and on the figure eight (slow and fast, two laps), over
+:func:`rowbot_agents.evaluation.run_episode` on the row crop's default field
+(``RowBot/RowCrop-v1``, slow dynamics, every reality on) and on the figure eight (slow and fast, two laps), over
 ``--seeds``. Per variant and task: the mean iterations per period, the share of periods
 at the variant's ``max_iter``, the share the solver called converged, the solver's own
 CPU per period (``solver.stats()``'s ``t_proc_*``, which a shared machine's load
@@ -46,7 +46,9 @@ VARIANTS: dict[str, dict[str, Any]] = {
 """The variants, by name: the NMPC's gains (``default``: none, the current defaults;
 ``tol_1e-8``: the Gauss-Newton SQP's tolerance before it became 1e-5)."""
 CASES = (("row_crop", "slow"), ("figure_eight", "slow"), ("figure_eight", "fast"))
-"""(task, dynamics) of the runs."""
+"""(task, dynamics) of the runs; the row crop runs on ``RowBot/RowCrop-v1``, as in the
+default study (:data:`rowbot_scripts.compare.STUDY_ROW_CROP`)."""
+TASK_IDS = {"row_crop": "row_crop_v1", "figure_eight": "figure_eight"}
 
 
 @dataclass(frozen=True)
@@ -75,7 +77,8 @@ def run_case(case: Case) -> dict[str, Any]:
     gains = VARIANTS[case.variant]
     recorders = {"iterations": _stat("iter_count"), "cpu": _solver_cpu,
                  "success": lambda p: 1.0 if p.last_stats.get("success") else 0.0}
-    record = run_episode(lambda env: rowbot_baselines.make("nmpc", env, **gains), case.task,
+    record = run_episode(lambda env: rowbot_baselines.make("nmpc", env, **gains),
+                         TASK_IDS[case.task],
                          seed=case.seed, dynamics=case.dynamics, duration=case.duration,
                          recorders=recorders, name="nmpc")
     cap = int(gains.get("max_iter", 0)) or rowbot_baselines.nmpc.DEFAULT_MAX_ITER["gauss_newton"]

@@ -151,16 +151,18 @@ def test_statements_found_wrong_stay_out(phrase, why):
         assert not found, f"{path.name} says {found[0]!r}: {why}"
 
 
-def test_the_field_figure_s_kinematic_panel_misses_no_weed():
-    """docs/study.md: the field figure (seed 0 of each controller) shows the kinematic
-    controller's wide turns but no missed weed (its misses of finding 8 are on seed 1)."""
+def test_the_field_figure_s_kinematic_panel_misses_one_weed():
+    """docs/study.md: the field figure (seed 0 of each controller, the study's row crop
+    on -v1) shows the kinematic controller's wide turns and one missed weed (none on -v0)."""
     pytest.importorskip("stable_baselines3")
     import rowbot_baselines
     from rowbot_agents.evaluation import run_episode
 
     text = " ".join((ROOT / "docs" / "study.md").read_text().split())
-    assert "the kinematic controller misses no weed on seed 0" in text
-    record = run_episode(lambda env: rowbot_baselines.make("kinematic", env), "row_crop",
-                         seed=0, dynamics="slow")
-    treated = record.task_data["weeds_treated"]
-    assert treated.size > 0 and treated.all(), f"{(~treated).sum()} of {treated.size} missed"
+    assert ("on -v1 the kinematic controller misses one weed on seed 0; on -v0 it missed "
+            "none") in text
+    for task, missed in (("row_crop_v1", 1), ("row_crop", 0)):
+        record = run_episode(lambda env: rowbot_baselines.make("kinematic", env), task,
+                             seed=0, dynamics="slow")
+        treated = record.task_data["weeds_treated"]
+        assert treated.size > 0 and (~treated).sum() == missed, task
