@@ -32,14 +32,15 @@ what the saturated plant can do. ``s`` is 1.03-1.06 for the paper's robot (``tau
 wheelchair it allows about ``tau_omega / dt`` of the yaw-rate change the plant can
 make, and the NMPC lost 3 of the 30 slow held-out plants that way (docs/comparison.md,
 "Why the known-θ NMPC lost held-out plants"). Multiple shooting on SX graphs
-(:mod:`rowbot_env.symbolic.casadi_model`), warm started from the previous solution
-shifted by one period, solved by one of:
+(:mod:`rowbot_env.symbolic.casadi_model`), warm started from the previous solution and
+its multipliers shifted by one period (:func:`shift_stages`), solved by one of:
 
 * ``solver="gauss_newton"`` (the default): CasADi's SQP method (``sqpmethod``) with the
   Gauss-Newton Hessian, the Hessian of the (quadratic) cost alone, which is constant
   and positive semi-definite, so no convexification and no second derivatives of the
   dynamics; its QPs solved by ``qrqp`` (``qpsol``: also ``"qpoases"``, ``"osqp"``), at
-  most ``max_iter = 3`` iterations per period (``max_iter = 1``: real-time iterations),
+  most ``max_iter = 3`` iterations per period to a tolerance of 1e-5
+  (:data:`DEFAULT_TOLERANCE`; ``max_iter = 1``: real-time iterations),
   each a full step (no line search: ``sqpmethod``'s default of 3 backtracking trials
   left the iterate stuck, a command held while the robot ran away, on a held-out
   wheelchair; the shifted warm start is close, as in real-time iteration schemes);
