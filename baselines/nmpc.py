@@ -114,6 +114,13 @@ def task_of(env: Any) -> Any:
     return task
 
 
+QRQP_MAX_ITER = 50
+"""Active-set iterations of one ``qrqp`` QP at most (CasADi's default is 1000). In the
+start transient of some figure-eight runs (the adaptive NMPC, fast seeds 3, 8, 9) a QP
+took 0.13 s, hundreds of active-set changes, and one run 25 s of CPU; with the cap it
+took 2 s, its settled error 72.8 -> 74.3 um, the known-model NMPC's unchanged at
+4.75 um (docs/comparison.md, "The QP's iteration cap")."""
+
 QP_OPTIONS: dict[str, dict[str, Any]] = {
     "qrqp": {"print_iter": False, "print_header": False, "print_info": False,
              "error_on_fail": False},
@@ -121,13 +128,14 @@ QP_OPTIONS: dict[str, dict[str, Any]] = {
     "osqp": {"error_on_fail": False,
              "osqp": {"verbose": False, "eps_abs": 1e-8, "eps_rel": 1e-8}},
 }
-"""The QP solvers of the SQP methods (CasADi ``conic`` plug-ins) and their quiet options."""
+"""The QP solvers of the SQP methods (CasADi ``conic`` plug-ins) and their quiet options
+(``qrqp`` also gets ``max_iter``, the controller's ``qp_max_iter``)."""
 
 
 @functools.lru_cache(maxsize=16)
 def build_problem(dt: float, horizon: int, substeps: int, solver: str, max_iter: int,
-                  tolerance: float, jit: bool = False, qpsol: str = "qrqp"
-                  ) -> tuple[Any, dict[str, Any]]:
+                  tolerance: float, jit: bool = False, qpsol: str = "qrqp",
+                  qp_max_iter: int = QRQP_MAX_ITER) -> tuple[Any, dict[str, Any]]:
     """The NLP solver and its sizes; parameters ``[x0 (5), reference (2 N), theta (6),
     a, accel_limit (2), nu_prev (2), weights q, r]``. Cached: a CasADi solver keeps no
     state between calls (the warm start is passed in), so controllers of one problem
@@ -169,7 +177,8 @@ def build_problem(dt: float, horizon: int, substeps: int, solver: str, max_iter:
                    "print_iteration": False, "print_status": False, "max_iter": max_iter,
                    "tol_pr": tolerance, "tol_du": tolerance, "error_on_fail": False,
                    "max_iter_ls": 0,  # full steps (module docstring)
-                   "qpsol_options": QP_OPTIONS[qpsol]}
+                   "qpsol_options": {**QP_OPTIONS[qpsol], **(
+                       {"max_iter": qp_max_iter} if qpsol == "qrqp" else {})}}
         if solver == "gauss_newton":  # the cost's Hessian only (constant: cost quadratic)
             w, lam_f, lam_g = nlp["x"], ca.SX.sym("lam_f"), ca.SX.sym("lam_g", nlp["g"].shape[0])
             hess = lam_f * ca.hessian(cost, w)[0]  # symmetric: sqpmethod wants it whole
@@ -227,6 +236,8 @@ class NMPCController(BaselineController):
             reads it); on a body-frame observation it recovers psi where the reference is
             at rest (:meth:`world_heading`).
         qpsol: the SQP methods' QP solver, one of :data:`QP_OPTIONS`.
+        qp_max_iter: ``qrqp``'s active-set iterations per QP, >= 1 (default
+            :data:`QRQP_MAX_ITER`; CasADi's own default is 1000).
         accel_constraint: where ``accel_limit`` applies, one of :data:`ACCEL_CONSTRAINTS`
             (module docstring).
     """
@@ -250,6 +261,7 @@ class NMPCController(BaselineController):
         preview_dt: float | None = None,
         qpsol: str = "qrqp",
         accel_constraint: str = "period",
+        qp_max_iter: int = QRQP_MAX_ITER,
     ) -> None:
         super().__init__(context)
         self.preview_dt = None if preview_dt is None else positive_gain("preview_dt", preview_dt)
@@ -269,8 +281,9 @@ class NMPCController(BaselineController):
             max_iter = DEFAULT_MAX_ITER[solver]
         if tolerance is None:
             tolerance = DEFAULT_TOLERANCE[solver]
-        if isinstance(max_iter, bool) or int(max_iter) != max_iter or max_iter < 1:
-            raise ValueError(f"max_iter must be an integer >= 1, got {max_iter!r}")
+        for key, value in (("max_iter", max_iter), ("qp_max_iter", qp_max_iter)):
+            if isinstance(value, bool) or int(value) != value or value < 1:
+                raise ValueError(f"{key} must be an integer >= 1, got {value!r}")
         self.trajectory = trajectory
         self.theta = np.array(resolve_theta(theta, name="theta"))
         self.accel_limit = (np.array([math.inf, math.inf]) if accel_limit is None
@@ -282,7 +295,7 @@ class NMPCController(BaselineController):
         n_sub = int(substeps_for(self.theta[None], context.dt)[0])
         self.solver, sizes = build_problem(context.dt, self.horizon, n_sub, solver,
                                            int(max_iter), positive_gain("tolerance", tolerance),
-                                           bool(jit), qpsol)
+                                           bool(jit), qpsol, int(qp_max_iter))
         n = self.horizon
         self._lbx = np.concatenate([np.full(5 * n, -np.inf),
                                     np.tile(-np.array(context.command_limit), n)])

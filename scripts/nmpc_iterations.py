@@ -42,9 +42,12 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "max_iter_2": {"max_iter": 2},
     "rti": {"max_iter": 1},
     "up_to_30": {"max_iter": 30},
+    "qp_uncapped": {"qp_max_iter": 1000},
 }
 """The variants, by name: the NMPC's gains (``default``: none, the current defaults;
-``tol_1e-8``: the Gauss-Newton SQP's tolerance before it became 1e-5)."""
+``tol_1e-8``: the Gauss-Newton SQP's tolerance before it became 1e-5; ``qp_uncapped``:
+``qrqp``'s own limit of 1000 active-set iterations per QP instead of
+:data:`rowbot_baselines.nmpc.QRQP_MAX_ITER`)."""
 CASES = (("row_crop", "slow"), ("figure_eight", "slow"), ("figure_eight", "fast"))
 """(task, dynamics) of the runs; the row crop runs on ``RowBot/RowCrop-v1``, as in the
 default study (:data:`rowbot_scripts.compare.STUDY_ROW_CROP`)."""
@@ -58,6 +61,7 @@ class Case:
     dynamics: str
     seed: int
     duration: float | None = None
+    controller: str = "nmpc"
 
 
 def _stat(name: str) -> Any:
@@ -77,10 +81,10 @@ def run_case(case: Case) -> dict[str, Any]:
     gains = VARIANTS[case.variant]
     recorders = {"iterations": _stat("iter_count"), "cpu": _solver_cpu,
                  "success": lambda p: 1.0 if p.last_stats.get("success") else 0.0}
-    record = run_episode(lambda env: rowbot_baselines.make("nmpc", env, **gains),
+    record = run_episode(lambda env: rowbot_baselines.make(case.controller, env, **gains),
                          TASK_IDS[case.task],
                          seed=case.seed, dynamics=case.dynamics, duration=case.duration,
-                         recorders=recorders, name="nmpc")
+                         recorders=recorders, name=case.controller)
     cap = int(gains.get("max_iter", 0)) or rowbot_baselines.nmpc.DEFAULT_MAX_ITER["gauss_newton"]
     iterations = record.internals["iterations"]
     return {"iterations": float(iterations.mean()),
@@ -126,6 +130,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help=f"variants to run (default all: {', '.join(VARIANTS)})")
     parser.add_argument("--tasks", nargs="+", default=["row_crop", "figure_eight"],
                         choices=["row_crop", "figure_eight"], help="tasks (default both)")
+    parser.add_argument("--controller", default="nmpc", choices=["nmpc", "adaptive_nmpc"],
+                        help="the known-model NMPC (default) or the adaptive one")
     parser.add_argument("--duration", type=float, default=None, metavar="SECONDS",
                         help="cut each run to this many seconds (default: the whole "
                              "episode; a row crop cut short is not finished)")
@@ -142,7 +148,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(f"--duration must be a positive number of seconds, got {args.duration}")
     if args.workers < 1:
         parser.error(f"--workers must be an integer >= 1, got {args.workers}")
-    cases = [Case(v, t, d, s, args.duration) for v in args.variants for t, d in CASES if t in args.tasks
+    cases = [Case(v, t, d, s, args.duration, args.controller) for v in args.variants for t, d in CASES if t in args.tasks
              for s in args.seeds]
     results = map_runs(run_case, cases, workers=args.workers)
     print(summary(cases, results))
