@@ -314,8 +314,10 @@ def load_zip(path: str | Path, env: Any = None, *, trust: bool = False,
 
 # ---------------------------------------------------------------------- export
 def pipeline_of(run_config: Mapping[str, Any], obs_dim: int) -> dict[str, Any]:
-    """The pipeline of a ``rowbot-train`` run from its ``config.json``."""
-    from .train import RANDOM_PLANT, EnvRecipe
+    """The pipeline of a ``rowbot-train`` run from its ``config.json``. The training
+    distributions (``RandomPlant``, ``RandomField``: which plant or field an episode runs)
+    are no part of it: the agent acts on whatever environment it is given."""
+    from .train import RANDOM_FIELD, RANDOM_PLANT, EnvRecipe
 
     recipe = EnvRecipe.from_params(run_config["env_id"], run_config["hyperparams"])
     residual = rescale = None
@@ -336,9 +338,10 @@ def pipeline_of(run_config: Mapping[str, Any], obs_dim: int) -> dict[str, Any]:
                         if k in ("baseline", "scale", "gains")}
             residual.setdefault("baseline", "adaptive_dynamic")
             residual.setdefault("scale", ResidualCommand.__init__.__defaults__[1])
-        elif name != RANDOM_PLANT:
+        elif name not in (RANDOM_PLANT, RANDOM_FIELD):
             raise ValueError(f"cannot export the wrapper {name!r}: AgentPolicy knows "
-                             f"RandomPlant, ResidualWrapper and {RESCALE_ACTION} only")
+                             f"RandomPlant, RandomField, ResidualWrapper and {RESCALE_ACTION} "
+                             f"only")
     if rescale is not None and residual is not None:
         raise ValueError("cannot export a residual agent with RescaleAction (the residual "
                          "action is already in [-1, 1])")
