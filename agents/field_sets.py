@@ -56,7 +56,9 @@ from .plants import DEFAULT_DYNAMICS, MAX_TRAINING_SEED, next_case, sample_plant
 FIELD_GROUPS: tuple[str, ...] = ("plant", "turned", "layout", "slope", "curved")
 """The case groups (see the module docstring)."""
 STRAIGHT_GROUPS: tuple[str, ...] = FIELD_GROUPS[:4]
-"""The groups before ``curved`` was added: what the configs that name them trained on."""
+"""The groups before ``curved`` was added, and :class:`RandomField`'s default: the shipped
+agents' configs (``RandomField: {}``) trained on them, and keep meaning that;
+``groups=FIELD_GROUPS`` trains on curved rows too."""
 ROWS_RANGE = (2, 6)
 """Number of rows of a ``layout`` case (uniform, both ends included)."""
 LENGTH_RANGE = (5.0, 12.0)
@@ -262,7 +264,9 @@ class RandomField(gym.Wrapper):
     Arguments:
         env: an environment from ``gym.make`` of ``RowBot/RowCrop-v0`` or ``-v1``.
         groups: the groups :func:`sample_field_case` draws from (used when ``cases`` is
-            ``None``).
+            ``None``; default :data:`STRAIGHT_GROUPS`, every group but ``curved``, so that
+            the shipped configs draw what they trained on; the held-out set has curved
+            fields all the same).
         cases: the name of a set of :data:`FIELD_SETS` or a list of :class:`FieldCase`:
             the k-th reset runs case ``k mod len(cases)`` from its own start seed
             (evaluation), ignoring the seed passed to ``reset``.
@@ -277,7 +281,7 @@ class RandomField(gym.Wrapper):
     case at reset.
     """
 
-    def __init__(self, env: gym.Env, groups: Sequence[str] = FIELD_GROUPS,
+    def __init__(self, env: gym.Env, groups: Sequence[str] = STRAIGHT_GROUPS,
                  cases: str | Sequence[FieldCase] | None = None, index: int = 0,
                  stride: int = 1) -> None:
         super().__init__(env)

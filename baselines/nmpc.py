@@ -114,12 +114,13 @@ def task_of(env: Any) -> Any:
     return task
 
 
-QRQP_MAX_ITER = 50
-"""Active-set iterations of one ``qrqp`` QP at most (CasADi's default is 1000). In the
-start transient of some figure-eight runs (the adaptive NMPC, fast seeds 3, 8, 9) a QP
-took 0.13 s, hundreds of active-set changes, and one run 25 s of CPU; with the cap it
-took 2 s, its settled error 72.8 -> 74.3 um, the known-model NMPC's unchanged at
-4.75 um (docs/comparison.md, "The QP's iteration cap")."""
+QRQP_MAX_ITER = 1000
+"""Active-set iterations of one ``qrqp`` QP at most: CasADi's default, kept. In the start
+transient of some figure-eight runs (the adaptive NMPC, fast seeds 3, 8, 9) one QP takes
+about 0.13 s, and a run 16-25 s of CPU against 1-2 s for the others. A cap of 50 cut
+those runs to 2 s but cost the adaptive NMPC one runaway on the 60 held-out plants
+(issue 18's bar is none) and its slow seeds' settled error (docs/comparison.md, "The
+QP's iteration cap")."""
 
 QP_OPTIONS: dict[str, dict[str, Any]] = {
     "qrqp": {"print_iter": False, "print_header": False, "print_info": False,

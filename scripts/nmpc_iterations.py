@@ -42,11 +42,11 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "max_iter_2": {"max_iter": 2},
     "rti": {"max_iter": 1},
     "up_to_30": {"max_iter": 30},
-    "qp_uncapped": {"qp_max_iter": 1000},
+    "qp_cap_50": {"qp_max_iter": 50},
 }
 """The variants, by name: the NMPC's gains (``default``: none, the current defaults;
-``tol_1e-8``: the Gauss-Newton SQP's tolerance before it became 1e-5; ``qp_uncapped``:
-``qrqp``'s own limit of 1000 active-set iterations per QP instead of
+``tol_1e-8``: the Gauss-Newton SQP's tolerance before it became 1e-5; ``qp_cap_50``:
+at most 50 active-set iterations per ``qrqp`` QP instead of
 :data:`rowbot_baselines.nmpc.QRQP_MAX_ITER`)."""
 CASES = (("row_crop", "slow"), ("figure_eight", "slow"), ("figure_eight", "fast"))
 """(task, dynamics) of the runs; the row crop runs on ``RowBot/RowCrop-v1``, as in the

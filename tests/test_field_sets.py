@@ -124,7 +124,9 @@ def test_no_training_draw_is_a_validation_or_held_out_case(conf, env_id):
             assert info["field_case"]["seed"] < MAX_TRAINING_SEED
             assert info["field_case"]["seed"] not in seeds
             groups.add(info["field_case"]["group"])
-    assert drawn == 1 or groups == set(F.FIELD_GROUPS)  # the draws do vary the field
+    asked = (dict(recipe.wrappers)[RANDOM_FIELD] or {}).get("groups", F.STRAIGHT_GROUPS) \
+        if drawn > 1 else ()
+    assert drawn == 1 or groups == set(asked)  # the draws do vary the field
 
 
 def test_random_field_draws_by_its_seed_and_runs_a_fixed_set_in_turn():
