@@ -204,9 +204,9 @@ def test_the_windowed_sweep_equals_testing_every_weed(seed):
     assert passed.sum() > 5  # the drive did cross weeds
 
 
-@pytest.mark.parametrize("count", [0, 1, 2, 50, 96, 97, 400])
+@pytest.mark.parametrize("count", [0, 1, 2, 7, 8, 9, 17, 50, 96, 97, 400])
 def test_the_weeds_sort_is_numpys_stable_argsort(count):
-    # stable_order (insertion up to INSERTION_SORT_MAX, mergesort above) gives the
+    # stable_order (buckets, then insertion) gives the
     # permutation of np.argsort(kind="mergesort"), ties (repeated values) in draw order
     import numba
 

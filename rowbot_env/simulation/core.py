@@ -309,16 +309,21 @@ class TrackingCore:
         Three normal draws from ``rng``, always (also with zero spread)."""
         return tuple(self.initial_states((rng,))[0].tolist())
 
-    def initial_states(self, rngs: Sequence[np.random.Generator]) -> np.ndarray:
-        """:meth:`initial_state` of one robot per generator, as a ``(len(rngs), 5)`` array
-        (one draw call per generator, the arithmetic batched)."""
+    def start_distribution(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(mean, std)`` of a start's ``(x, y, psi)`` (:meth:`initial_state`): h_d(0)
+        and the tangent heading, and the configured spreads."""
         if self._start is None:  # the trajectory is a function of time: evaluate once
             c = self.config
             x0, y0 = self.trajectory.evaluate_scalar(0.0)[:2]
             self._start = (np.array([x0, y0, self.trajectory.start_heading()]),
                            np.array([c.start_position_std, c.start_position_std,
                                      c.start_heading_std]))
-        mean, std = self._start
+        return self._start
+
+    def initial_states(self, rngs: Sequence[np.random.Generator]) -> np.ndarray:
+        """:meth:`initial_state` of one robot per generator, as a ``(len(rngs), 5)`` array
+        (one draw call per generator, the arithmetic batched)."""
+        mean, std = self.start_distribution()
         starts = np.zeros((len(rngs), 5))
         if len(rngs):
             draws = np.empty((len(rngs), 3))
@@ -714,6 +719,22 @@ def check_action(action: Any, shape: tuple[int, ...], name: str = "action") -> n
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} must be finite numbers [u_ref m/s, omega_ref rad/s], got {action!r}")
     return arr
+
+
+def check_batch_action(action: Any, n: int, name: str = "actions") -> np.ndarray:
+    """:func:`check_action` of a batch of ``n`` actions ``(n, 2)``, returned as the
+    ``(2, n)`` C-contiguous float64 block the batched step reads
+    (:meth:`BatchCore.step_inputs` takes it as it is). A float array of that shape is
+    transposed and converted in one copy and its finiteness tested on the copy; anything
+    else goes through :func:`check_action` (its ``ValueError`` naming ``name``). Why: the
+    check's conversion and then the step's own transposed copy (through
+    ``np.broadcast_to``) were two copies and about 30 us of a vector step of 1024
+    robots; this is one copy and about 8 us, the same numbers."""
+    if type(action) is np.ndarray and action.shape == (n, 2) and action.dtype.kind == "f":
+        block = action.T.astype(np.float64, order="C")
+        if np.isfinite(block).all():
+            return block
+    return np.ascontiguousarray(check_action(action, (n, 2), name=name).T)
 
 
 def check_scalar_action(action: Any) -> tuple[float, float]:

@@ -945,31 +945,53 @@ step_packed = _packed_step()
 
 
 # ----------------------------------------------------------------------- weeds
-INSERTION_SORT_MAX = 96
-"""Rows of at most this many weeds are sorted by insertion (:func:`stable_order`)."""
-
-
 @register_jitable
 def stable_order(values: np.ndarray, start: int, count: int, keys: np.ndarray,
                  order: np.ndarray) -> None:  # pragma: no cover (compiled)
-    """The stable ascending order of ``values[start:start + count]`` into
+    """The stable ascending order of ``values[start:start + count]`` (no NaN) into
     ``order[:count]`` (indices from 0; equal values keep their order): the permutation
-    of ``np.argsort(..., kind="mergesort")``, as every stable sort gives the same one.
-    Up to :data:`INSERTION_SORT_MAX` values by insertion into ``keys`` (no allocation;
-    a row of the default field's 50 weeds sorts in about a third of the mergesort's
-    time, which was two thirds of a reset), more by the mergesort."""
-    if count > INSERTION_SORT_MAX:
-        order[:count] = np.argsort(values[start:start + count], kind="mergesort")
+    of ``np.argsort(..., kind="mergesort")``, as every stable sort gives the same one
+    (``keys[:count]`` ends as the sorted values).
+
+    A bucket sort, then insertion: each value goes, in draw order, to one of ``count``
+    buckets of equal width between the smallest and the largest value (so equal values
+    share a bucket and keep their order, and a bucket holds no value above a later
+    bucket's: ``(v - low) * scale`` never decreases as ``v`` grows), then an insertion
+    pass orders each bucket's few values. Why: the weeds' along-row positions are
+    uniform, so a bucket holds about one; an insertion sort of the whole row (the default
+    field's 50 weeds, about 625 moves) took about 1.5 us, most of a reset's sort, and
+    this takes about 0.5 us (``docs/throughput.md``). Any order of values gives the
+    stable permutation, only slower when they bunch."""
+    if count <= 1:
+        if count == 1:
+            keys[0], order[0] = values[start], 0
         return
+    low = high = values[start]
+    for q in range(1, count):
+        v = values[start + q]
+        low, high = min(low, v), max(high, v)
+    scale = (count - 1) / (high - low) if high > low else 0.0
+    bucket = np.empty(count, dtype=np.int64)  # each value's bucket
+    fill = np.zeros(count + 1, dtype=np.int64)  # the buckets' sizes, then their starts
     for q in range(count):
-        key = values[start + q]
+        b = min(int((values[start + q] - low) * scale), count - 1)
+        bucket[q] = b
+        fill[b + 1] += 1
+    for b in range(count):
+        fill[b + 1] += fill[b]
+    for q in range(count):  # in draw order: stable within a bucket
+        b = bucket[q]
+        keys[fill[b]], order[fill[b]] = values[start + q], q
+        fill[b] += 1
+    for q in range(1, count):  # insertion: moves only within a bucket
+        key, index = keys[q], order[q]
         j = q - 1
         while j >= 0 and keys[j] > key:
             keys[j + 1] = keys[j]
             order[j + 1] = order[j]
             j -= 1
         keys[j + 1] = key
-        order[j + 1] = q
+        order[j + 1] = index
 
 
 @numba.njit(cache=False)
@@ -1079,6 +1101,22 @@ def reset_outputs(index, state, command, diverged, gnss, table, steps, safe, geo
         i = index[j]
         fill_task_info(i, total, counts, events, info_rows, task_info)
         success[i] = False
+
+
+@numba.njit(cache=False)
+def draw_starts(rngs: Any, index: np.ndarray, mean: np.ndarray, std: np.ndarray,
+                starts: np.ndarray) -> None:  # pragma: no cover (compiled)
+    """The starts ``starts[j]`` ``(k, 5)`` of robots ``index[j]``: ``mean + std * z`` for
+    ``(x, y, psi)``, ``z`` three normals from ``rngs[index[j]]`` (the numbers of NumPy's
+    ``standard_normal(3)``), at rest
+    (:meth:`rowbot_env.simulation.core.TrackingCore.initial_states` in one call, not a
+    Python loop over the robots)."""
+    for j in range(index.shape[0]):
+        rng = rngs[index[j]]
+        for k in range(3):
+            starts[j, k] = mean[k] + std[k] * rng.standard_normal()
+        starts[j, 3] = 0.0
+        starts[j, 4] = 0.0
 
 
 def pack_weeds(row: np.ndarray, along: np.ndarray, lateral: np.ndarray, xy: np.ndarray,

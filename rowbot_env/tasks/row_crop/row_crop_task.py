@@ -163,6 +163,20 @@ class RowCropTask(TrackingTask):
         self._task_state()
 
     # ------------------------------------------------------------------- episodes
+    def draw_starts(self, index: np.ndarray, rngs: Generators) -> np.ndarray:
+        """As :meth:`rowbot_env.envs.tracking_task.TrackingTask.draw_starts` (the same
+        draws and numbers), in one compiled call over the robots
+        (:func:`rowbot_env.tasks.row_crop.row_crop_kernels.draw_starts`) from the typed
+        list of generators the task's other compiled calls draw from."""
+        from rowbot_env.tasks.row_crop.row_crop_kernels import draw_starts
+
+        index = np.asarray(index, dtype=np.intp).reshape(-1)
+        starts = np.empty((len(index), 5))
+        if len(index):
+            mean, std = self.core.start_distribution()
+            draw_starts(self.rowcrop.generators(rngs, index), index, mean, std, starts)
+        return starts
+
     def _start_episodes(self, index: np.ndarray, starts: np.ndarray) -> None:
         """Robots ``index`` start an episode at ``starts`` ``(k, 5)``, their plants
         drawn if the task randomises them: the tank refilled (the configured plant
