@@ -56,3 +56,41 @@ def test_bad_arguments_exit_with_a_usage_error(argv, capsys):
         bench.main(argv)
     assert exc.value.code == 2
     assert "error" in capsys.readouterr().err
+
+
+def test_rowcrop_breakdown_times_the_parts_and_unwraps_them():
+    # scripts/rowcrop_breakdown.py (docs/throughput.md's breakdown): every part's time is
+    # within the step's, the compiled step is timed, and the wrappers are gone afterwards
+    from rowbot_env.envs import vector_env
+    from rowbot_env.tasks.row_crop import realities, row_crop_kernels, row_crop_task
+    from rowbot_scripts import rowcrop_breakdown
+
+    before = (vector_env.masked_info, row_crop_kernels.reset_robots,
+              row_crop_task.RowCropTask.draw_starts, realities._compiled_step())
+    results = rowcrop_breakdown.measure(envs=64, steps=60, rounds=1)
+    assert set(results) == {"random", "driven"}
+    for row in results.values():
+        step = row["vector step"]
+        assert 0.0 < row["compiled step"] < step
+        assert 0.0 < row["masked info (the _key masks)"] < step
+        assert all(t <= step for label, t in row.items() if label != rowcrop_breakdown.RESETS)
+    assert results["random"][rowcrop_breakdown.RESETS] > 0.0  # random actions end episodes
+    assert "resets: RowCropState.reset" in results["random"]
+    assert "resets: RowCropState.reset" not in results["driven"]
+    after = (vector_env.masked_info, row_crop_kernels.reset_robots,
+             row_crop_task.RowCropTask.draw_starts, realities._compiled_step())
+    assert all(a is b for a, b in zip(before, after))
+    table = rowcrop_breakdown.markdown(results)
+    assert table.splitlines()[0] == "| part | random [us/step] | driven [us/step] |"
+    assert "| compiled step |" in table
+    assert "Episodes ended per step" in table
+
+
+@pytest.mark.parametrize("argv", [["--envs", "0"], ["--steps", "-1"], ["--seed", "-2"]])
+def test_rowcrop_breakdown_refuses_bad_arguments(argv, capsys):
+    from rowbot_scripts import rowcrop_breakdown
+
+    with pytest.raises(SystemExit) as err:
+        rowcrop_breakdown.main(argv)
+    assert err.value.code == 2
+    assert argv[0] in capsys.readouterr().err
