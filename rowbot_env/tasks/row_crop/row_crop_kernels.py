@@ -1217,7 +1217,7 @@ def reset_outputs(index, state, command, diverged, gnss, table, steps, safe, geo
         success[i] = False
 
 
-@numba.njit(cache=False)
+@cached_njit()
 def draw_starts(rngs: Any, index: np.ndarray, mean: np.ndarray, std: np.ndarray,
                 starts: np.ndarray) -> None:  # pragma: no cover (compiled)
     """The starts ``starts[j]`` ``(k, 5)`` of robots ``index[j]``: ``mean + std * z`` for
