@@ -43,11 +43,13 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "rti": {"max_iter": 1},
     "up_to_30": {"max_iter": 30},
     "qp_cap_50": {"qp_max_iter": 50},
+    "qp_cap_2000": {"qp_max_iter": 2000},
 }
 """The variants, by name: the NMPC's gains (``default``: none, the current defaults;
 ``tol_1e-8``: the Gauss-Newton SQP's tolerance before it became 1e-5; ``qp_cap_50``:
 at most 50 active-set iterations per ``qrqp`` QP instead of
-:data:`rowbot_baselines.nmpc.QRQP_MAX_ITER`)."""
+:data:`rowbot_baselines.nmpc.QRQP_MAX_ITER`; ``qp_cap_2000``: twice the default, which
+doubles the time of a QP that runs to its cap)."""
 CASES = (("row_crop", "slow"), ("figure_eight", "slow"), ("figure_eight", "fast"))
 """(task, dynamics) of the runs; the row crop runs on ``RowBot/RowCrop-v1``, as in the
 default study (:data:`rowbot_scripts.compare.STUDY_ROW_CROP`)."""
