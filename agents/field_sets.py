@@ -135,9 +135,7 @@ class FieldCase:
         return kwargs
 
     def field(self) -> CropField:
-        kwargs = self.field_kwargs()
-        return (CropField.sinusoidal(**kwargs) if "amplitude" in kwargs
-                else CropField.regular(**kwargs))
+        return CropField.from_keywords(self.field_kwargs())
 
     def env_kwargs(self) -> dict[str, Any]:
         """The ``gym.make`` keywords of this case (``field``, ``slope_rad``, ``theta``,

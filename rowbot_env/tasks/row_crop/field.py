@@ -21,8 +21,9 @@ here is 10 m (issue 10: "4 rows of 10-12 m", so that a study run stays short).
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -338,6 +339,12 @@ class CropField:
                                  f"{offsets[-1]:.4g} m")
             offsets.append(offset)
         return cls(tuple(offsets), length, headland, origin, heading, curve)
+
+    @classmethod
+    def from_keywords(cls, keywords: Mapping[str, Any]) -> CropField:
+        """The field of the row-crop ``field`` keyword given as a dict:
+        :meth:`sinusoidal` when it has ``amplitude`` (curved rows), else :meth:`regular`."""
+        return cls.sinusoidal(**keywords) if "amplitude" in keywords else cls.regular(**keywords)
 
     @classmethod
     def sinusoidal(

@@ -319,8 +319,7 @@ def build_spec(cfg: dict[str, Any], limits: Any) -> RowCropSpec:
         field = CropField.regular()
     elif isinstance(field, dict):
         try:
-            field = (CropField.sinusoidal(**field) if "amplitude" in field
-                     else CropField.regular(**field))
+            field = CropField.from_keywords(field)
         except TypeError as why:
             raise ValueError(f"field keywords are invalid: {why}") from None
     elif not isinstance(field, CropField):
