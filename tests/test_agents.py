@@ -282,6 +282,37 @@ def test_shipped_agent_matches_its_sb3_model(name):
         x, *_ = venv.step(sb3_action)
 
 
+@pytest.mark.parametrize("name", pretrained.available())
+def test_the_deterministic_shortcut_is_sb3s_deterministic_action_bit_for_bit(name):
+    """AgentPolicy acts by rowbot_agents.policy.deterministic_action (no distribution
+    object); it must give SB3's ``_predict(obs, deterministic=True)`` exactly, for a batch
+    and for one observation, or decline (None) for a policy it does not know."""
+    import torch
+
+    from rowbot_agents.policy import deterministic_action
+
+    policy = pretrained.load(name).model.policy
+    policy.set_training_mode(False)
+    x = np.random.default_rng(7).normal(size=(64, policy.observation_space.shape[0]))
+    with torch.no_grad():
+        for batch in (torch.as_tensor(x, dtype=torch.float32),
+                      torch.as_tensor(x[:1], dtype=torch.float32)):
+            mode = deterministic_action(policy, batch)
+            assert mode is not None, f"{name}: its policy {type(policy).__name__} took the slow path"
+            np.testing.assert_array_equal(mode.numpy(),
+                                          policy._predict(batch, deterministic=True).numpy())
+
+
+def test_the_deterministic_shortcut_declines_a_policy_it_does_not_know(tmp_path):
+    from stable_baselines3 import TD3
+
+    from rowbot_agents.policy import deterministic_action
+
+    model = TD3("MlpPolicy", gym.make(rowbot_env.FIGURE_EIGHT_ID), seed=0)
+    assert deterministic_action(model.policy, model.policy.obs_to_tensor(
+        np.zeros(model.observation_space.shape, np.float32))[0]) is None
+
+
 CARD_RTOL = 1e-5
 """Relative tolerance of a model card's check against its regenerated evaluation. The
 cards are made on one CPU (an Intel Xeon); on an AMD EPYC the closed-loop numbers differ
