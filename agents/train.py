@@ -454,6 +454,76 @@ def _resume(run_dir: Path, recipe: EnvRecipe, cls: type, seed: int,
                      "another run name)")
 
 
+def init_runs(path: Path) -> list[dict[str, Any]]:
+    """The training sessions (``wall.json``'s entries) that made the model ``path`` a run
+    starts from (``init_from``), so that its card counts their time too: a shipped
+    agent's card ``NAME.json`` beside ``NAME.zip`` (``training.runs``), else the
+    ``wall.json`` of the run folder holding it (``best_model.zip``, ``final_model.zip``
+    or ``checkpoints/*.zip``; the whole run's sessions, also those past the model's
+    steps); ``[]`` if neither is there."""
+    card = path.with_suffix(".json")
+    if card.is_file():
+        runs = json.loads(card.read_text()).get("training", {}).get("runs")
+        if isinstance(runs, list):
+            return runs
+    for folder in (path.parent, path.parent.parent):
+        if (folder / "wall.json").is_file() and (folder / "config.json").is_file():
+            return list(json.loads((folder / "wall.json").read_text()))
+    return []
+
+
+def _initialise(cls: type, path: Path, stats: str | Path | None, env: Any, recipe: EnvRecipe,
+                seed: int, tb: str | None, verbose: int, kwargs: dict[str, Any]) -> Any:
+    """A fresh run's model with the weights of the SB3 zip ``path`` (SB3's ``load`` with
+    the config's keywords, which replace the saved hyperparameters and rebuild the
+    schedules and buffers) on ``env``, its ``VecNormalize`` statistics set from ``stats``
+    (a ``VecNormalize.save`` pickle or a shipped agent's ``.npz``). ``ValueError`` naming
+    the file for a missing or unloadable one, or for statistics given without
+    normalisation or missing with it."""
+    import pickle
+
+    if not path.is_file():
+        raise ValueError(f"init_from must be an SB3 zip file, got {str(path)!r} (no such file)")
+    vecnorm = env if recipe.normalize is not None else None
+    if (stats is None) != (vecnorm is None):
+        raise ValueError(
+            f"init_normalization is needed when the config normalises (normalize: "
+            f"{recipe.normalize}) and refused when it does not, got {stats!r}")
+    if stats is not None and vecnorm is not None:
+        stats = Path(stats)
+        try:
+            if stats.suffix == ".npz":
+                arrays = np.load(stats)
+                mean, var = arrays["mean"], arrays["var"]
+            else:
+                with stats.open("rb") as f:
+                    rms = pickle.load(f).obs_rms
+                mean, var = rms.mean, rms.var
+        except (OSError, KeyError, AttributeError, ValueError, pickle.UnpicklingError) as why:
+            raise ValueError(f"init_normalization {str(stats)!r}: cannot read observation "
+                             f"statistics ({type(why).__name__}: {why}); give a "
+                             f"VecNormalize.save pickle or a shipped agent's .npz") from None
+        if np.shape(mean) != vecnorm.obs_rms.mean.shape:
+            raise ValueError(f"init_normalization {str(stats)!r}: statistics of shape "
+                             f"{np.shape(mean)}, the env's observation is "
+                             f"{vecnorm.obs_rms.mean.shape}")
+        vecnorm.obs_rms.mean, vecnorm.obs_rms.var = np.array(mean), np.array(var)
+        # the same weight for a pickle (whose count it replaces) and an .npz (which has
+        # none): the started statistics move slowly, they do not restart
+        vecnorm.obs_rms.count = 1e6
+    try:
+        model = cls.load(path, env=env, device="cpu", tensorboard_log=tb, verbose=verbose,
+                         **kwargs)
+    except ValueError as why:
+        raise ValueError(f"init_from {str(path)!r}: {why}") from None
+    except Exception as why:  # noqa: BLE001  (a damaged zip fails in many ways in SB3)
+        raise ValueError(f"init_from {str(path)!r}: cannot load it as a {cls.__name__} "
+                         f"model ({type(why).__name__}: {why})") from None
+    model.set_random_seed(seed)
+    model.num_timesteps = 0  # this run's steps (learn() resets them as for a fresh model)
+    return model
+
+
 @dataclass
 class TrainResult:
     """What :func:`train` returns."""
@@ -496,7 +566,8 @@ def train(algo: str, env_id: str = rowbot_env.FIGURE_EIGHT_ID, *,
           run_name: str | None = None, eval_freq: int = 10_000, save_freq: int = 10_000,
           resume: bool = True, progress: bool = False, tensorboard: bool = False,
           torch_threads: int = 1, verbose: int = 0,
-          callbacks: Sequence[Any] = ()) -> TrainResult:
+          callbacks: Sequence[Any] = (), init_from: str | Path | None = None,
+          init_normalization: str | Path | None = None) -> TrainResult:
     """Train ``algo`` on ``env_id`` and return the model and its run folder.
 
     Arguments:
@@ -516,6 +587,14 @@ def train(algo: str, env_id: str = rowbot_env.FIGURE_EIGHT_ID, *,
         progress, tensorboard: SB3's progress bar; TensorBoard logs in the run folder.
         torch_threads: ``torch.set_num_threads`` (1 on a shared 2-core machine).
         callbacks: more SB3 callbacks (tests use one to interrupt a run).
+        init_from: an SB3 zip of ``algo`` (a checkpoint, ``best_model.zip``, a shipped
+            agent) whose weights a fresh run starts from; the config's hyperparameters
+            replace the saved ones (e.g. a lower learning rate), its ``policy_kwargs``
+            must equal them, and the steps count from 0 (:func:`_initialise`). Recorded
+            in ``config.json``; ignored when the run folder resumes from its checkpoints.
+        init_normalization: with ``init_from`` and a config that normalises: the
+            ``VecNormalize`` statistics to start from, a ``VecNormalize.save`` pickle or
+            a shipped agent's ``.npz``.
     """
     import torch
     from stable_baselines3.common.callbacks import CallbackList
@@ -541,6 +620,14 @@ def train(algo: str, env_id: str = rowbot_env.FIGURE_EIGHT_ID, *,
     run_dir = Path(log_folder) / algo / f"{task_slug(env_id)}_{run_name or f'seed{seed}'}"
     settings = {"algo": algo, "env_id": env_id, "conf_file": str(conf), "seed": seed,
                 "hyperparams": params}
+    if init_from is not None:
+        settings["init_from"] = str(init_from)
+        settings["init_normalization"] = None if init_normalization is None else str(
+            init_normalization)
+        settings["init_runs"] = init_runs(Path(init_from))
+    elif init_normalization is not None:
+        raise ValueError(f"init_normalization applies only with init_from, got "
+                         f"{str(init_normalization)!r} without it")
     checkpoint = last_checkpoint(run_dir)
     if checkpoint is not None and not resume:
         raise FileExistsError(f"{run_dir} holds checkpoints (last: {checkpoint[1].name}); "
@@ -571,8 +658,12 @@ def train(algo: str, env_id: str = rowbot_env.FIGURE_EIGHT_ID, *,
         noise = action_noise(params, env.action_space.shape[0])
         if noise is not None:
             kwargs["action_noise"] = noise
-        model = cls(params["policy"], env, seed=seed, device="cpu", tensorboard_log=tb,
-                    verbose=verbose, **kwargs)
+        if init_from is not None:
+            model = _initialise(cls, Path(init_from), init_normalization, env, recipe, seed,
+                                tb, verbose, kwargs)
+        else:
+            model = cls(params["policy"], env, seed=seed, device="cpu", tensorboard_log=tb,
+                        verbose=verbose, **kwargs)
     start_steps = model.num_timesteps
 
     cbs: list[Any] = []
@@ -637,6 +728,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="steps between checkpoints (default 10000)")
     p.add_argument("--no-resume", action="store_true",
                    help="fail instead of resuming a run folder that holds checkpoints")
+    p.add_argument("--init-from", default=None, metavar="MODEL.zip",
+                   help="start a fresh run from this SB3 zip's weights (the config's "
+                        "hyperparameters apply; steps count from 0)")
+    p.add_argument("--init-normalization", default=None, metavar="STATS",
+                   help="with --init-from: its VecNormalize statistics (a .pkl of "
+                        "VecNormalize.save or a shipped agent's .npz)")
     opt = p.add_argument_group(
         "hyperparameter search (rowbot_agents.optimize: Optuna with RL Zoo's samplers, "
         "scored on the validation plants)")
@@ -689,7 +786,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                        run_name=args.run_name, eval_freq=args.eval_freq,
                        save_freq=args.save_freq, resume=not args.no_resume,
                        progress=args.progress, tensorboard=args.tensorboard,
-                       torch_threads=args.torch_threads, verbose=args.verbose)
+                       torch_threads=args.torch_threads, verbose=args.verbose,
+                       init_from=args.init_from, init_normalization=args.init_normalization)
     except (ValueError, FileExistsError) as err:
         parser.error(str(err))
     steps = result.model.num_timesteps
@@ -717,7 +815,10 @@ def _optimize(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     refused = [name for name, given in (("--run-name", args.run_name is not None),
                                         ("--eval-freq", args.eval_freq is not None),
                                         ("--save-freq", args.save_freq is not None),
-                                        ("--no-resume", args.no_resume)) if given]
+                                        ("--no-resume", args.no_resume),
+                                        ("--init-from", args.init_from is not None),
+                                        ("--init-normalization",
+                                         args.init_normalization is not None)) if given]
     if refused:
         parser.error(f"{', '.join(refused)} do not apply with --optimize (each trial trains "
                      f"afresh into <log-folder>/<algo>/<task>_<study>_trial<N> without "

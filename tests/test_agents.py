@@ -150,6 +150,56 @@ def test_interrupted_run_resumes_from_its_last_checkpoint(tmp_path):
         train("ppo", n_timesteps=1000, **{**kw, "overrides": small(n_envs=1, n_steps=50)})
 
 
+def test_a_run_initialised_from_a_model_starts_from_its_weights_and_statistics(tmp_path):
+    """``init_from``: the weights and VecNormalize statistics of the model given, the
+    config's hyperparameters (here another learning rate), steps from 0, and the sessions
+    that made the model recorded in config.json; bad input named."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    kw = dict(n_timesteps=128, eval_freq=0, save_freq=0)
+    first = train("ppo", overrides=small(n_steps=64, n_envs=2, n_epochs=1),
+                  log_folder=tmp_path / "a", **kw)
+    before = [p.detach().numpy().copy() for p in first.model.policy.parameters()]
+    stats = first.model.get_vec_normalize_env().obs_rms.mean.copy()
+    seen = {}
+
+    class AtStart(BaseCallback):
+        def _on_training_start(self):
+            seen["params"] = [p.detach().numpy().copy() for p in self.model.policy.parameters()]
+            seen["mean"] = self.model.get_vec_normalize_env().obs_rms.mean.copy()
+
+        def _on_step(self):
+            return True
+
+    init = dict(init_from=first.run_dir / "final_model.zip",
+                init_normalization=first.run_dir / "final_vecnormalize.pkl")
+    second = train("ppo", overrides=small(n_steps=64, n_envs=2, n_epochs=1,
+                                          learning_rate=1e-5),
+                   log_folder=tmp_path / "b", callbacks=[AtStart()], **init, **kw)
+    for a, b in zip(before, seen["params"], strict=True):
+        np.testing.assert_array_equal(a, b)
+    # the first reset moves the started statistics a little (count 1e6), not afresh
+    np.testing.assert_allclose(seen["mean"], stats, rtol=1e-4, atol=1e-5)
+    assert second.model.learning_rate == 1e-5 and second.model.num_timesteps == 128
+    assert not np.array_equal(second.model.get_vec_normalize_env().obs_rms.mean, stats)
+    config = json.loads((second.run_dir / "config.json").read_text())
+    assert config["init_runs"] == json.loads((first.run_dir / "wall.json").read_text())
+    assert config["init_from"] == str(init["init_from"])
+    bad = dict(overrides=small(n_steps=64, n_envs=2, n_epochs=1), **kw)
+    with pytest.raises(ValueError, match="init_from .*no such file"):
+        train("ppo", log_folder=tmp_path / "c", init_from=tmp_path / "none.zip",
+              init_normalization=init["init_normalization"], **bad)
+    with pytest.raises(ValueError, match="init_normalization is needed"):
+        train("ppo", log_folder=tmp_path / "d", init_from=init["init_from"], **bad)
+    with pytest.raises(ValueError, match="only with init_from"):
+        train("ppo", log_folder=tmp_path / "e",
+              init_normalization=init["init_normalization"], **bad)
+    with pytest.raises(ValueError, match="init_from .*policy kwargs"):
+        train("ppo", log_folder=tmp_path / "f", **init,
+              **{**bad, "overrides": small(n_steps=64, n_envs=2, n_epochs=1,
+                                           policy_kwargs={"net_arch": [8]})})
+
+
 def test_rl_zoo_trains_with_our_config(tmp_path):
     # a subprocess: RL Zoo patches gymnasium's TimeLimit when imported
     cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", "sac", "--env",
