@@ -23,6 +23,13 @@ ROW = re.compile(r"^\| ([^|`]+?) \| (RowBot/RowCrop-v[01]) \| (\d+) \| ([\d.]+) 
                  r"(\d+)/\d+ \| (\d+)/\d+ \| ([\d.]+) \|", re.M)
 
 
+def _cpu_seconds(training: dict) -> float:
+    """The CPU time that made the agent: its run's sessions and, for a run started from
+    another model's weights (``rowbot-train --init-from``), that model's whole run too
+    (``init_runs``, every session of it, also those past the checkpoint used)."""
+    return sum(r["cpu_seconds"] for r in training["runs"] + training.get("init_runs", []))
+
+
 def _held_out_all(name: str) -> dict:
     (row,) = [r for r in pretrained.card(name)["evaluation"]["held_out"] if r["group"] == "all"]
     return row
@@ -41,7 +48,12 @@ def test_the_bar_agents_are_shipped_from_their_field_configs_on_all_held_out_fie
         card = pretrained.card(name)
         training = card["training"]
         assert training["env_id"] == "RowBot/RowCrop-v1"
-        assert Path(training["conf_file"]).name == f"{name}.yml"
+        # its own config, or a fine-tuning of it (``<name>_fine.yml``, from ``<name>.yml``'s run)
+        assert Path(training["conf_file"]).name in (f"{name}.yml", f"{name}_fine.yml")
+        if Path(training["conf_file"]).stem.endswith("_fine"):
+            assert training["init_from"] and training["init_runs"], (
+                f"{name} is a fine-tuning: its card must name the model it started from "
+                f"and that model's training sessions")
         assert training["algo"] == name.split("_")[0]
         assert any("RandomField" in next(iter(w)) for w in training["hyperparams"]["env_wrapper"])
         setting = card["evaluation"]["held_out_setting"]
@@ -75,7 +87,7 @@ def test_the_bar_table_says_met_or_missed_as_the_cards_and_the_baselines_give():
     text = DOC.read_text()
     for name in BAR_AGENTS:
         card, row = pretrained.card(name), _held_out_all(name)
-        cpu = sum(r["cpu_seconds"] for r in card["training"]["runs"])
+        cpu = _cpu_seconds(card["training"])
         lateral = round(100 * row["lateral_rms_median"], 2)
         cells = [_verdict(cpu <= CPU_LIMIT_S, f"{cpu:.0f} s CPU"),
                  _verdict(row["finished"] == row["n"], f"{row['finished']}/{row['n']}"),
@@ -93,7 +105,7 @@ def test_the_field_configs_hold_what_their_cards_trained():
 
     for name in BAR_AGENTS:
         training = pretrained.card(name)["training"]
-        conf = ROOT / "agents" / "configs" / f"{name}.yml"
+        conf = ROOT / "agents" / "configs" / Path(training["conf_file"]).name
         params = json.loads(json.dumps(load_hyperparams(conf, training["env_id"],
                                                         training["algo"])))
         assert params == training["hyperparams"]

@@ -6,7 +6,8 @@
 # Otherwise ppo.yml's RowBot/RowCrop-v1 entry (the shipped ppo_rowcrop_v1, trained on the
 # default field only) with a longer horizon (gamma 0.99: a headland turn lasts longer
 # than 0.98's 50 steps), a wider network and more steps (issue 17's agent bar: <= 30 min
-# of CPU). The shipped ppo_rowcrop_fields (its card) comes from it.
+# of CPU). The shipped ppo_rowcrop_fields (its card) comes from it and, after it, from
+# ppo_rowcrop_fields_fine.yml (started from this run's best model: --init-from).
 # rowbot-train --algo ppo --env RowBot/RowCrop-v1 --conf-file agents/configs/ppo_rowcrop_fields.yml
 #   --seed 0 --torch-threads 1 --eval-freq 50000 --save-freq 50000 --run-name fields
 RowBot/RowCrop-v1:
