@@ -14,6 +14,7 @@ pytest.importorskip("stable_baselines3")
 
 from rowbot_agents import pretrained  # noqa: E402
 from rowbot_agents.field_sets import field_set, field_table  # noqa: E402
+from rowbot_agents.policy import PIPELINE_KEYS  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "learned_agents.md"
@@ -111,3 +112,9 @@ def test_the_field_configs_hold_what_their_cards_trained():
         assert params == training["hyperparams"]
         assert training["timesteps"] <= params["n_timesteps"] + params.get("n_steps", 0) * \
             params["n_envs"]
+        # training-only keywords may reshape the reward, never the task the agent is
+        # evaluated on: the dynamics, observation and fields are the id's defaults, and the
+        # shipped pipeline (what evaluation rebuilds) holds no environment keywords
+        shaped = set(params.get("env_kwargs") or {})
+        assert all(key.startswith("reward_") for key in shaped), shaped
+        assert set(pretrained.card(name)["pipeline"]) == set(PIPELINE_KEYS) | {"action_rescale"}
