@@ -61,8 +61,11 @@ env)``); the time is the number of periods since the episode start times dt.
 
 from __future__ import annotations
 
+import contextlib
 import functools
+import io
 import math
+import sys
 from collections.abc import Sequence
 from typing import Any, ClassVar
 
@@ -122,6 +125,11 @@ those runs to 2 s but cost the adaptive NMPC one runaway on the 60 held-out plan
 (issue 18's bar is none) and its slow seeds' settled error (docs/comparison.md, "The
 QP's iteration cap")."""
 
+QP_FALLBACK = "qpoases"
+"""The QP solver of the second attempt at a period whose ``qrqp`` QP failed (``qp_fallback
+= "auto"`` with the SQP methods on ``qrqp``): the QPs ``qrqp`` gives up on are feasible and
+qpOASES solves them (docs/comparison.md, "The QP's iteration cap")."""
+
 QP_OPTIONS: dict[str, dict[str, Any]] = {
     "qrqp": {"print_iter": False, "print_header": False, "print_info": False,
              "error_on_fail": False},
@@ -134,13 +142,11 @@ QP_OPTIONS: dict[str, dict[str, Any]] = {
 
 
 @functools.lru_cache(maxsize=16)
-def build_problem(dt: float, horizon: int, substeps: int, solver: str, max_iter: int,
-                  tolerance: float, jit: bool = False, qpsol: str = "qrqp",
-                  qp_max_iter: int = QRQP_MAX_ITER) -> tuple[Any, dict[str, Any]]:
-    """The NLP solver and its sizes; parameters ``[x0 (5), reference (2 N), theta (6),
-    a, accel_limit (2), nu_prev (2), weights q, r]``. Cached: a CasADi solver keeps no
-    state between calls (the warm start is passed in), so controllers of one problem
-    share it (a study builds one per run)."""
+def build_nlp(dt: float, horizon: int, substeps: int) -> dict[str, Any]:
+    """The NLP of the module docstring, ``{"x", "p", "f", "g"}`` of CasADi SX: the
+    variables ``N`` states of 5 then ``N`` commands of 2, the constraints ``N`` gaps of
+    5 then ``N`` acceleration pairs (:data:`STAGE_WIDTHS`), the parameters ``[x0 (5),
+    reference (2 N), theta (6), a, accel_limit (2), nu_prev (2), weights q, r]``."""
     from rowbot_env.symbolic.casadi_model import Symbols, casadi_module, step_function
 
     ca = casadi_module()
@@ -165,8 +171,27 @@ def build_problem(dt: float, horizon: int, substeps: int, solver: str, max_iter:
         cost += q * ca.sumsqr(X[0:2, k] - ref[:, k]) + r * ca.sumsqr(weight * (nu - previous))
         x, previous = X[:, k], nu
     params = ca.vertcat(x0, ca.vec(ref), p.theta, p.a, p.accel_limit, nu_prev, q, r)
-    nlp = {"x": ca.vertcat(ca.vec(X), ca.vec(U)), "p": params, "f": cost,
-           "g": ca.vertcat(*gaps, *accels)}
+    return {"x": ca.vertcat(ca.vec(X), ca.vec(U)), "p": params, "f": cost,
+            "g": ca.vertcat(*gaps, *accels)}
+
+
+@functools.lru_cache(maxsize=16)
+def build_problem(dt: float, horizon: int, substeps: int, solver: str, max_iter: int,
+                  tolerance: float, jit: bool = False, qpsol: str = "qrqp",
+                  qp_max_iter: int = QRQP_MAX_ITER,
+                  qp_strict: bool = False) -> tuple[Any, dict[str, Any]]:
+    """The NLP solver of :func:`build_nlp`'s problem and its sizes. ``qp_strict``: a QP
+    the QP solver does not solve (``qrqp`` at ``qp_max_iter``, or its search direction
+    failing) raises ``RuntimeError`` out of the solver's call instead of the SQP going on
+    with the unsolved QP's point (``qp_fallback``, :class:`NMPCController`). Cached: a
+    CasADi solver keeps no state between calls (the warm start is passed in), so
+    controllers of one problem share it (a study builds one per run)."""
+    from rowbot_env.symbolic.casadi_model import casadi_module
+
+    ca = casadi_module()
+    n = horizon
+    nlp = build_nlp(dt, horizon, substeps)
+    params, cost = nlp["p"], nlp["f"]
     if solver == "ipopt":
         options: dict[str, Any] = {
             "print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes",
@@ -179,7 +204,8 @@ def build_problem(dt: float, horizon: int, substeps: int, solver: str, max_iter:
                    "tol_pr": tolerance, "tol_du": tolerance, "error_on_fail": False,
                    "max_iter_ls": 0,  # full steps (module docstring)
                    "qpsol_options": {**QP_OPTIONS[qpsol], **(
-                       {"max_iter": qp_max_iter} if qpsol == "qrqp" else {})}}
+                       {"max_iter": qp_max_iter} if qpsol == "qrqp" else {}),
+                       **({"error_on_fail": True} if qp_strict else {})}}
         if solver == "gauss_newton":  # the cost's Hessian only (constant: cost quadratic)
             w, lam_f, lam_g = nlp["x"], ca.SX.sym("lam_f"), ca.SX.sym("lam_g", nlp["g"].shape[0])
             hess = lam_f * ca.hessian(cost, w)[0]  # symmetric: sqpmethod wants it whole
@@ -263,6 +289,7 @@ class NMPCController(BaselineController):
         qpsol: str = "qrqp",
         accel_constraint: str = "period",
         qp_max_iter: int = QRQP_MAX_ITER,
+        qp_fallback: str | None = "auto",
     ) -> None:
         super().__init__(context)
         self.preview_dt = None if preview_dt is None else positive_gain("preview_dt", preview_dt)
@@ -278,6 +305,13 @@ class NMPCController(BaselineController):
                              f"got {accel_constraint!r}")
         if qpsol not in QP_OPTIONS:
             raise ValueError(f"qpsol must be one of {list(QP_OPTIONS)}, got {qpsol!r}")
+        if qp_fallback == "auto":
+            qp_fallback = (QP_FALLBACK if solver != "ipopt" and qpsol == "qrqp" else None)
+        elif qp_fallback is not None and (qp_fallback not in QP_OPTIONS
+                                          or qp_fallback == qpsol or solver == "ipopt"):
+            raise ValueError(f"qp_fallback must be 'auto', None or one of "
+                             f"{[k for k in QP_OPTIONS if k != qpsol]} with an SQP solver, got "
+                             f"{qp_fallback!r} (solver={solver!r}, qpsol={qpsol!r})")
         if max_iter is None:
             max_iter = DEFAULT_MAX_ITER[solver]
         if tolerance is None:
@@ -294,9 +328,15 @@ class NMPCController(BaselineController):
         self.weights = np.array([positive_gain("q", q), positive_gain("r", r)])
         self.solver_name, self.max_iter = solver, int(max_iter)
         n_sub = int(substeps_for(self.theta[None], context.dt)[0])
-        self.solver, sizes = build_problem(context.dt, self.horizon, n_sub, solver,
-                                           int(max_iter), positive_gain("tolerance", tolerance),
-                                           bool(jit), qpsol, int(qp_max_iter))
+        problem = (context.dt, self.horizon, n_sub, solver, int(max_iter),
+                   positive_gain("tolerance", tolerance), bool(jit))
+        self.solver, sizes = build_problem(*problem, qpsol, int(qp_max_iter),
+                                           qp_fallback is not None)
+        self.qp_fallback = qp_fallback
+        self.fallback_solver = (None if qp_fallback is None
+                                else build_problem(*problem, qp_fallback)[0])
+        self.fallbacks = 0
+        """Periods the fallback solved since the controller was built."""
         n = self.horizon
         self._lbx = np.concatenate([np.full(5 * n, -np.inf),
                                     np.tile(-np.array(context.command_limit), n)])
@@ -365,6 +405,33 @@ class NMPCController(BaselineController):
                 return math.atan2(w[1], w[0]) - math.atan2(b[1], b[0])
         return 0.0
 
+    def solve(self, inputs: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+        """One period's NLP: its solution and the solver's statistics. With a
+        ``qp_fallback``, a period whose ``qrqp`` QP fails (raises: ``qp_strict``) is solved
+        again from the same warm start by the SQP on the fallback QP solver; its
+        statistics then add the failed attempt's times (``t_proc_*``, ``t_wall_*``) and
+        ``qp_fallback = 1`` (docs/comparison.md, "The QP's iteration cap")."""
+        if self.fallback_solver is None:
+            return self.solver(**inputs), {**self.solver.stats(), "qp_fallback": 0.0}
+        printed = io.StringIO()  # CasADi prints a failed QP's inputs (30 kB) to sys.stderr
+        try:
+            with contextlib.redirect_stderr(printed):
+                sol = self.solver(**inputs)
+            sys.stderr.write(printed.getvalue())  # nothing failed: whatever it said, passed on
+            return sol, {**self.solver.stats(), "qp_fallback": 0.0}
+        except RuntimeError as err:
+            if "conic process failed" not in str(err):
+                sys.stderr.write(printed.getvalue())
+                raise
+            failed = self.solver.stats()
+        sol = self.fallback_solver(**inputs)
+        self.fallbacks += 1
+        stats = dict(self.fallback_solver.stats())
+        for key, value in failed.items():
+            if key.startswith(("t_proc_", "t_wall_")):
+                stats[key] = stats.get(key, 0.0) + value
+        return sol, {**stats, "qp_fallback": 1.0}
+
     def model_theta(self, fields: Fields, fresh: np.ndarray) -> np.ndarray:
         """theta of the prediction model per env ``(n_envs, 6)``."""
         return np.broadcast_to(self.theta, (len(fresh), 6))
@@ -400,14 +467,15 @@ class NMPCController(BaselineController):
                                      self.weights])
             lbg, ubg = (self._lbg, self._ubg) if theta[i] is self.theta or np.array_equal(
                 theta[i], self.theta) else self.constraint_bounds(theta[i])
-            sol = self.solver(x0=mem["w"][i], p=params, lbx=self._lbx, ubx=self._ubx,
-                              lbg=lbg, ubg=ubg, lam_g0=mem["lam_g"][i],
-                              lam_x0=mem["lam_x"][i])
+            inputs = {"x0": mem["w"][i], "p": params, "lbx": self._lbx, "ubx": self._ubx,
+                      "lbg": lbg, "ubg": ubg, "lam_g0": mem["lam_g"][i],
+                      "lam_x0": mem["lam_x"][i]}
+            sol, stats = self.solve(inputs)
             mem["w"][i] = np.asarray(sol["x"]).ravel()
             mem["lam_g"][i] = np.asarray(sol["lam_g"]).ravel()
             mem["lam_x"][i] = np.asarray(sol["lam_x"]).ravel()
             out[i] = mem["w"][i][5 * n:5 * n + 2]
-        self.last_stats = self.solver.stats()
+        self.last_stats = stats
         mem["steps"] = mem["steps"] + 1.0
         return out
 

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import time
 import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -42,8 +43,13 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "max_iter_2": {"max_iter": 2},
     "rti": {"max_iter": 1},
     "up_to_30": {"max_iter": 30},
-    "qp_cap_50": {"qp_max_iter": 50},
-    "qp_cap_2000": {"qp_max_iter": 2000},
+    "qp_cap_50": {"qp_max_iter": 50, "qp_fallback": None},
+    "qp_cap_1000": {"qp_fallback": None},
+    "qp_cap_2000": {"qp_max_iter": 2000, "qp_fallback": None},
+    "fallback_cap_100": {"qp_max_iter": 100},
+    "fallback_osqp": {"qp_fallback": "osqp"},
+    "qpoases": {"qpsol": "qpoases"},
+    "osqp": {"qpsol": "osqp"},
 }
 """The variants, by name: the NMPC's gains (``default``: none, the current defaults;
 ``tol_1e-8``: the Gauss-Newton SQP's tolerance before it became 1e-5; ``qp_cap_50``:
@@ -82,20 +88,142 @@ def run_case(case: Case) -> dict[str, Any]:
 
     gains = VARIANTS[case.variant]
     recorders = {"iterations": _stat("iter_count"), "cpu": _solver_cpu,
+                 "fallback": _stat("qp_fallback"),
                  "success": lambda p: 1.0 if p.last_stats.get("success") else 0.0}
+    start = time.process_time()
     record = run_episode(lambda env: rowbot_baselines.make(case.controller, env, **gains),
                          TASK_IDS[case.task],
                          seed=case.seed, dynamics=case.dynamics, duration=case.duration,
                          recorders=recorders, name=case.controller)
     cap = int(gains.get("max_iter", 0)) or rowbot_baselines.nmpc.DEFAULT_MAX_ITER["gauss_newton"]
+    cpu = time.process_time() - start
     iterations = record.internals["iterations"]
     return {"iterations": float(iterations.mean()),
             "at_cap": float(np.mean(iterations >= cap)),
             "converged": float(record.internals["success"].mean()),
-            "solver_ms": 1e3 * float(record.internals["cpu"].mean()),
+            "fallback": float(record.internals["fallback"].mean()),
+            "solver_ms": 1e3 * float(record.internals["cpu"].mean()), "run_cpu": cpu,
             **{k: float(record.metrics[k]) for k in
                ("lateral_rms", "weeds_missed", "finished", "settled_rms", "rms_error")
                if k in record.metrics}}
+
+
+def qp_check(case: Case) -> dict[str, Any]:
+    """Issue 18's experiment: are the QPs ``qrqp`` gives up on infeasible, or does it
+    cycle? The run of ``case`` (its variant's gains) records each period's NLP call;
+    then, period by period, the Gauss-Newton SQP is replayed by hand (as many full steps as
+    ``sqpmethod`` took, each QP built from :func:`rowbot_baselines.nmpc.build_nlp`'s
+    functions at the iterate: the cost's Hessian, its gradient, the constraints
+    linearised) and each QP is (a) tested for feasibility by HiGHS on its phase-1 LP
+    (the least total violation of the linearised acceleration constraints under the hard
+    command box: 0 iff feasible), (b) solved by ``qrqp`` with the controller's options
+    (status, iterations, its point's constraint violation, objective) and (c) by qpOASES
+    (status, objective). The replay's last iterate against ``sqpmethod``'s (on periods
+    without a fallback) checks that these are the QPs the controller solved."""
+    import casadi as ca
+
+    import rowbot_baselines
+    from rowbot_agents.evaluation import run_episode
+    from rowbot_baselines.nmpc import QP_OPTIONS, QRQP_MAX_ITER, build_nlp
+
+    gains = VARIANTS[case.variant]
+    calls: list[tuple[dict[str, np.ndarray], dict[str, Any], np.ndarray]] = []
+    built: list[Any] = []
+
+    def factory(env: Any) -> Any:
+        policy = rowbot_baselines.make(case.controller, env, **gains)
+        solve = policy.solve
+
+        def spy(inputs: dict[str, Any]) -> Any:
+            given = {k: np.array(v, dtype=float).ravel() for k, v in inputs.items()}
+            sol, stats = solve(inputs)
+            calls.append((given, stats, np.array(sol["x"]).ravel()))
+            return sol, stats
+
+        policy.solve = spy
+        built.append(policy)
+        return policy
+
+    run_episode(factory, TASK_IDS[case.task], seed=case.seed, dynamics=case.dynamics,
+                duration=case.duration, name=case.controller)
+    policy = built[-1]
+    n = policy.horizon
+    from rowbot_env.simulation.dynamics import substeps_for
+
+    nlp = build_nlp(policy.context.dt, n, int(substeps_for(policy.theta[None],
+                                                           policy.context.dt)[0]))
+    w, p = nlp["x"], nlp["p"]
+    jac, hess = ca.jacobian(nlp["g"], w), ca.hessian(nlp["f"], w)[0]
+    parts = ca.Function("qp_parts", [w, p], [nlp["g"], jac, ca.gradient(nlp["f"], w), hess])
+    n_w, n_g, n_acc = w.shape[0], nlp["g"].shape[0], 2 * n
+    pattern = {"h": hess.sparsity(), "a": jac.sparsity()}
+    cap = int(gains.get("qp_max_iter", QRQP_MAX_ITER))
+    qrqp = ca.conic("qrqp", "qrqp", pattern, {**QP_OPTIONS["qrqp"], "max_iter": cap})
+    qpoases = ca.conic("qpoases", "qpoases", pattern, QP_OPTIONS["qpoases"])
+    slack = np.zeros((n_g, 2 * n_acc))  # phase 1: g + J dw + v+ - v- within the bounds
+    slack[n_g - n_acc + np.arange(n_acc), np.arange(n_acc)] = 1.0
+    slack[n_g - n_acc + np.arange(n_acc), n_acc + np.arange(n_acc)] = -1.0
+    lp = ca.conic("phase1", "highs", {"a": ca.horzcat(ca.DM(jac.sparsity(), 1.0),
+                                                      ca.DM(slack)).sparsity()},
+                  {"error_on_fail": False, "highs": {"output_flag": False}})
+    cost = np.concatenate([np.zeros(n_w), np.ones(2 * n_acc)])
+    qps, replay_error = [], 0.0
+    for given, stats, solution in calls:
+        wk, lam_x, lam_g = given["x0"].copy(), given["lam_x0"].copy(), given["lam_g0"].copy()
+        for _ in range(int(stats["iter_count"])):
+            g0, J, grad, H = (np.asarray(v) for v in parts(wk, given["p"]))
+            qp = {"h": H, "g": grad.ravel(), "a": J, "lba": given["lbg"] - g0.ravel(),
+                  "uba": given["ubg"] - g0.ravel(), "lbx": given["lbx"] - wk,
+                  "ubx": given["ubx"] - wk}
+            phase1 = lp(g=cost, a=np.hstack([J, slack]), lba=qp["lba"], uba=qp["uba"],
+                        lbx=np.concatenate([qp["lbx"], np.zeros(2 * n_acc)]),
+                        ubx=np.concatenate([qp["ubx"], np.full(2 * n_acc, np.inf)]))
+            out = qrqp(**qp, lam_x0=lam_x, lam_a0=lam_g)
+            dw = np.asarray(out["x"]).ravel()
+            ref = np.asarray(qpoases(**qp)["x"]).ravel()
+
+            def objective(x: np.ndarray, qp: dict[str, Any] = qp) -> float:
+                return float(0.5 * x @ qp["h"] @ x + qp["g"] @ x)
+
+            row = J @ dw
+            qps.append({
+                "phase1": float(phase1["cost"]),
+                "phase1_solved": lp.stats()["return_status"] == "Optimal",
+                "qrqp_success": bool(qrqp.stats()["success"]),
+                "qrqp_at_cap": int(qrqp.stats()["iter_count"]) >= cap,
+                "qrqp_violation": float(max(np.max(qp["lba"] - row), np.max(row - qp["uba"]),
+                                            np.max(qp["lbx"] - dw), np.max(dw - qp["ubx"]),
+                                            0.0)),
+                "qpoases_success": bool(qpoases.stats()["success"]),
+                "objective_gap": objective(dw) - objective(ref)})
+            wk = wk + dw
+            lam_x, lam_g = (np.asarray(out[k]).ravel() for k in ("lam_x", "lam_a"))
+        if not stats.get("qp_fallback"):
+            replay_error = max(replay_error, float(np.max(np.abs(wk - solution))))
+    return {"qps": qps, "periods": len(calls), "replay_error": replay_error,
+            "fallbacks": int(sum(bool(c[1].get("qp_fallback")) for c in calls))}
+
+
+def qp_check_summary(cases: Sequence[Case], results: Sequence[Mapping[str, Any]]) -> str:
+    """The Markdown table of :func:`qp_check`, one row per run."""
+    lines = ["| variant | task | dynamics | seed | periods | QPs | feasible | qrqp failed | "
+             "of them feasible | qrqp at cap | qrqp 'success' violating > 1e-6 | "
+             "qpOASES solved | qrqp - qpOASES objective (median, max) | replay error |",
+             "|" + "---|" * 14]
+    for case, r in zip(cases, results):
+        qps = r["qps"]
+        feasible = [q["phase1_solved"] and q["phase1"] < 1e-9 for q in qps]
+        failed = [not q["qrqp_success"] for q in qps]
+        gaps = np.array([q["objective_gap"] for q in qps]) if qps else np.zeros(1)
+        lines.append(
+            f"| {case.variant} | {case.task} | {case.dynamics} | {case.seed} | "
+            f"{r['periods']} | {len(qps)} | {sum(feasible)} | {sum(failed)} | "
+            f"{sum(f and ok for f, ok in zip(failed, feasible))} | "
+            f"{sum(q['qrqp_at_cap'] for q in qps)} | "
+            f"{sum(q['qrqp_success'] and q['qrqp_violation'] > 1e-6 for q in qps)} | "
+            f"{sum(q['qpoases_success'] for q in qps)} | "
+            f"{np.median(gaps):.2e}, {np.max(gaps):.2e} | {r['replay_error']:.1e} |")
+    return "\n".join(lines)
 
 
 def summary(cases: Sequence[Case], results: Sequence[Mapping[str, Any]]) -> str:
@@ -104,8 +232,9 @@ def summary(cases: Sequence[Case], results: Sequence[Mapping[str, Any]]) -> str:
     for case, result in zip(cases, results):
         groups.setdefault((case.variant, case.task, case.dynamics), []).append(result)
     lines = ["| variant | task | dynamics | seeds | iterations | at cap [%] | converged [%] | "
-             "solver CPU [ms] | lateral RMS [cm] | missed | finished | settled [μm] | "
-             "RMS [cm] |", "|" + "---|" * 13]
+             "fallback [%] | "
+             "solver CPU [ms] | run CPU [s] (max) | lateral RMS [cm] | missed | finished | "
+             "settled [μm] | RMS [cm] |", "|" + "---|" * 15]
     for (variant, task, dynamics), rows in groups.items():
         def mean(key: str) -> float:
             return float(np.mean([r[key] for r in rows]))
@@ -113,7 +242,9 @@ def summary(cases: Sequence[Case], results: Sequence[Mapping[str, Any]]) -> str:
         lines.append(
             f"| {variant} | {task} | {dynamics} | {len(rows)} | {mean('iterations'):.2f} | "
             f"{100 * mean('at_cap'):.1f} | {100 * mean('converged'):.1f} | "
-            f"{mean('solver_ms'):.3f} | "
+            f"{100 * mean('fallback'):.1f} | "
+            f"{mean('solver_ms'):.3f} | {mean('run_cpu'):.2f} "
+            f"({max(r['run_cpu'] for r in rows):.2f}) | "
             + (f"{100 * mean('lateral_rms'):.3f} | {mean('weeds_missed'):.1f} | "
                f"{round(sum(r['finished'] for r in rows))}/{len(rows)} | " if crop
                else "– | – | – | ")
@@ -137,6 +268,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--duration", type=float, default=None, metavar="SECONDS",
                         help="cut each run to this many seconds (default: the whole "
                              "episode; a row crop cut short is not finished)")
+    parser.add_argument("--qp-check", action="store_true",
+                        help="issue 18's experiment instead (qp_check: each QP of the runs "
+                             "tested for feasibility and solved by qrqp and qpOASES); "
+                             "--duration defaults to 3 s with it")
     parser.add_argument("--workers", type=int, default=len(os.sched_getaffinity(0))
                         if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1),
                         metavar="N", help="local processes (default: the usable CPUs)")
@@ -152,6 +287,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(f"--workers must be an integer >= 1, got {args.workers}")
     cases = [Case(v, t, d, s, args.duration, args.controller) for v in args.variants for t, d in CASES if t in args.tasks
              for s in args.seeds]
+    if args.qp_check:
+        cases = [Case(c.variant, c.task, c.dynamics, c.seed,
+                      3.0 if c.duration is None else c.duration, c.controller) for c in cases]
+        print(qp_check_summary(cases, map_runs(qp_check, cases, workers=args.workers)))
+        return 0
     results = map_runs(run_case, cases, workers=args.workers)
     print(summary(cases, results))
     return 0
