@@ -38,8 +38,11 @@ its multipliers shifted by one period (:func:`shift_stages`), solved by one of:
 * ``solver="gauss_newton"`` (the default): CasADi's SQP method (``sqpmethod``) with the
   Gauss-Newton Hessian, the Hessian of the (quadratic) cost alone, which is constant
   and positive semi-definite, so no convexification and no second derivatives of the
-  dynamics; its QPs solved by ``qrqp`` (``qpsol``: also ``"qpoases"``, ``"osqp"``), at
-  most ``max_iter = 3`` iterations per period to a tolerance of 1e-5
+  dynamics; its QPs solved by ``qrqp`` (``qpsol``: also ``"qpoases"``, ``"osqp"``), a
+  period whose ``qrqp`` QP fails solved again by the SQP on qpOASES (``qp_fallback``:
+  the QPs ``qrqp`` gives up on are feasible, it cycles on them, docs/comparison.md, "The
+  QP's iteration cap"), at most ``max_iter = 3`` iterations per period to a tolerance
+  of 1e-5
   (:data:`DEFAULT_TOLERANCE`; ``max_iter = 1``: real-time iterations),
   each a full step (no line search: ``sqpmethod``'s default of 3 backtracking trials
   left the iterate stuck, a command held while the robot ran away, on a held-out
@@ -119,11 +122,14 @@ def task_of(env: Any) -> Any:
 
 QRQP_MAX_ITER = 1000
 """Active-set iterations of one ``qrqp`` QP at most: CasADi's default, kept. In the start
-transient of some figure-eight runs (the adaptive NMPC, fast seeds 3, 8, 9) one QP takes
-about 0.13 s, and a run 16-25 s of CPU against 1-2 s for the others. A cap of 50 cut
-those runs to 2 s but cost the adaptive NMPC one runaway on the 60 held-out plants
-(issue 18's bar is none) and its slow seeds' settled error (docs/comparison.md, "The
-QP's iteration cap")."""
+transient of some figure-eight runs (the adaptive NMPC, fast seeds 3, 4, 5, 8, 9) its
+QPs ran to this cap, about 0.11 s each, and a run took 10-24 s of CPU against 1-2 s
+for the others. Those QPs are feasible and qpOASES solves them in milliseconds
+(``python -m rowbot_scripts.nmpc_iterations --qp-check``): ``qrqp`` cycles. So a QP at
+the cap fails the period over to the fallback (:data:`QP_FALLBACK`) rather than the
+cap being lowered: a cap of 50 alone, the unsolved QP's point taken, cost the adaptive
+NMPC one runaway on the 60 held-out plants (docs/comparison.md, "The QP's iteration
+cap")."""
 
 QP_FALLBACK = "qpoases"
 """The QP solver of the second attempt at a period whose ``qrqp`` QP failed (``qp_fallback
@@ -265,6 +271,10 @@ class NMPCController(BaselineController):
         qpsol: the SQP methods' QP solver, one of :data:`QP_OPTIONS`.
         qp_max_iter: ``qrqp``'s active-set iterations per QP, >= 1 (default
             :data:`QRQP_MAX_ITER`; CasADi's own default is 1000).
+        qp_fallback: the QP solver (one of :data:`QP_OPTIONS` but ``qpsol``) of a second
+            attempt at a period whose QP failed (:meth:`solve`), None for none, or
+            ``"auto"`` (default): :data:`QP_FALLBACK` for the SQP methods on ``qrqp``,
+            none otherwise; IPOPT takes none.
         accel_constraint: where ``accel_limit`` applies, one of :data:`ACCEL_CONSTRAINTS`
             (module docstring).
     """
@@ -333,8 +343,7 @@ class NMPCController(BaselineController):
         self.solver, sizes = build_problem(*problem, qpsol, int(qp_max_iter),
                                            qp_fallback is not None)
         self.qp_fallback = qp_fallback
-        self.fallback_solver = (None if qp_fallback is None
-                                else build_problem(*problem, qp_fallback)[0])
+        self._problem = problem
         self.fallbacks = 0
         """Periods the fallback solved since the controller was built."""
         n = self.horizon
@@ -405,13 +414,22 @@ class NMPCController(BaselineController):
                 return math.atan2(w[1], w[0]) - math.atan2(b[1], b[0])
         return 0.0
 
+    @property
+    def fallback_solver(self) -> Any:
+        """The SQP on the ``qp_fallback`` QP solver (None without one), built when first
+        asked for (qpOASES prints its banner then: a run ``qrqp`` never fails on shows
+        none)."""
+        if self.qp_fallback is None:
+            return None
+        return build_problem(*self._problem, self.qp_fallback)[0]
+
     def solve(self, inputs: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
         """One period's NLP: its solution and the solver's statistics. With a
         ``qp_fallback``, a period whose ``qrqp`` QP fails (raises: ``qp_strict``) is solved
         again from the same warm start by the SQP on the fallback QP solver; its
         statistics then add the failed attempt's times (``t_proc_*``, ``t_wall_*``) and
         ``qp_fallback = 1`` (docs/comparison.md, "The QP's iteration cap")."""
-        if self.fallback_solver is None:
+        if self.qp_fallback is None:
             return self.solver(**inputs), {**self.solver.stats(), "qp_fallback": 0.0}
         printed = io.StringIO()  # CasADi prints a failed QP's inputs (30 kB) to sys.stderr
         try:
@@ -423,10 +441,14 @@ class NMPCController(BaselineController):
             if "conic process failed" not in str(err):
                 sys.stderr.write(printed.getvalue())
                 raise
-            failed = self.solver.stats()
-        sol = self.fallback_solver(**inputs)
+            try:
+                failed = self.solver.stats()
+            except RuntimeError:  # a call that failed in its first QP has none
+                failed = {}
+        fallback = self.fallback_solver
+        sol = fallback(**inputs)
         self.fallbacks += 1
-        stats = dict(self.fallback_solver.stats())
+        stats = dict(fallback.stats())
         for key, value in failed.items():
             if key.startswith(("t_proc_", "t_wall_")):
                 stats[key] = stats.get(key, 0.0) + value
