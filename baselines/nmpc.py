@@ -38,11 +38,11 @@ its multipliers shifted by one period (:func:`shift_stages`), solved by one of:
 * ``solver="gauss_newton"`` (the default): CasADi's SQP method (``sqpmethod``) with the
   Gauss-Newton Hessian, the Hessian of the (quadratic) cost alone, which is constant
   and positive semi-definite, so no convexification and no second derivatives of the
-  dynamics; its QPs solved by ``qrqp`` (``qpsol``: also ``"qpoases"``, ``"osqp"``), a
-  period whose ``qrqp`` QP fails solved again by the SQP on qpOASES (``qp_fallback``:
-  the QPs ``qrqp`` gives up on are feasible, it cycles on them, docs/comparison.md, "The
-  QP's iteration cap"), at most ``max_iter = 3`` iterations per period to a tolerance
-  of 1e-5
+  dynamics; its QPs solved by ``qrqp`` (``qpsol``: also ``"qpoases"``, ``"osqp"``; the
+  QPs ``qrqp`` gives up on are feasible, it cycles on them, and ``qp_fallback``
+  solves such a period again on another QP solver: off by default, docs/comparison.md,
+  "The QP's iteration cap"), at most ``max_iter = 3`` iterations per period to a
+  tolerance of 1e-5
   (:data:`DEFAULT_TOLERANCE`; ``max_iter = 1``: real-time iterations),
   each a full step (no line search: ``sqpmethod``'s default of 3 backtracking trials
   left the iterate stuck, a command held while the robot ran away, on a held-out
@@ -123,18 +123,17 @@ def task_of(env: Any) -> Any:
 QRQP_MAX_ITER = 1000
 """Active-set iterations of one ``qrqp`` QP at most: CasADi's default, kept. In the start
 transient of some figure-eight runs (the adaptive NMPC, fast seeds 3, 4, 5, 8, 9) its
-QPs ran to this cap, about 0.11 s each, and a run took 10-24 s of CPU against 1-2 s
+QPs run to this cap, about 0.11 s each, and a run takes 10-24 s of CPU against 1-2 s
 for the others. Those QPs are feasible and qpOASES solves them in milliseconds
-(``python -m rowbot_scripts.nmpc_iterations --qp-check``): ``qrqp`` cycles. So a QP at
-the cap fails the period over to the fallback (:data:`QP_FALLBACK`) rather than the
-cap being lowered: a cap of 50 alone, the unsolved QP's point taken, cost the adaptive
-NMPC one runaway on the 60 held-out plants (docs/comparison.md, "The QP's iteration
-cap")."""
+(``python -m rowbot_scripts.nmpc_iterations --qp-check``): ``qrqp`` cycles. Neither a
+lower cap (50: the unsolved QP's point taken sooner) nor solving them
+(``qp_fallback``) kept the adaptive NMPC's 0 runaways on the 60 held-out plants, so the
+cap and the cost stay (docs/comparison.md, "The QP's iteration cap")."""
 
 QP_FALLBACK = "qpoases"
-"""The QP solver of the second attempt at a period whose ``qrqp`` QP failed (``qp_fallback
-= "auto"`` with the SQP methods on ``qrqp``): the QPs ``qrqp`` gives up on are feasible and
-qpOASES solves them (docs/comparison.md, "The QP's iteration cap")."""
+"""The QP solver for a second attempt at a period whose ``qrqp`` QP failed
+(``qp_fallback=QP_FALLBACK``; off by default): the QPs ``qrqp`` gives up on are feasible
+and qpOASES solves them (docs/comparison.md, "The QP's iteration cap")."""
 
 QP_OPTIONS: dict[str, dict[str, Any]] = {
     "qrqp": {"print_iter": False, "print_header": False, "print_info": False,
@@ -271,10 +270,13 @@ class NMPCController(BaselineController):
         qpsol: the SQP methods' QP solver, one of :data:`QP_OPTIONS`.
         qp_max_iter: ``qrqp``'s active-set iterations per QP, >= 1 (default
             :data:`QRQP_MAX_ITER`; CasADi's own default is 1000).
-        qp_fallback: the QP solver (one of :data:`QP_OPTIONS` but ``qpsol``) of a second
-            attempt at a period whose QP failed (:meth:`solve`), None for none, or
-            ``"auto"`` (default): :data:`QP_FALLBACK` for the SQP methods on ``qrqp``,
-            none otherwise; IPOPT takes none.
+        qp_fallback: None (default: the SQP goes on from a failed QP's point) or the QP
+            solver (one of :data:`QP_OPTIONS` but ``qpsol``, e.g. :data:`QP_FALLBACK`) of
+            a second attempt at a period whose QP failed (:meth:`solve`); the SQP
+            methods only. Off by default: it makes the adaptive NMPC's fast runs 5 times
+            cheaper at the same tracking, but on the slow preset it lost the start
+            transient of 2 of seeds 0-19 and ran away on 1 of the 30 slow held-out
+            plants (docs/comparison.md, "The QP's iteration cap").
         accel_constraint: where ``accel_limit`` applies, one of :data:`ACCEL_CONSTRAINTS`
             (module docstring).
     """
@@ -299,7 +301,7 @@ class NMPCController(BaselineController):
         qpsol: str = "qrqp",
         accel_constraint: str = "period",
         qp_max_iter: int = QRQP_MAX_ITER,
-        qp_fallback: str | None = "auto",
+        qp_fallback: str | None = None,
     ) -> None:
         super().__init__(context)
         self.preview_dt = None if preview_dt is None else positive_gain("preview_dt", preview_dt)
@@ -315,11 +317,9 @@ class NMPCController(BaselineController):
                              f"got {accel_constraint!r}")
         if qpsol not in QP_OPTIONS:
             raise ValueError(f"qpsol must be one of {list(QP_OPTIONS)}, got {qpsol!r}")
-        if qp_fallback == "auto":
-            qp_fallback = (QP_FALLBACK if solver != "ipopt" and qpsol == "qrqp" else None)
-        elif qp_fallback is not None and (qp_fallback not in QP_OPTIONS
-                                          or qp_fallback == qpsol or solver == "ipopt"):
-            raise ValueError(f"qp_fallback must be 'auto', None or one of "
+        if qp_fallback is not None and (qp_fallback not in QP_OPTIONS
+                                        or qp_fallback == qpsol or solver == "ipopt"):
+            raise ValueError(f"qp_fallback must be None or one of "
                              f"{[k for k in QP_OPTIONS if k != qpsol]} with an SQP solver, got "
                              f"{qp_fallback!r} (solver={solver!r}, qpsol={qpsol!r})")
         if max_iter is None:
@@ -417,8 +417,7 @@ class NMPCController(BaselineController):
     @property
     def fallback_solver(self) -> Any:
         """The SQP on the ``qp_fallback`` QP solver (None without one), built when first
-        asked for (qpOASES prints its banner then: a run ``qrqp`` never fails on shows
-        none)."""
+        asked for (qpOASES prints its banner then)."""
         if self.qp_fallback is None:
             return None
         return build_problem(*self._problem, self.qp_fallback)[0]

@@ -43,10 +43,10 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "max_iter_2": {"max_iter": 2},
     "rti": {"max_iter": 1},
     "up_to_30": {"max_iter": 30},
-    "qp_cap_50": {"qp_max_iter": 50, "qp_fallback": None},
-    "qp_cap_1000": {"qp_fallback": None},
-    "qp_cap_2000": {"qp_max_iter": 2000, "qp_fallback": None},
-    "fallback_cap_100": {"qp_max_iter": 100},
+    "qp_cap_50": {"qp_max_iter": 50},
+    "qp_cap_2000": {"qp_max_iter": 2000},
+    "fallback": {"qp_fallback": "qpoases"},
+    "fallback_cap_100": {"qp_fallback": "qpoases", "qp_max_iter": 100},
     "fallback_osqp": {"qp_fallback": "osqp"},
     "qpoases": {"qpsol": "qpoases"},
     "osqp": {"qpsol": "osqp"},
@@ -55,7 +55,9 @@ VARIANTS: dict[str, dict[str, Any]] = {
 ``tol_1e-8``: the Gauss-Newton SQP's tolerance before it became 1e-5; ``qp_cap_50``:
 at most 50 active-set iterations per ``qrqp`` QP instead of
 :data:`rowbot_baselines.nmpc.QRQP_MAX_ITER`; ``qp_cap_2000``: twice the default, which
-doubles the time of a QP that runs to its cap)."""
+doubles the time of a QP that runs to its cap; ``fallback``: a period whose ``qrqp`` QP
+fails solved again on qpOASES, ``fallback_cap_100`` the same with ``qrqp`` capped at 100,
+``fallback_osqp`` on OSQP; ``qpoases``, ``osqp``: every QP on that solver)."""
 CASES = (("row_crop", "slow"), ("figure_eight", "slow"), ("figure_eight", "fast"))
 """(task, dynamics) of the runs; the row crop runs on ``RowBot/RowCrop-v1``, as in the
 default study (:data:`rowbot_scripts.compare.STUDY_ROW_CROP`)."""

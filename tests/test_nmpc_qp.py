@@ -1,7 +1,7 @@
 """Issue 18: the QPs of the adaptive NMPC's start transient that ``qrqp`` gives up on
 (docs/comparison.md, "The QP's iteration cap"). They are feasible and qpOASES solves
-them, so ``qrqp`` cycles; the NMPC solves such a period again on qpOASES
-(``qp_fallback``), and is unchanged where ``qrqp`` succeeds."""
+them, so ``qrqp`` cycles; ``qp_fallback`` (off by default) solves such a period again on
+qpOASES, and changes nothing where ``qrqp`` succeeds."""
 
 from __future__ import annotations
 
@@ -17,13 +17,13 @@ from rowbot_agents.evaluation import run_episode  # noqa: E402
 
 def test_the_qps_qrqp_gives_up_on_are_feasible_and_qpoases_solves_them():
     """The experiment of ``nmpc_iterations --qp-check`` on fast seed 8's first 10
-    periods, recorded without the fallback (the old default): the replayed SQP is the
+    periods (the default: no fallback): the replayed SQP is the
     controller's (its last iterate equal to sqpmethod's), HiGHS's phase-1 LP finds every
     QP feasible, ``qrqp`` fails on many of them (measured 21 of 30, 20 at its cap) and
     qpOASES solves all of them, to a lower objective (measured up to 0.395 lower)."""
     from rowbot_scripts.nmpc_iterations import Case, qp_check
 
-    result = qp_check(Case("qp_cap_1000", "figure_eight", "fast", 8, 0.5, "adaptive_nmpc"))
+    result = qp_check(Case("default", "figure_eight", "fast", 8, 0.5, "adaptive_nmpc"))
     qps = result["qps"]
     assert result["periods"] == 10 and result["fallbacks"] == 0
     assert result["replay_error"] < 1e-9  # measured 0
@@ -36,12 +36,12 @@ def test_the_qps_qrqp_gives_up_on_are_feasible_and_qpoases_solves_them():
 
 
 def test_the_adaptive_nmpc_solves_the_failed_periods_again_on_qpoases():
-    """The default (``qp_fallback="auto"``: qpOASES behind ``qrqp``) against the old one
-    on fast seed 8's first 0.5 s: the periods whose QP ``qrqp`` failed are solved again
+    """qpOASES behind ``qrqp`` (``qp_fallback="qpoases"``) against the default (none) on
+    fast seed 8's first 0.5 s: the periods whose QP ``qrqp`` failed are solved again
     (measured 4 of 10), their statistics say so, and the solutions are the old ones until
     the first of them."""
     records, policies = {}, {}
-    for label, gains in (("fallback", {}), ("none", {"qp_fallback": None})):
+    for label, gains in (("fallback", {"qp_fallback": "qpoases"}), ("none", {})):
         def factory(env, gains=gains, label=label):
             policies[label] = rowbot_baselines.make("adaptive_nmpc", env, **gains)
             return policies[label]
@@ -64,7 +64,7 @@ def test_the_adaptive_nmpc_solves_the_failed_periods_again_on_qpoases():
 
 def test_the_known_model_nmpc_is_unchanged_where_qrqp_solves():
     runs = {}
-    for label, gains in (("fallback", {}), ("none", {"qp_fallback": None})):
+    for label, gains in (("fallback", {"qp_fallback": "qpoases"}), ("none", {})):
         pol = {}
 
         def factory(env, gains=gains, pol=pol):
@@ -79,8 +79,7 @@ def test_the_fallback_is_checked():
     env = gym.make("RowBot/FigureEight-v0")
     for gains in ({"qp_fallback": "hpipm"}, {"qp_fallback": "qrqp"},
                   {"qp_fallback": "osqp", "solver": "ipopt"}):
-        with pytest.raises(ValueError, match="qp_fallback must be 'auto', None or one of"):
+        with pytest.raises(ValueError, match="qp_fallback must be None or one of"):
             rowbot_baselines.make("nmpc", env, **gains)
-    assert rowbot_baselines.make("nmpc", env, solver="ipopt").fallback_solver is None
-    assert rowbot_baselines.make("nmpc", env, qpsol="osqp").qp_fallback is None
+    assert rowbot_baselines.make("nmpc", env).fallback_solver is None
     assert rowbot_baselines.make("nmpc", env, qp_fallback="osqp").qp_fallback == "osqp"
