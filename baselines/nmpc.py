@@ -463,6 +463,7 @@ class NMPCController(BaselineController):
         mem = self.memory
         t = mem["steps"] * dt
         out = np.empty((len(fresh), 2))
+        stats = self.last_stats
         for i in range(len(fresh)):
             times = t[i] + dt * np.arange(n + 1)
             px, py = (np.asarray(v, dtype=np.float64) for v in self.trajectory.evaluate(times)[:2])

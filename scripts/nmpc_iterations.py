@@ -15,6 +15,12 @@ Usage::
 
     python -m rowbot_scripts.nmpc_iterations                      # seeds 0-9, every variant
     python -m rowbot_scripts.nmpc_iterations --seeds 0 --variants default rti --duration 20
+    python -m rowbot_scripts.nmpc_iterations --qp-check --controller adaptive_nmpc \
+        --tasks figure_eight --seeds 8 --duration 0.5 --variants default
+
+``--qp-check`` runs issue 18's experiment instead (:func:`qp_check`: is each QP
+feasible, what ``qrqp`` and qpOASES make of it; docs/comparison.md, "The QP's iteration
+cap").
 """
 
 from __future__ import annotations
