@@ -93,13 +93,15 @@ def evaluation(name: str, quick: bool = False, directory: Path = DIRECTORY) -> d
                 "held_out_setting": {"cases": [c.seed for c in cases], "duration_s": duration,
                                      "set": "rowbot_agents.field_sets.field_set('held_out')"}}
     plants = plant_set("held_out")[: QUICK["plants"]] if quick else "held_out"
-    nominal = aggregate(evaluate({name: factory}, dynamics=("slow", "fast"), seeds=seeds,
-                                 duration=duration))
+    # on the agent's own id (-v0 or -v1: the observation it was trained on)
+    nominal = aggregate(evaluate({name: factory}, tasks=(task,), dynamics=("slow", "fast"),
+                                 seeds=seeds, duration=duration))
     keep = ("dynamics", "n", "settled_rms_median", "within_tol", "smoothness_median",
             "rms_error_median", "failed")
     return {
         "nominal": [{k: r[k] for k in keep} for r in nominal],
-        "held_out": plant_summary(evaluate_plants({name: factory}, plants, duration=duration)),
+        "held_out": plant_summary(evaluate_plants({name: factory}, plants, task,
+                                                  duration=duration)),
         "setting": {"nominal_seeds": list(seeds), "duration_s": duration,
                     "held_out_plants": QUICK["plants"] if quick else len(plant_set("held_out"))},
     }
