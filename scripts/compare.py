@@ -109,6 +109,7 @@ class Controller:
     recorders: Mapping[str, Callable[[Any], Any]] = field(default_factory=dict)
     description: str = ""
     tasks: tuple[str, ...] | None = None  # the tasks it runs on (None: every task)
+    replaced_by: str | None = None  # its -v1 twin, run in its place by default
 
     def spec(self) -> PolicySpec:
         return PolicySpec(self.name, self.factory, self.recorders)
@@ -179,12 +180,26 @@ def learned_agents() -> tuple[dict[str, Controller], str]:
         entries = dict(found)
     else:
         entries = {n: (lambda env, n=n: pretrained.load(n, env=env)) for n in found}
+    tasks = {name: _agent_tasks(pretrained, name) for name in entries}
     agents = {name: Controller(name, name, policy, description="learned agent",
-                               tasks=_agent_tasks(pretrained, name))
+                               tasks=tasks[name], replaced_by=_twin(name, tasks))
               for name, policy in entries.items()}
     if not agents:
         return {}, "Learned agents: none shipped (rowbot_agents.pretrained.available() is empty)."
     return agents, f"Learned agents: {', '.join(agents)} (from rowbot_agents.pretrained.available())."
+
+
+def _twin(name: str, tasks: Mapping[str, tuple[str, ...] | None]) -> str | None:
+    """The -v1 twin of the shipped agent ``name``: ``<name>_v1`` if that is shipped and
+    (when both cards say) trained on the -v1 id of ``name``'s task. The default study runs
+    the twin in its place (docs/learned_agents.md, "The -v0 ids and their agents")."""
+    twin = f"{name}_v1"
+    if twin not in tasks:
+        return None
+    mine, its = tasks[name], tasks[twin]
+    if mine is not None and its is not None and its != tuple(f"{t}_v1" for t in mine):
+        return None
+    return twin
 
 
 def _agent_tasks(pretrained: Any, name: str) -> tuple[str, ...] | None:
@@ -456,9 +471,12 @@ def parse_settings(argv: Sequence[str] | None, controllers: Mapping[str, Control
         tasks=task_names,
         # --quick is a smoke run of the baselines: the learned agents (torch, more runs)
         # only when named with --controllers
+        # and on the nominal robot an agent with a -v1 twin (Controller.replaced_by) only
+        # when named (a plant set, the agents' test set, runs every shipped agent)
         controllers=_pick(parser, "controllers", args.controllers, list(controllers),
                           [n for n in controllers if not (args.quick and n not in BASELINES
-                                                          and not n.startswith("user:"))]),
+                                                          and not n.startswith("user:"))
+                           and not (args.plants == "nominal" and controllers[n].replaced_by)]),
         dynamics=list(dict.fromkeys(dynamics)),
         seeds=list(dict.fromkeys(seeds)),
         duration=duration,
@@ -527,9 +545,9 @@ def study_runs(settings: StudySettings, plants: str,
         for task in settings.tasks:
             if is_row_crop(task):
                 continue
-            for name in task_policies(task):
-                runs += [Run(task, name, case.seed, None, settings.duration, case.env_kwargs(), k)
-                         for k, case in enumerate(chosen)]
+            for name, on in study_task_ids(task, task_policies).items():
+                runs += [Run(on, name, case.seed, None, settings.duration, case.env_kwargs(), k,
+                             table=task) for k, case in enumerate(chosen)]
     return runs
 
 
@@ -538,18 +556,29 @@ STUDY_ROW_CROP = ("row_crop", "row_crop_v1")
 ``RowBot/RowCrop-v1`` (the body-frame observation) but the agents that see only -v0's,
 which run on ``RowBot/RowCrop-v0`` from the same seeds: the same field, plant and start,
 since the two ids differ only in the observation (column "ran on")."""
+STUDY_FIGURE_EIGHT = ("figure_eight", "figure_eight_v1")
+"""The study's figure eight: its table ``figure_eight`` holds every controller on
+``RowBot/FigureEight-v0``, as the paper's tables were made, but the agents that see only
+-v1's observation (the -v1 twins, issue 17), which run on ``RowBot/FigureEight-v1`` from
+the same seeds and plants: the same plant and start (column "ran on")."""
 
 
 def study_task_ids(task: str, task_policies: Callable[[str], Mapping[str, Any]]
                    ) -> dict[str, str]:
     """Policy name -> the task it runs on for the study's task ``task``: ``task`` itself,
     but for the study's row crop (:data:`STUDY_ROW_CROP`) ``row_crop_v1`` for every
-    policy that can see its observation and ``row_crop`` for an agent of -v0 only."""
-    if task != STUDY_ROW_CROP[0]:
-        return {name: task for name in task_policies(task)}
-    on_v1 = task_policies(STUDY_ROW_CROP[1])
-    names = dict.fromkeys([*task_policies(task), *on_v1])
-    return {name: STUDY_ROW_CROP[1] if name in on_v1 else task for name in names}
+    policy that can see its observation and ``row_crop`` for an agent of -v0 only, and for
+    the study's figure eight (:data:`STUDY_FIGURE_EIGHT`) ``figure_eight_v1`` for an agent
+    of -v1 only."""
+    if task == STUDY_ROW_CROP[0]:
+        on_v1 = task_policies(STUDY_ROW_CROP[1])
+        names = dict.fromkeys([*task_policies(task), *on_v1])
+        return {name: STUDY_ROW_CROP[1] if name in on_v1 else task for name in names}
+    if task == STUDY_FIGURE_EIGHT[0]:
+        on_v0 = task_policies(task)
+        names = dict.fromkeys([*on_v0, *task_policies(STUDY_FIGURE_EIGHT[1])])
+        return {name: task if name in on_v0 else STUDY_FIGURE_EIGHT[1] for name in names}
+    return {name: task for name in task_policies(task)}
 
 
 def as_study_task(run: Run, record: EpisodeRecord) -> EpisodeRecord:
@@ -967,6 +996,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                 f"has the size of {', '.join(controllers[n].tasks or ()) or 'no task'})")
     if agents and not set(agents) & set(settings.controllers):
         agents_note += " Not in this run (--quick runs the baselines; name agents with --controllers)."
+    elif not args.controllers and args.plants == "nominal":  # the -v0 agents left out
+        replaced = [n for n in agents if agents[n].replaced_by]
+        agents_note += (" Left out for their -v1 twins (name them with --controllers): "
+                        + ", ".join(f"{n} ({agents[n].replaced_by})" for n in replaced)
+                        + ".") if replaced else ""
     labels = {name: c.label for name, c in controllers.items()}
     final = Path(settings.out)
     stale = stale_partials(final, MARKER)
@@ -1065,8 +1099,9 @@ def _run_and_write(settings: StudySettings, args: argparse.Namespace,
             ids = list(dict.fromkeys(r.env_id for r in recs))
             sections += ["", f"## {task}", "", f"Seeds {list(plan.seeds)}; dynamics "
                          f"{list(plan.dynamics)}; run length {run_length(recs, plan)}"
-                         + (f"; on {' and '.join(ids)} (column 'ran on': the agents trained "
-                            f"on -v0 run there, with the same field and start)"
+                         + (f"; on {' and '.join(ids)} (column 'ran on': the agents that "
+                            f"see only the other id's observation run there, with the same "
+                            f"plant, field and start)"
                             if len(ids) > 1 else f"; on {ids[0]}" if ids else "")
                          + (f"; environment {plan.env_kwargs}" if plan.env_kwargs else "")
                          + ".",

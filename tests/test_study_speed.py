@@ -15,6 +15,7 @@ from rowbot_scripts import compare
 
 def _policies(task: str) -> dict[str, object]:
     table = {"figure_eight": ["kinematic", "ppo"],
+             "figure_eight_v1": ["kinematic", "ppo_v1"],
              "row_crop": ["kinematic", "ppo_rowcrop"],
              "row_crop_v1": ["kinematic", "ppo_rowcrop_v1"]}
     return dict.fromkeys(table[task])
@@ -23,8 +24,9 @@ def _policies(task: str) -> dict[str, object]:
 def test_the_study_row_crop_runs_on_v1_but_the_v0_agents():
     assert compare.study_task_ids("row_crop", _policies) == {
         "kinematic": "row_crop_v1", "ppo_rowcrop": "row_crop", "ppo_rowcrop_v1": "row_crop_v1"}
+    # the study's figure eight stays on -v0 but for the agents of -v1 only
     assert compare.study_task_ids("figure_eight", _policies) == {
-        "kinematic": "figure_eight", "ppo": "figure_eight"}
+        "kinematic": "figure_eight", "ppo": "figure_eight", "ppo_v1": "figure_eight_v1"}
 
 
 def test_a_v1_record_is_filed_under_the_study_row_crop_and_keeps_its_env_id():
