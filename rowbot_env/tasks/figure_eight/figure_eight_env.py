@@ -121,8 +121,10 @@ class FigureEightEnv(TrackingEnv):
       forward and lateral errors instead of the world's x and y.
     * v0: initial version; robot parameters are run-time inputs of the core (domain
       randomisation keywords, ``info["plant"]``, ``info["diverged"]``), the episode
-      length follows the trajectory (``episode_steps``). Kept registered and unchanged:
-      the shipped agents were trained on its observation and see only it.
+      length follows the trajectory (``episode_steps``). Kept registered and unchanged
+      (issue 17's decision, docs/learned_agents.md "The -v0 ids and their agents"): the
+      -v0 agents were trained on its observation and see only it, and the paper's
+      tables were made on it; their -v1 twins (``<name>_v1``) train on -v1.
     """
 
     task_class = FigureEightTask

@@ -174,8 +174,9 @@ class RowCropEnv(RowCropAttributes, TrackingEnv):
       end and info unchanged: on the default field the baselines equivariant to rotations
       drive the same episodes as on -v0; eq. 8 is evaluated in the body frame
       (:class:`rowbot_baselines.kinematic.KinematicController`).
-    * v0: kept registered and unchanged: the shipped agents were trained on it and see
-      only its observation. Initial version. (The task now runs on compiled kernels with the same numbers:
+    * v0: kept registered and unchanged (issue 17's decision, docs/learned_agents.md
+      "The -v0 ids and their agents"): the -v0 agents were trained on it and see only
+      its observation; their -v1 twins (``<name>_v1``) train on -v1. Initial version. (The task now runs on compiled kernels with the same numbers:
       equal counts, rewards and true state on a recorded episode; the observation within
       one float32 ulp, since the GNSS error now enters the measured pose before the
       observation is rounded. Not a new version: no definition changed.)
