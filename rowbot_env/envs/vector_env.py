@@ -42,30 +42,32 @@ def masked_info(info: dict[str, Any], mask: np.ndarray, filled: bool = False) ->
     index = None if filled or mask.all() else np.flatnonzero(mask)
     # Every mask "_k" is its own row of one block (a copy of mask each, as before, but one
     # allocation for all: the row crop's info has 31 keys, and one copy per key made this
-    # function about 45 us of a vector step of 1024 robots; now about 15 us).
-    masks = iter(np.repeat(mask[None], _count_keys(info), axis=0))
-    return _masked(info, index, masks)
+    # function about 45 us of a vector step of 1024 robots). One walk over the dicts: it
+    # leaves a placeholder at each "_k" (so the keys keep their order) and notes where.
+    slots: list[tuple[dict[str, Any], str]] = []
+    out = _masked(info, index, slots)
+    for (target, key), row in zip(slots, np.repeat(mask[None], len(slots), axis=0)):
+        target[key] = row
+    return out
 
 
-def _count_keys(info: dict[str, Any]) -> int:
-    """The keys of ``info`` and of the dicts in it."""
-    return sum(_count_keys(v) + 1 if isinstance(v, dict) else 1 for v in info.values())
-
-
-def _masked(info: dict[str, Any], index: np.ndarray | None, masks: Any) -> dict[str, Any]:
+def _masked(info: dict[str, Any], index: np.ndarray | None,
+            slots: list[tuple[dict[str, Any], str]]) -> dict[str, Any]:
     """:func:`masked_info` of ``info``: values zero outside ``index`` (None: as they are),
-    the masks taken in turn from ``masks``."""
+    each mask's place ``(dict, "_k")`` appended to ``slots``."""
     out: dict[str, Any] = {}
     for key, value in info.items():
         if isinstance(value, dict):
-            out[key] = _masked(value, index, masks)
+            out[key] = _masked(value, index, slots)
         elif index is None:
             out[key] = value
         else:
             array = np.zeros_like(value)
             array[index] = value[index]
             out[key] = array
-        out["_" + key] = next(masks)
+        mask_key = "_" + key
+        out[mask_key] = None
+        slots.append((out, mask_key))
     return out
 
 

@@ -388,7 +388,35 @@ def account(state: np.ndarray, prev_pose: np.ndarray, geo: np.ndarray, offsets: 
     ``detectable`` on): its detection and herbicide (:func:`detect_and_dose`), and its
     hits in the same sweep of the array's line over the weeds (:func:`sweep_row`), so
     the weeds under the array are visited once for both."""
-    covered = np.empty(int(spray_params[5]))
+    account_robots(state, prev_pose, geo, offsets, edges, length, weeds_xy, weeds_along,
+                   row_start, max_lateral, passed, treated, half_width, a, half_track,
+                   crop_half_width, damage_prev, damage_inside, counts, events_so_far,
+                   step_treated, step_damage, headland, side_margin, outside, moving, steps,
+                   detectable, seen, hit, pending, n_pending, spray_params, spray_tally,
+                   np.empty(int(spray_params[5])))
+
+
+@cached_njit(_nrt=False)
+def account_robots(state: np.ndarray, prev_pose: np.ndarray, geo: np.ndarray,
+                   offsets: np.ndarray, edges: np.ndarray, length: float,
+                   weeds_xy: np.ndarray, weeds_along: np.ndarray, row_start: np.ndarray,
+                   max_lateral: np.ndarray, passed: np.ndarray, treated: np.ndarray,
+                   half_width: float, a: float, half_track: float, crop_half_width: float,
+                   damage_prev: np.ndarray, damage_inside: np.ndarray, counts: np.ndarray,
+                   events_so_far: np.ndarray, step_treated: np.ndarray,
+                   step_damage: np.ndarray, headland: float, side_margin: float,
+                   outside: np.ndarray, moving: np.ndarray, steps: np.ndarray,
+                   detectable: np.ndarray, seen: np.ndarray, hit: np.ndarray,
+                   pending: np.ndarray, n_pending: np.ndarray, spray_params: np.ndarray,
+                   spray_tally: np.ndarray, covered: np.ndarray) -> None:  # pragma: no cover
+    """:func:`account`'s loop over the robots (``covered``: :func:`open_time`'s scratch,
+    one entry per nozzle), compiled without Numba's reference counting (``_nrt=False``).
+    Why: with it, every per-robot view (``weeds_xy[i]``, ...) and every array argument
+    of a helper is an atomic increment and decrement of its owner's count, which
+    Numba's pruning pass leaves in this loop's branches: ``perf`` put them at about a
+    third of the driven step's accounting (``docs/throughput.md``). This loop allocates
+    nothing and keeps no array beyond the call (the caller owns every one), so it needs
+    no counts; the numbers are the same."""
     dt = spray_params[7]
     for i in range(state.shape[1]):
         x1, y1, psi1 = state[0, i], state[1, i], state[2, i]
@@ -519,7 +547,8 @@ def open_time(pending: np.ndarray, n_pending: int, t0: float, t1: float,
               covered: np.ndarray) -> float:
     """The nozzle-seconds open within ``[t0, t1]``: per nozzle the length of the union
     of its windows there (the windows in opening order; ``covered`` per nozzle, scratch)."""
-    covered[:] = t0
+    for k in range(covered.shape[0]):
+        covered[k] = t0
     total = 0.0
     for p in range(n_pending):
         k = int(pending[p, 0])
@@ -716,7 +745,7 @@ def fill_spray_info(i: int, tally: np.ndarray, task_info: np.ndarray,
         task_info[first + k, i] = tally[i, k]
 
 
-@cached_njit()
+@cached_njit(_nrt=False)  # no allocation, no array kept: as account_robots
 def observe(index: np.ndarray, state: np.ndarray, command: np.ndarray, diverged: np.ndarray,
             gnss: np.ndarray, table: np.ndarray, steps: np.ndarray, safe: float,
             geo: np.ndarray, offsets: np.ndarray, edges: np.ndarray, length: float, dt: float,
@@ -884,11 +913,55 @@ def step_task(state, heading, command, moving, old_steps, new_steps, row_of, tab
     (``constants``: :data:`TASK_CONSTANTS`). The numbers are those of the separate calls
     this replaced, in the same order per robot."""
     n = state.shape[1]
-    # the plant of the period, written out here (a registered function of these arrays
-    # called per robot costs about four times the arithmetic): theta at the mass at the
-    # period's end (eq. 2 through the tank), delta of eq. 3 (the episode's own plus the
-    # drift, the lateral slip, the slope and a bump), then the coefficient rows as
-    # rowbot_env.simulation.compiled_batch.robot_coefficients writes them
+    # the plant of the period (plant_of_period), written out there (a registered function
+    # of these arrays called per robot costs about four times the arithmetic): theta at
+    # the mass at the period's end (eq. 2 through the tank), delta of eq. 3 (the episode's
+    # own plus the drift, the lateral slip, the slope and a bump), then the coefficient
+    # rows as rowbot_env.simulation.compiled_batch.robot_coefficients writes them
+    for i in range(n):  # the step's random numbers (the typed list needs the counts)
+        if moving[i]:
+            draw_noise(rngs[i], noise[i])
+    plant_of_period(moving, old_steps, noise, heading, base_theta, base_delta, drift, params,
+                    scale_intercept, scale_slope, columns, coef, substeps, h)
+    robots_step(state, heading, command, limit, coef, a, h, substeps, moving, row_of,
+                table, neg_error_scale, effort_u, effort_w, worst_reward, safe, body,
+                out_state, out_command, core_obs, reference, error, rewards)
+    step_treated = np.empty(n, dtype=np.int64)
+    step_damage = np.empty(n, dtype=np.int64)
+    outside = np.empty(n, dtype=np.bool_)
+    length = constants[0]
+    account(out_state, prev_pose, geo, offsets, edges, length, weeds_xy, weeds_along,
+            row_start, max_lateral, passed, treated, constants[1], a, constants[2],
+            constants[3], damage_prev, damage_inside, counts, events, step_treated,
+            step_damage, constants[4], constants[5], outside, moving, new_steps,
+            detectable, seen, hit, pending, n_pending, spray_params, spray_tally)
+    decay, spread = constants[6], constants[7]
+    for i in range(n):
+        if moving[i]:
+            for k in range(3):
+                gnss[i, k] = decay * gnss[i, k] + spread * (noise[i, 5 + k] * gnss_std[k])
+    measured = gnss
+    if outage_params[0] != 0.0:  # GNSS outages (off by default: no draws, no change)
+        measured = gnss_outages(rngs, moving, gnss, outage, outage_params)
+    observe(np.arange(n), out_state, out_command, out_state[7], measured, table, row_of, safe,
+            geo, offsets, edges, length, constants[12], mass_params, True, obs, info_rows, body)
+    finish_step(moving, new_steps, error, out_state, rewards, step_treated, step_damage,
+                outside, episode_steps, constants, total, counts, events, info_rows,
+                spray_tally, out_reward, out_terminated, out_truncated, out_success,
+                task_info)
+
+
+# The parts of step_task's period without Numba's reference counting (_nrt=False, as
+# account_robots: no allocation, no array kept; every per-robot view and helper argument
+# would otherwise be an atomic increment and decrement in the loop). Same numbers, same order.
+@cached_njit(_nrt=False)
+def plant_of_period(moving, old_steps, noise, heading, base_theta, base_delta, drift, params,
+                    scale_intercept, scale_slope, columns, coef, substeps,
+                    h):  # pragma: no cover (compiled)
+    """Step 1 of :func:`step_task` after the draws (``noise``): each moving robot's plant
+    of the period into ``columns`` and its coefficients into ``coef``, ``substeps``,
+    ``h``."""
+    n = moving.shape[0]
     dt, duration, mass_full, tank = params[0], params[1], params[2], params[3]
     decay, spread = params[4], params[5]
     bump_p, bump_u, bump_w = params[9], params[10], params[11]
@@ -896,7 +969,6 @@ def step_task(state, heading, command, moving, old_steps, new_steps, row_of, tab
     for i in range(n):
         if not moving[i]:
             continue
-        draw_noise(rngs[i], noise[i])
         used = (old_steps[i] * dt + dt) / duration
         used = 0.0 if used < 0.0 else (1.0 if used > 1.0 else used)
         mass = mass_full - tank * used
@@ -931,28 +1003,27 @@ def step_task(state, heading, command, moving, old_steps, new_steps, row_of, tab
         coef[8, i], coef[9, i], coef[10, i], coef[11, i] = d_x, d_y, d_u, d_w
         substeps[i] = int(count)
         h[i] = step
-    step_robots(state, heading, command, limit, coef, a, h, substeps, moving, row_of,
-                table, neg_error_scale, effort_u, effort_w, worst_reward, safe, body, out_state,
+
+
+@cached_njit(_nrt=False)
+def robots_step(state, heading, command, limit, coef, a, h, substeps, moving, row_of, table,
+                neg_error_scale, effort_u, effort_w, worst_reward, safe, body, out_state,
+                out_command, core_obs, reference, error,
+                rewards):  # pragma: no cover (compiled)
+    """Step 2 of :func:`step_task`:
+    :func:`rowbot_env.simulation.compiled_batch.step_robots`."""
+    step_robots(state, heading, command, limit, coef, a, h, substeps, moving, row_of, table,
+                neg_error_scale, effort_u, effort_w, worst_reward, safe, body, out_state,
                 out_command, core_obs, reference, error, rewards)
-    step_treated = np.empty(n, dtype=np.int64)
-    step_damage = np.empty(n, dtype=np.int64)
-    outside = np.empty(n, dtype=np.bool_)
-    length = constants[0]
-    account(out_state, prev_pose, geo, offsets, edges, length, weeds_xy, weeds_along,
-            row_start, max_lateral, passed, treated, constants[1], a, constants[2],
-            constants[3], damage_prev, damage_inside, counts, events, step_treated,
-            step_damage, constants[4], constants[5], outside, moving, new_steps,
-            detectable, seen, hit, pending, n_pending, spray_params, spray_tally)
-    decay, spread = constants[6], constants[7]
-    for i in range(n):
-        if moving[i]:
-            for k in range(3):
-                gnss[i, k] = decay * gnss[i, k] + spread * (noise[i, 5 + k] * gnss_std[k])
-    measured = gnss
-    if outage_params[0] != 0.0:  # GNSS outages (off by default: no draws, no change)
-        measured = gnss_outages(rngs, moving, gnss, outage, outage_params)
-    observe(np.arange(n), out_state, out_command, out_state[7], measured, table, row_of, safe,
-            geo, offsets, edges, length, constants[12], mass_params, True, obs, info_rows, body)
+
+
+@cached_njit(_nrt=False)
+def finish_step(moving, new_steps, error, out_state, rewards, step_treated, step_damage,
+                outside, episode_steps, constants, total, counts, events, info_rows,
+                spray_tally, out_reward, out_terminated, out_truncated, out_success,
+                task_info):  # pragma: no cover (compiled)
+    """Step 4 of :func:`step_task`: reward, ends and ``task_info`` of every robot."""
+    n = moving.shape[0]
     weed_weight, damage_weight = constants[8], constants[9]
     max_error, duration, step_s = constants[10], constants[11], constants[12]
     for i in range(n):
