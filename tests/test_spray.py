@@ -224,3 +224,60 @@ def test_the_weeds_sort_is_numpys_stable_argsort(count):
                    rng.integers(0, 4, count + 3).astype(np.float64)):  # many ties
         expected = np.argsort(values[3:], kind="mergesort")
         assert np.array_equal(order_of(values, 3, count), expected)
+
+
+def test_the_near_search_is_the_binary_search():
+    # first_at_least_near (a few entries one by one, then a binary search) finds the
+    # index first_at_least finds, np.searchsorted's "left" index, for bounds near the
+    # start, far from it, on ties, past the end and NaN (a diverged robot's bound)
+    from rowbot_env.tasks.row_crop.row_crop_kernels import (
+        NEAR_SCAN,
+        first_at_least,
+        first_at_least_near,
+    )
+
+    rng = np.random.default_rng(4)
+    checked = 0
+    for size in (0, 1, 3, NEAR_SCAN, NEAR_SCAN + 1, 40):
+        values = np.sort(np.round(rng.uniform(0.0, 5.0, size), 1))  # rounded: ties
+        for start in range(size + 1):
+            for stop in (start, min(size, start + 2), size):
+                part = values[start:stop]
+                for bound in (-1.0, 6.0, math.nan, *rng.uniform(-0.5, 5.5, 4),
+                              *part[:1], *part[-1:]):
+                    got = first_at_least_near(values, start, stop, bound)
+                    assert got == first_at_least(values, start, stop, bound)
+                    expected = start if math.isnan(bound) else (
+                        start + int(np.searchsorted(part, bound, side="left")))
+                    assert got == expected
+                    checked += 1
+    assert checked > 1000
+
+
+def test_open_time_returns_early_only_when_the_loop_adds_nothing():
+    # open_time's early 0 (the first window opens at t1 or later) equals the union of
+    # the windows that the full loop computes, bit for bit, on random windows
+    from rowbot_env.tasks.row_crop.row_crop_kernels import open_time
+
+    def union(pending, t0, t1, nozzles):
+        covered, total = [t0] * nozzles, 0.0
+        for k, opening, closing in pending:
+            a, b = max(opening, covered[int(k)]), min(closing, t1)
+            if b > a:
+                total += b - a
+                covered[int(k)] = b
+        return total
+
+    rng = np.random.default_rng(5)
+    early = 0
+    for _ in range(500):
+        count = int(rng.integers(0, 6))
+        opening = np.sort(rng.uniform(0.0, 2.0, count))
+        pending = np.column_stack([rng.integers(0, 6, count), opening,
+                                   opening + rng.uniform(0.0, 0.3, count)])
+        t0 = float(rng.uniform(0.0, 2.0))
+        t1 = t0 + 0.05
+        got = open_time(pending, count, t0, t1, np.empty(6))
+        assert got == union(pending, t0, t1, 6)
+        early += count > 0 and opening[0] >= t1
+    assert early > 20  # the early return was taken

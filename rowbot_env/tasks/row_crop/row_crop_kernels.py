@@ -186,6 +186,26 @@ def first_at_least(values: np.ndarray, start: int, stop: int, bound: float) -> i
     return lo
 
 
+NEAR_SCAN = 8
+"""Entries :func:`first_at_least_near` looks at one by one before its binary search."""
+
+
+@register_jitable
+def first_at_least_near(values: np.ndarray, start: int, stop: int, bound: float) -> int:
+    """:func:`first_at_least` (the same index) for a ``bound`` expected a few entries
+    past ``start``: the first :data:`NEAR_SCAN` entries one by one, then a binary search
+    of the rest. Why: the end of a step's window of candidate weeds is most often within
+    one or two weeds of its start (the array moves a few centimetres a step), where a
+    binary search over the row takes about six mispredicted branches."""
+    j = start
+    end = min(stop, start + NEAR_SCAN)
+    while j < end and values[j] < bound:
+        j += 1
+    if j < end or j == stop:
+        return j
+    return first_at_least(values, j, stop, bound)
+
+
 @register_jitable
 def candidate_range(x0: float, y0: float, c0: float, s0: float, x1: float, y1: float,
                     c1: float, s1: float, row: int, geo: np.ndarray, offsets: np.ndarray,
@@ -220,7 +240,7 @@ def candidate_range(x0: float, y0: float, c0: float, s0: float, x1: float, y1: f
         high = max(max(r0a, r0b), max(r1a, r1b))
         margin = WINDOW_MARGIN_M + 1e-9 * (abs(low) + abs(high))
         lo_j = first_at_least(along, start, stop, low - margin)
-        hi_j = first_at_least(along, lo_j, stop, high + margin)
+        hi_j = first_at_least_near(along, lo_j, stop, high + margin)
     return lo_j, hi_j
 
 
@@ -263,7 +283,7 @@ def curved_candidates(x0: float, y0: float, c0: float, s0: float, x1: float, y1:
     if not (low <= high):  # NaN (a diverged robot): every weed of the row
         return start, stop
     lo_j = first_at_least(along, start, stop, low)
-    return lo_j, first_at_least(along, lo_j, stop, high)
+    return lo_j, first_at_least_near(along, lo_j, stop, high)
 
 
 @register_jitable
@@ -418,12 +438,18 @@ def account_robots(state: np.ndarray, prev_pose: np.ndarray, geo: np.ndarray,
     nothing and keeps no array beyond the call (the caller owns every one), so it needs
     no counts; the numbers are the same."""
     dt = spray_params[7]
+    # a step's state (rows 5-7: cos, sin of psi and diverged; compiled_batch.step_robots)
+    # holds the end pose's cos and sin of psi, unless it diverged (then of a bounded psi)
+    with_heading = state.shape[0] > 7
     for i in range(state.shape[1]):
         x1, y1, psi1 = state[0, i], state[1, i], state[2, i]
         x0, y0, psi0 = prev_pose[i, 0], prev_pose[i, 1], prev_pose[i, 2]
         row = spray_row_of(x0, y0, x1, y1, geo, length, edges)
         c0, s0 = math.cos(psi0), math.sin(psi0)
-        c1, s1 = math.cos(psi1), math.sin(psi1)
+        if with_heading and state[7, i] == 0.0:
+            c1, s1 = state[5, i], state[6, i]  # math.cos(psi1), math.sin(psi1)
+        else:
+            c1, s1 = math.cos(psi1), math.sin(psi1)
         sprays = moving[i]
         t0 = (steps[i] - 1) * dt
         waiting = n_pending[i]
@@ -546,7 +572,11 @@ def schedule(t_seen: float, lateral: float, speed: float, params: np.ndarray,
 def open_time(pending: np.ndarray, n_pending: int, t0: float, t1: float,
               covered: np.ndarray) -> float:
     """The nozzle-seconds open within ``[t0, t1]``: per nozzle the length of the union
-    of its windows there (the windows in opening order; ``covered`` per nozzle, scratch)."""
+    of its windows there (the windows in opening order; ``covered`` per nozzle, scratch).
+    0 at once when the first window opens at ``t1`` or later (so do all: the loop would
+    add nothing), the common case: a window is scheduled about a second ahead."""
+    if n_pending == 0 or pending[0, 1] >= t1:
+        return 0.0
     for k in range(covered.shape[0]):
         covered[k] = t0
     total = 0.0
