@@ -12,6 +12,12 @@ Measures, in one process:
     (CartPole's only mode); and ours in ``SAME_STEP`` mode (the one SB3 needs) against
     the same CartPole run; the headline rows draw a different random theta per robot at every
     reset (``theta_spread=0.3``), beside a fixed-theta row;
+(b') the row crop against CartPole-v1's native vector env at N = 1024: random actions
+    (episodes reset as they end) and driven by ``adaptive_dynamic`` (no resets). The
+    driven rows time ``step`` alone: the controller's ``predict`` runs between the timed
+    calls (:class:`DrivenRunner`), as the reference's balancing policy does, so the ratio
+    is the environments' throughput, not the controller's; then the single row-crop env
+    and one whole default-field and curved-field run (those with the controller);
 (c) each paper baseline's (and pure pursuit's) ``predict`` on a batch of 1024
     observations and on one observation (if the ``rowbot_baselines`` package is
     importable);
@@ -22,8 +28,8 @@ Measures, in one process:
 
 Every rate is the best of ``--repeats`` timed rounds, the rounds of a pair (ours, the
 reference) interleaved so that both see the same machine load. Actions are random (drawn
-once from the action space and cycled); episodes reset as they end. Prints a Markdown
-table of absolute rates and ratios and writes it to ``--out`` (default
+once from the action space and cycled; not in the driven rows); episodes reset as they
+end. Prints a Markdown table of absolute rates and ratios and writes it to ``--out`` (default
 ``results/bench.md``) with the numbers as JSON beside it (``.json``).
 
 Usage: ``rowbot-bench``, ``python -m rowbot_scripts.bench`` or ``python scripts/bench.py``
