@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import json
 import warnings
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -71,7 +71,7 @@ class AgentPolicy:
             for k in ("mean", "var", "clip_obs", "epsilon")}
         self.stack = int(pipeline["frame_stack"] or 1)
         self._frames: np.ndarray | None = None
-        self._torch_device: Any = None
+        self._torch: tuple[Any, Any] | None = None  # (device, deterministic forward): _fast
         self._unscale = None  # the model acts in [min, max]: Gymnasium's RescaleAction
         rescale = pipeline.get("action_rescale")
         if rescale is not None:
@@ -152,10 +152,12 @@ class AgentPolicy:
         policy = self.model.policy
         if policy.training:
             policy.set_training_mode(False)
+        device, forward = self._fast(policy)
         with torch.no_grad():
-            obs = torch.as_tensor(x, device=self._device(policy))
-            mode = deterministic_action(policy, obs) if deterministic else None
-            if mode is None:
+            obs = torch.as_tensor(x, device=device)
+            if deterministic and forward is not None:
+                mode = forward(obs)
+            else:
                 mode = policy._predict(obs, deterministic=deterministic)
             action = mode.cpu().numpy()
         action = action.reshape(-1, *self.model.action_space.shape)
@@ -165,27 +167,27 @@ class AgentPolicy:
             action = np.clip(action, self.model.action_space.low, self.model.action_space.high)
         return np.asarray(action, dtype=np.float32).reshape(-1, 2)
 
-    def _device(self, policy: Any) -> Any:
-        """The policy's device, looked up once (SB3's ``policy.device`` walks the
-        parameters on every call)."""
-        if self._torch_device is None:
-            self._torch_device = policy.device
-        return self._torch_device
+    def _fast(self, policy: Any) -> tuple[Any, Any]:
+        """The policy's device (SB3's ``policy.device`` walks the parameters on every
+        call) and its :func:`deterministic_forward`, looked up once."""
+        if self._torch is None:
+            self._torch = (policy.device, deterministic_forward(policy))
+        return self._torch
 
     def __repr__(self) -> str:
         return f"AgentPolicy({self.name!r}, {self.pipeline['algo']}, residual=" \
                f"{None if self.residual is None else self.residual.baseline_name})"
 
 
-def deterministic_action(policy: Any, obs: Any) -> Any:
-    """The deterministic action of an SB3 Gaussian policy for the tensor ``obs``, by the
-    same modules and operations as ``policy._predict(obs, deterministic=True)`` (so the
-    same bits), without building the action distribution on the way (its argument
-    validation was about 40 % of an agent's step in the study, 2026-12-18): PPO/A2C's
-    ``action_net(mlp_extractor.forward_actor(features))`` (the mode of
-    ``DiagGaussianDistribution``) and SAC's ``tanh(mu(latent_pi(features)))`` (the mode of
-    ``SquashedDiagGaussianDistribution``). ``None`` for any other policy (TD3's actor is
-    deterministic already, gSDE, discrete actions): the caller uses ``_predict``."""
+def deterministic_forward(policy: Any) -> Callable[[Any], Any] | None:
+    """The deterministic action of an SB3 Gaussian policy as a function of an observation
+    tensor, by the same modules and operations as ``policy._predict(obs,
+    deterministic=True)`` (so the same bits), without building the action distribution on
+    the way (its argument validation was about 40 % of an agent's step in the study,
+    2026-12-18): PPO/A2C's ``action_net(mlp_extractor.forward_actor(features))`` (the mode
+    of ``DiagGaussianDistribution``) and SAC's ``tanh(mu(latent_pi(features)))`` (the mode
+    of ``SquashedDiagGaussianDistribution``). ``None`` for any other policy (TD3's actor
+    is deterministic already, gSDE, discrete actions): the caller uses ``_predict``."""
     import torch
     from stable_baselines3.common.distributions import (
         DiagGaussianDistribution, SquashedDiagGaussianDistribution)
@@ -193,14 +195,28 @@ def deterministic_action(policy: Any, obs: Any) -> Any:
     from stable_baselines3.sac.policies import SACPolicy
 
     if isinstance(policy, ActorCriticPolicy) and type(policy.action_dist) is DiagGaussianDistribution:
-        features = BasePolicy.extract_features(policy, obs, policy.pi_features_extractor)
-        return policy.action_net(policy.mlp_extractor.forward_actor(features))
+        def actor_critic(obs: Any) -> Any:
+            features = BasePolicy.extract_features(policy, obs, policy.pi_features_extractor)
+            return policy.action_net(policy.mlp_extractor.forward_actor(features))
+
+        return actor_critic
     if isinstance(policy, SACPolicy) and not policy.actor.use_sde and \
             type(policy.actor.action_dist) is SquashedDiagGaussianDistribution:
         actor = policy.actor
-        features = actor.extract_features(obs, actor.features_extractor)
-        return torch.tanh(actor.mu(actor.latent_pi(features)))
+
+        def squashed(obs: Any) -> Any:
+            features = actor.extract_features(obs, actor.features_extractor)
+            return torch.tanh(actor.mu(actor.latent_pi(features)))
+
+        return squashed
     return None
+
+
+def deterministic_action(policy: Any, obs: Any) -> Any:
+    """:func:`deterministic_forward` of ``policy`` applied to ``obs``, or ``None`` for a
+    policy it does not know."""
+    forward = deterministic_forward(policy)
+    return None if forward is None else forward(obs)
 
 
 # ----------------------------------------------------------------------- files

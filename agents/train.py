@@ -730,10 +730,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="fail instead of resuming a run folder that holds checkpoints")
     p.add_argument("--init-from", default=None, metavar="MODEL.zip",
                    help="start a fresh run from this SB3 zip's weights (the config's "
-                        "hyperparameters apply; steps count from 0)")
+                        "hyperparameters apply; steps count from 0). The zip is unpickled: "
+                        "name only files you trust")
     p.add_argument("--init-normalization", default=None, metavar="STATS",
                    help="with --init-from: its VecNormalize statistics (a .pkl of "
-                        "VecNormalize.save or a shipped agent's .npz)")
+                        "VecNormalize.save, unpickled: only one you trust; or a shipped "
+                        "agent's .npz)")
     opt = p.add_argument_group(
         "hyperparameter search (rowbot_agents.optimize: Optuna with RL Zoo's samplers, "
         "scored on the validation plants)")
